@@ -1,0 +1,50 @@
+"""usv-gym: a Gymnasium environment for tracking control of the underactuated CyberShip II
+under prescribed-performance constraints (Dai, He and Lin, 2019).
+
+Importing the package registers ``UnderactuatedUSV-v0``.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from usv_gym.bounds import PAPER_BOUNDS, PerformanceBounds
+from usv_gym.core import OBS_LAYOUT, ControllerInput, RewardWeights
+from usv_gym.disturbances import (
+    ConstantDisturbance,
+    GaussMarkovDisturbance,
+    NoDisturbance,
+    PaperDisturbance,
+    WaveDisturbance,
+)
+from usv_gym.params import PAPER_TABLE1, SKJETNE_2004, VesselParams
+from usv_gym.references import Circle, FigureEight, FixedPoint, PaperLineEllipse, StraightLine, UserReference
+from usv_gym.scenarios import SCENARIOS, Actuator, Scenario, ScenarioSampler, SensorNoise, get_scenario
+
+__version__ = "0.1.0"
+ENV_ID = "UnderactuatedUSV-v0"
+#: Registered episode length: 80 s at the default period of 0.02 s.
+MAX_EPISODE_STEPS = 4000
+
+if ENV_ID not in registry:
+    register(id=ENV_ID, entry_point="usv_gym.env:UnderactuatedUSVEnv", max_episode_steps=MAX_EPISODE_STEPS)
+
+
+def make(scenario: str | Scenario = "paper", **kwargs):
+    """``gym.make(ENV_ID, ...)`` with ``max_episode_steps`` set to the scenario's horizon."""
+    import gymnasium as gym
+
+    overrides = {k: v for k, v in kwargs.items() if k in Scenario.__dataclass_fields__}
+    steps = get_scenario(scenario, **overrides).horizon_steps
+    kwargs.setdefault("max_episode_steps", steps)
+    return gym.make(ENV_ID, scenario=scenario, **kwargs)
+
+
+__all__ = [
+    "ENV_ID", "MAX_EPISODE_STEPS", "make", "VesselParams", "PAPER_TABLE1", "SKJETNE_2004",
+    "PerformanceBounds", "PAPER_BOUNDS", "Scenario", "ScenarioSampler", "SensorNoise", "Actuator",
+    "get_scenario", "SCENARIOS", "RewardWeights", "ControllerInput", "OBS_LAYOUT",
+    "NoDisturbance", "PaperDisturbance", "ConstantDisturbance", "GaussMarkovDisturbance",
+    "WaveDisturbance", "PaperLineEllipse", "StraightLine", "Circle", "FigureEight", "FixedPoint",
+    "UserReference",
+]  # fmt: skip

@@ -1,0 +1,229 @@
+"""``UnderactuatedUSV-v0``: the Gymnasium layer over :class:`usv_gym.core.Engine` (N = 1)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+
+from usv_gym.bounds import Z_CLIP
+from usv_gym.core import FAULTS, OBS_CLIP, OBS_DIM, OBS_LAYOUT, ControllerInput, Engine, RewardWeights
+from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
+
+__all__ = ["UnderactuatedUSVEnv", "validate_action", "observation_bounds"]
+
+
+def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
+    high = np.full(OBS_DIM, OBS_CLIP, dtype=np.float32)
+    high[0:3] = 10.0
+    high[3:6] = Z_CLIP
+    return -high, high
+
+
+def validate_action(action: Any, shape: tuple[int, ...] = (2,)) -> np.ndarray:
+    """The action as float64 of ``shape``, clipped to [-1, 1]; NaN/inf or a wrong shape raise."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action must be numeric with shape {shape}, got {action!r}") from exc
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {action!r}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite, got {action!r}")
+    return np.clip(a, -1.0, 1.0)
+
+
+def _row_info(out: dict, i: int, eng: Engine, fault: str | None) -> dict[str, Any]:
+    ref, b = out["ref"], out["bounds"]
+    info = {
+        "t": float(eng.t[i]),
+        "state": {"eta": eng.eta[i].copy(), "nu": eng.nu[i].copy()},
+        "measurement": {"eta": eng.eta_m[i].copy(), "nu": eng.nu_m[i].copy()},
+        "reference": {"eta_d": ref.eta[i].copy(), "deta_d": ref.deta[i].copy(), "ddeta_d": ref.ddeta[i].copy()},
+        "bounds": {"low": b.low[i].copy(), "up": b.up[i].copy()},
+        "error": out["e"][i].copy(),
+        "margin": out["margin"][i].copy(),
+        "z": out["z"][i].copy(),
+        "violation": bool(out["violation"][i]),
+        "cost": float(out["cost"][i]),
+        "fault": fault,
+        "tau": eng.tau[i].copy(),
+    }
+    for k in ("reward_tracking", "reward_effort", "reward_violation"):
+        info[k] = float(out[k][i]) if k in out else 0.0
+    return info
+
+
+class UnderactuatedUSVEnv(gym.Env):
+    """Trajectory tracking of the underactuated CyberShip II under prescribed-performance bounds.
+
+    Description
+    -----------
+    The plant is eq. (1) of Dai, He and Lin (2019): surge, sway and yaw with non-diagonal mass,
+    Coriolis and nonlinear damping matrices, two actuators (surge force ``τ_u``, yaw moment
+    ``τ_r``) for three degrees of freedom, under a time-varying disturbance ``τ_w(t)``.  Every
+    control period ``dt`` (0.02 s by default) it integrates the plant with fixed-step RK4
+    (``substeps`` per period, the disturbance evaluated in every stage).  Each tracking error
+    ``e = η - η_d`` must stay inside the asymmetric, exponentially shrinking band
+    ``-e_low(t) < e < e_up(t)`` of eqs. (3)-(4), (63).
+
+    Action Space
+    ------------
+    ``Box(-1, 1, (2,), float32)``: ``[τ_u, τ_r] = sat(a ∘ scale)`` with the scenario's
+    ``Actuator`` (``scale`` in N and N·m, optional saturation ``limit``).  Actions outside
+    ``[-1, 1]`` are clipped; NaN/inf or a wrong shape raise ``ValueError``.
+
+    Observation Space
+    -----------------
+    ``Box((21,), float32)``, built from the *measured* state (see ``usv_gym.core.OBS_LAYOUT``):
+
+    ====  =============  =====  ==========================================================
+    idx   name           unit   meaning
+    ====  =============  =====  ==========================================================
+    0-2   n_e1..n_e3     -      e_i/e_up_i (e_i >= 0) or e_i/e_low_i (e_i < 0), ±10 clip
+    3-5   z_1..z_3       -      transformed errors (10), clipped to ±5
+    6-8   u, v, r        SI     measured body velocities
+    9-11  u_d, v_d, r_d  SI     reference velocity J(ψ)ᵀ η̇_d in the body frame
+    12-14 e_low_i        m,rad  lower bound magnitudes
+    15-17 e_up_i         m,rad  upper bounds
+    18-20 e_b1, e_b2, e3 m,rad  position error in the body frame, heading error
+    ====  =============  =====  ==========================================================
+
+    Rewards
+    -------
+    ``r = -w_track · mean_i n_i² - w_effort · mean_j a_j² - w_violation · 1[violation]`` with
+    ``n_i = |e_i|/e_up_i`` or ``|e_i|/e_low_i`` (true state, capped at 10); each term is in
+    ``info["reward_tracking"]``, ``info["reward_effort"]``, ``info["reward_violation"]``.
+
+    Starting State
+    --------------
+    The scenario's ``eta0``, ``nu0`` (the paper: ``η(0) = [0, 3, -2]``, ``ν(0) = [0.5, 2, -0.5]``),
+    or a random draw of a ``ScenarioSampler`` from ``np_random`` at every reset.
+
+    Episode End
+    -----------
+    Terminated when a true error leaves its band (``terminate_on_violation``, default True) or
+    the state becomes non-finite or a body velocity exceeds ``max_speed`` (``info["fault"]``
+    says which; the observation stays finite).  Truncated only by the registered time limit
+    (4000 steps: 80 s at 0.02 s).
+
+    Info
+    ----
+    ``t``, ``state`` (true ``eta, nu``), ``measurement``, ``reference`` (``eta_d, deta_d,
+    ddeta_d``), ``bounds`` (``low, up``), ``error``, ``margin`` (3: 1 mid-band, 0 on a bound, < 0
+    outside), ``z``, ``violation``, ``cost`` (1.0 outside the bounds), ``fault``, ``tau`` (applied
+    force and moment), and the ``reward_<term>`` entries, which sum exactly to the reward.
+
+    Arguments
+    ---------
+    ``scenario`` (name or ``Scenario``), any ``Scenario`` field as an override (``dt=0.01``,
+    ``disturbance=...``), ``sampler`` (``ScenarioSampler`` or True for random draws),
+    ``terminate_on_violation``, ``reward_weights`` (``RewardWeights``), ``max_speed`` (m/s,
+    rad/s), ``render_mode`` (``"rgb_array"`` or ``"human"``).
+
+    Version History
+    ---------------
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper",
+        *,
+        sampler: ScenarioSampler | bool | None = None,
+        terminate_on_violation: bool = True,
+        reward_weights: RewardWeights | None = None,
+        max_speed: float = 100.0,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        self.base_scenario = get_scenario(scenario, **overrides)
+        if sampler is True:
+            sampler = ScenarioSampler()
+        if sampler is not None and sampler is not False and not isinstance(sampler, ScenarioSampler):
+            raise ValueError(f"sampler must be a ScenarioSampler, True or None, got {sampler!r}")
+        self.sampler = sampler or None
+        if not isinstance(terminate_on_violation, bool):
+            raise ValueError(f"terminate_on_violation must be a bool, got {terminate_on_violation!r}")
+        self.terminate_on_violation = terminate_on_violation
+        reward_weights = RewardWeights() if reward_weights is None else reward_weights
+        if not isinstance(reward_weights, RewardWeights):
+            raise ValueError(f"reward_weights must be a RewardWeights, got {reward_weights!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.engine = Engine([self.base_scenario], reward=reward_weights, max_speed=max_speed)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        low, high = observation_bounds()
+        self.observation_space = spaces.Box(low, high, (OBS_DIM,), np.float32)
+        self._needs_reset = True
+        self._history: list[dict] = []
+        self._renderer = None
+
+    # -- the documented path for controllers -------------------------------------------------------
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario of the current episode."""
+        return self.engine.scenarios[0]
+
+    def controller_input(self) -> ControllerInput:
+        """Measured ``t, η, ν`` and the last applied ``τ``, each with a leading axis of 1."""
+        return self.engine.controller_input()
+
+    # -- Gymnasium API ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        scenario = self.base_scenario
+        if options and "scenario" in options:
+            scenario = get_scenario(options["scenario"])
+        elif self.sampler is not None:
+            scenario = self.sampler.sample(self.np_random)
+        self.engine.reset_vehicle(0, scenario, self.np_random)
+        self._needs_reset = False
+        out = self.engine.report()
+        info = _row_info(out, 0, self.engine, None)
+        self._history = [info] if self.render_mode else []
+        if self.render_mode == "human":
+            self.render()
+        return out["obs"][0], info
+
+    def step(self, action):
+        if self._needs_reset:
+            raise ResetNeeded("call reset() before step() (and again after an episode ends)")
+        a = validate_action(action)
+        out = self.engine.step(a[None, :], [self.np_random])
+        fault = FAULTS[int(out["fault"][0])]
+        violation = bool(out["violation"][0])
+        terminated = fault is not None or (violation and self.terminate_on_violation)
+        self._needs_reset = terminated
+        info = _row_info(out, 0, self.engine, fault)
+        if self.render_mode:
+            self._history.append(info)
+        if self.render_mode == "human":
+            self.render()
+        return out["obs"][0], float(out["reward"][0]), terminated, False, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from usv_gym.rendering import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.scenario, human=self.render_mode == "human")
+        return self._renderer.draw(self._history, self.scenario)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
