@@ -27,7 +27,7 @@ from usv_gym.dynamics import plant_kernel
 from usv_gym.references import ReferenceValues
 from usv_gym.scenarios import Scenario
 
-__all__ = ["OBS_LAYOUT", "OBS_DIM", "RewardWeights", "Engine", "ControllerInput", "observe"]
+__all__ = ["OBS_LAYOUT", "OBS_DIM", "RewardWeights", "Engine", "ControllerInput", "observe", "time_functions"]
 
 #: Observation elements: (name, unit, meaning). Errors use the *measured* state.
 OBS_LAYOUT: tuple[tuple[str, str, str], ...] = (
@@ -103,6 +103,21 @@ def observe(eta_m: np.ndarray, nu_m: np.ndarray, ref: ReferenceValues, b: BoundV
     return np.clip(np.nan_to_num(obs, nan=0.0), -OBS_CLIP, OBS_CLIP).astype(np.float32)
 
 
+def time_functions(
+    scenarios: list[Scenario], t: np.ndarray, *, uniform: bool | None = None
+) -> tuple[ReferenceValues, BoundValues]:
+    """Reference and bounds of vehicle ``i`` from ``scenarios[i]`` at ``t[i]`` (one call when shared)."""
+    if uniform is None:
+        uniform = all(s is scenarios[0] for s in scenarios)
+    if uniform:
+        s = scenarios[0]
+        return s.reference.evaluate(t), s.bounds.evaluate(t)
+    parts = [(s.reference.evaluate(t[i : i + 1]), s.bounds.evaluate(t[i : i + 1])) for i, s in enumerate(scenarios)]
+    ref = ReferenceValues(*(np.concatenate([p[0][k] for p in parts]) for k in range(3)))
+    bnd = BoundValues(*(np.concatenate([p[1][k] for p in parts]) for k in range(6)))
+    return ref, bnd
+
+
 class Engine:
     """State and step of ``N`` vehicles. Vehicle ``i`` follows ``scenarios[i]``.
 
@@ -157,14 +172,7 @@ class Engine:
 
     # -- evaluation of time functions -----------------------------------------------------------
     def reference_and_bounds(self) -> tuple[ReferenceValues, BoundValues]:
-        if self._uniform:
-            s = self.scenarios[0]
-            return s.reference.evaluate(self.t), s.bounds.evaluate(self.t)
-        parts = [(s.reference.evaluate(self.t[i : i + 1]), s.bounds.evaluate(self.t[i : i + 1]))
-                 for i, s in enumerate(self.scenarios)]  # fmt: skip
-        ref = ReferenceValues(*(np.concatenate([p[0][k] for p in parts]) for k in range(3)))
-        bnd = BoundValues(*(np.concatenate([p[1][k] for p in parts]) for k in range(6)))
-        return ref, bnd
+        return time_functions(self.scenarios, self.t, uniform=self._uniform)
 
     def controller_input(self) -> ControllerInput:
         return ControllerInput(self.t.copy(), self.eta_m.copy(), self.nu_m.copy(), self.tau.copy())
