@@ -126,7 +126,17 @@ class ReferenceController:
         return x
 
     def step(self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None = None) -> np.ndarray:
-        """Physical ``τ`` (N, 2) for the measurement ``ci`` (advancing the state first)."""
+        """Physical ``τ`` (N, 2) for the measurement ``ci`` (advancing the state first).
+
+        Never raises on the numbers and never returns NaN: a vehicle whose controller state
+        overflows (``β`` escaping under a hostile scenario) is re-initialised and flagged in
+        ``diagnostics["non_finite"]``; a measured error on or past its bound is saturated just
+        inside the band and flagged in ``diagnostics["edge_saturated"]``.
+        """
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._step(ci, scenarios, episode_start)
+
+    def _step(self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None) -> np.ndarray:
         self._check_scenarios(scenarios)
         n = ci.t.shape[0]
         start = ci.t <= 0.0

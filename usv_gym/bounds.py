@@ -155,7 +155,7 @@ def barrier_partials(e: np.ndarray, b: BoundValues) -> BarrierPartials:
     p = 0.5 * (ia + ic)
     l = 0.5 * (b.dlow * ia - b.dup * ic - (b.dlow / b.low - b.dup / b.up))  # noqa: E741
     p_e = 0.5 * (-ia * ia + ic * ic)
-    p_t = 0.5 * (-b.dlow * ia * ia + b.dup * ic * ic)
+    p_t = 0.5 * (-b.dlow * ia * ia - b.dup * ic * ic)  # = l_e: p = ∂z/∂e and l = ∂z/∂t
     l_e = 0.5 * (-b.dlow * ia * ia - b.dup * ic * ic)
     l_t = 0.5 * (
         b.ddlow * ia - (b.dlow * ia) ** 2 - b.ddup * ic + (b.dup * ic) ** 2

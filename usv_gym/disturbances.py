@@ -80,7 +80,13 @@ class DisturbanceState:
 
     def force(self, t: np.ndarray, t_k: np.ndarray) -> np.ndarray:
         """``τ_w`` at times ``t`` (N,) for periods starting at ``t_k`` (N,), shape (N, 3)."""
-        out = np.empty((t.shape[0], 3))
+        t = np.asarray(t, dtype=np.float64)
+        t_k = np.asarray(t_k, dtype=np.float64)
+        n = self.G.shape[0]
+        if t.shape != (n,) or t_k.shape != (n,):
+            # The compiled kernel does not check bounds: a longer t would read past the arrays.
+            raise ValueError(f"DisturbanceState.force: t and t_k must have shape ({n},), got {t.shape} and {t_k.shape}")
+        out = np.empty((n, 3))
         for i in range(t.shape[0]):
             _force_into(out[i], i, t[i], t[i] - t_k[i], self.G, self.c, self.amp, self.omega,
                         self.phase, self.gm_T, self.gm_b, self.gm_w)  # fmt: skip

@@ -139,13 +139,13 @@ class Circle(Reference):
         sn, cs = np.sin(w * t), np.cos(w * t)
         # Start at origin heading +x; turn left (w > 0) or right (w < 0).
         eta[:, 0] = self.origin[0] + sgn * R * sn
-        eta[:, 1] = self.origin[1] + R * (1.0 - cs)
+        eta[:, 1] = self.origin[1] + sgn * R * (1.0 - cs)
         eta[:, 2] = w * t
         de[:, 0] = sgn * R * w * cs
-        de[:, 1] = R * w * sn
+        de[:, 1] = sgn * R * w * sn
         de[:, 2] = w
         dde[:, 0] = -sgn * R * w * w * sn
-        dde[:, 1] = R * w * w * cs
+        dde[:, 1] = sgn * R * w * w * cs
         return ReferenceValues(eta, de, dde)
 
 

@@ -42,6 +42,8 @@ __all__ = [
     "get_scenario",
     "ScenarioSampler",
     "PAPER_ACTION_SCALE",
+    "STRESS_KINDS",
+    "stressed",
 ]
 
 #: Action scale of the paper scenario (N, N·m): wide enough that the paper's controllers, which ask
@@ -165,22 +167,25 @@ def _paper() -> Scenario:
 
 
 def _lab() -> Scenario:
-    # The real 1:70 model ship: 0.1 of the paper's lengths at the same time scale (so speeds of
-    # 0.2-0.3 m/s), the actuator limits of CyberShip II control designs, and a slow current.
+    # The real 1:70 model ship: a tenth of the paper's lengths at the same time scale (speeds of
+    # 0.2-0.3 m/s), the actuator limits of CyberShip II control designs (2 N, 1.5 N·m), a slow
+    # Gauss-Markov current, and position bounds a lab basin can hold (1 m shrinking to 0.1 m);
+    # the heading bounds are the paper's, since its reference heading is not the path tangent.
     return Scenario(
         name="cybership-lab",
         reference=PaperLineEllipse(t_c=10.0, speed=0.3, a=3.0, b=2.0, omega=0.1),
         bounds=PerformanceBounds(
-            up0=(0.1, 0.5, 3.0), up_inf=(0.05, 0.05, 0.05),
-            low0=(0.1, 0.1, 6.0), low_inf=(0.05, 0.05, 3.2),
+            up0=(1.0, 1.0, 3.0), up_inf=(0.1, 0.1, 0.05),
+            low0=(1.0, 1.0, 6.0), low_inf=(0.1, 0.1, 3.2),
+            rate_up=(0.2, 0.2, 0.5), rate_low=(0.2, 0.2, 0.5),
         ),  # fmt: skip
         disturbance=GaussMarkovDisturbance(
             mean=(0.2, 0.1, 0.0), std=(0.2, 0.2, 0.05), time_constant=(30.0, 30.0, 30.0),
             max_rate=(0.1, 0.1, 0.03),
         ),  # fmt: skip
         actuator=Actuator(scale=(2.0, 1.5), limit=(2.0, 1.5)),
-        eta0=(0.0, 0.3, -2.0),
-        nu0=(0.05, 0.2, -0.5),
+        eta0=(0.0, 0.3, -0.5),
+        nu0=(0.3, 0.0, 0.0),
     )
 
 
@@ -199,11 +204,40 @@ def _station() -> Scenario:
     )
 
 
+#: Stress variants of a base scenario, the degraded cases the residual agents are asked to improve.
+STRESS_KINDS = ("saturated", "noisy", "mismatch", "2x", "4x")
+
+
+def stressed(base: Scenario, kind: str) -> Scenario:
+    """``base`` under one stress: ``saturated`` (actuator limits the paper's controllers exceed),
+    ``noisy`` (sensor noise), ``mismatch`` (the controllers believe half the true damping),
+    ``2x``/``4x`` (the disturbance scaled).  Noise and limits follow the scenario's length scale."""
+    if kind not in STRESS_KINDS:
+        raise ValueError(f"unknown stress {kind!r}; choose one of {STRESS_KINDS}")
+    # Length scale: 1 for the paper (3 m/s), 0.1 for the lab (0.3 m/s).
+    ell = base.reference.speed / 3.0 if isinstance(base.reference, PaperLineEllipse) else 1.0
+    name = f"{base.name}-{kind}"
+    if kind == "saturated":
+        cap = np.asarray(base.actuator.limit if base.actuator.limit is not None else (300.0, 300.0))
+        limit = (100.0, 50.0) if base.actuator.limit is None else tuple(float(x) for x in 0.5 * cap)
+        return base.replace(name=name, actuator=Actuator(scale=base.actuator.scale, limit=limit))
+    if kind == "noisy":
+        noise = SensorNoise(eta_std=(0.01 * ell, 0.01 * ell, 0.005), nu_std=(0.02 * ell, 0.02 * ell, 0.01))
+        return base.replace(name=name, noise=noise)
+    if kind == "mismatch":
+        return base.replace(name=name, nominal=base.vessel.scaled_damping(0.5))
+    factor = 2.0 if kind == "2x" else 4.0
+    return base.replace(name=name, disturbance=dataclasses.replace(base.disturbance, scale=base.disturbance.scale * factor))
+
+
 SCENARIOS = {"paper": _paper, "cybership-lab": _lab, "station-keeping": _station}
+for _kind in STRESS_KINDS:
+    SCENARIOS[f"paper-{_kind}"] = lambda k=_kind: stressed(_paper(), k)
 
 
 def get_scenario(name: str | Scenario = "paper", **overrides) -> Scenario:
-    """A named scenario (``paper``, ``cybership-lab``, ``station-keeping``) with ``overrides``."""
+    """A named scenario (``paper``, ``cybership-lab``, ``station-keeping``, ``paper-<stress>`` for
+    each of :data:`STRESS_KINDS`) with ``overrides`` applied."""
     if isinstance(name, Scenario):
         base = name
     else:
