@@ -6,13 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.common import q_inverse, q_matrix, transverse, virtual_control
+from baselines import kernels as BK
 from baselines.policy import ReferenceController
-from baselines.rbf import grid_centres, rbf_features
+from baselines.rbf import grid_centres
 from usv_gym import _validate as _v
-from usv_gym.core import ControllerInput
-from usv_gym.dynamics import expanded_terms
-from usv_gym.scenarios import Scenario
 
 __all__ = ["ANNCParams", "ANNC"]
 
@@ -91,7 +88,9 @@ class ANNC(ReferenceController):
     (1, 133)
     """
 
+    kind = 1
     name = "ANNC"
+    n_terms = 0  # set per instance: N_TERMS + the RBF features
 
     def __init__(self, env, params: ANNCParams | None = None, *, substeps: int = 4) -> None:
         super().__init__(env, substeps=substeps)
@@ -101,80 +100,13 @@ class ANNC(ReferenceController):
         self.c1 = grid_centres([p.u_range], [p.u_nodes])
         self.c2 = grid_centres([p.v_range, p.r_range], [p.v_nodes, p.r_nodes])
         self.n1, self.n2 = self.c1.shape[0], self.c2.shape[0]
-        self.n_state = 4 + self.n1 + 2 * self.n2
+        self.n_terms = BK.N_TERMS + self.n1 + self.n2
+        self.q = np.array(
+            [*p.k1, p.k41, *p.k5, *p.gamma, *p.sigma, p.kd3, *p.kd4, p.kwu, *p.kwvr, p.eps1, p.eps2, p.edge,
+             p.u_width, p.vr_width, p.width_factor], dtype=float,
+        )  # fmt: skip
+        self.x0 = np.zeros(4 + self.n1 + 2 * self.n2)  # Ŵ_i(0) = 0
+        self.x0[:4] = (p.beta0, p.xi3_0, *p.xi4_0)
         self._w1 = slice(4, 4 + self.n1)
         self._w2 = slice(4 + self.n1, 4 + self.n1 + self.n2)
-        self._w3 = slice(4 + self.n1 + self.n2, self.n_state)
-
-    def initial_state(self, n: int) -> np.ndarray:
-        p = self.params
-        x = np.zeros((n, self.n_state))  # Ŵ_i(0) = 0
-        x[:, 0] = p.beta0
-        x[:, 1] = p.xi3_0
-        x[:, 2:4] = p.xi4_0
-        return x
-
-    def sample_terms(self, ci: ControllerInput, scenarios: list[Scenario]) -> dict[str, np.ndarray]:
-        p = self.params
-        ref, b = self.time_functions(ci, scenarios)
-        vc = virtual_control(ci.eta, ci.nu, ref, b, np.asarray(p.k1), edge=p.edge)
-        ex = expanded_terms(ci.nu, self.model)  # only φ (mass terms) is used: damping is unknown
-        psi = ci.eta[:, 2]
-        c, s = np.cos(psi), np.sin(psi)
-        zp = vc.z1 * vc.p
-        return {
-            "u": ci.nu[:, 0], "v": ci.nu[:, 1], "r": ci.nu[:, 2],
-            "alpha": vc.alpha, "dalpha": vc.dalpha,
-            "z21": ci.nu[:, 0] - vc.alpha[:, 0],
-            "cross_u": -zp[:, 0] * c - zp[:, 1] * s,
-            "cross_v": zp[:, 0] * s - zp[:, 1] * c,
-            "cross_r": -zp[:, 2],
-            "phi_u": ex.phi_u, "phi_v": ex.phi_v, "phi_r": ex.phi_r,
-            "S1": rbf_features(ci.nu[:, :1], self.c1, p.u_width, factor=p.width_factor),
-            "S2": rbf_features(ci.nu[:, 1:3], self.c2, p.vr_width, factor=p.width_factor),
-            "saturated": vc.saturated,
-        }  # fmt: skip
-
-    def _laws(self, x: np.ndarray, T: dict[str, np.ndarray]):
-        p, m = self.params, self.model
-        beta = x[:, 0]
-        tr = transverse(beta, m, p.eps1, p.eps2)
-        z22 = T["v"] - T["alpha"][:, 1] - tr.h1
-        z23 = T["r"] - T["alpha"][:, 2] - tr.h2
-        d_u = x[:, 1] + p.kd3 * T["z21"]  # (51)
-        d_v = x[:, 2] + p.kd4[0] * z22  # (53)
-        d_r = x[:, 3] + p.kd4[1] * z23
-        nn1 = np.einsum("nj,nj->n", x[:, self._w1], T["S1"])
-        nn2 = np.einsum("nj,nj->n", x[:, self._w2], T["S2"])
-        nn3 = np.einsum("nj,nj->n", x[:, self._w3], T["S2"])
-        da = T["dalpha"]
-        tau_u = m.m11 * (-p.k41 * T["z21"] - T["phi_u"] + nn1 - p.kwu * d_u + da[:, 0] + T["cross_u"])  # (55)
-        zb22 = -p.k5[0] * z22 - T["phi_v"] + nn2 + da[:, 1] - p.kwvr[0] * d_v + T["cross_v"]  # (56)
-        zb31 = -p.k5[1] * z23 - T["phi_r"] + nn3 + da[:, 2] - p.kwvr[1] * d_r + T["cross_r"]
-        Qi = q_inverse(beta, tr, m, p.eps1, p.eps2)
-        tau_r = Qi[:, 0, 0] * zb22 + Qi[:, 0, 1] * zb31
-        beta_dot = Qi[:, 1, 0] * zb22 + Qi[:, 1, 1] * zb31  # (57)
-        return tr, z22, z23, d_u, d_v, d_r, nn1, nn2, nn3, tau_u, tau_r, beta_dot
-
-    def control(self, x, terms):
-        *_, tau_u, tau_r, beta_dot = self._laws(x, terms)
-        return np.stack([tau_u, tau_r], axis=1), beta_dot
-
-    def derivative(self, x, T, tau):
-        p, m = self.params, self.model
-        tr, z22, z23, d_u, d_v, d_r, nn1, nn2, nn3, _, _, beta_dot = self._laws(x, T)
-        da = T["dalpha"]
-        Q = q_matrix(tr, m)
-        q_v = Q[:, 0, 0] * tau[:, 1] + Q[:, 0, 1] * beta_dot
-        q_r = Q[:, 1, 0] * tau[:, 1] + Q[:, 1, 1] * beta_dot
-        dx = np.empty_like(x)
-        dx[:, 0] = beta_dot
-        dx[:, 1] = p.kwu * T["z21"] - p.kd3 * (T["phi_u"] - nn1 + tau[:, 0] / m.m11 - da[:, 0]) - p.kd3 * p.kwu * d_u
-        dx[:, 2] = p.kwvr[0] * z22 - p.kd4[0] * (T["phi_v"] - da[:, 1] + p.kwvr[0] * d_v) - p.kd4[0] * (-nn2 + q_v)
-        dx[:, 3] = p.kwvr[1] * z23 - p.kd4[1] * (T["phi_r"] - da[:, 2] + p.kwvr[1] * d_r) - p.kd4[1] * (-nn3 + q_r)
-        g1, g2, g3 = p.gamma
-        s1, s2, s3 = p.sigma
-        dx[:, self._w1] = -g1 * (T["S1"] * T["z21"][:, None] + s1 * x[:, self._w1])  # (58), i = 1
-        dx[:, self._w2] = -g2 * (T["S2"] * z22[:, None] + s2 * x[:, self._w2])  # i = 2 with z_22
-        dx[:, self._w3] = -g3 * (T["S2"] * z23[:, None] + s3 * x[:, self._w3])  # i = 3 with z_23
-        return dx
+        self._w3 = slice(4 + self.n1 + self.n2, self.x0.shape[0])

@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from baselines import kernels as BK
 from usv_gym.bounds import BoundValues, barrier_partials
 from usv_gym.params import VesselParams
 from usv_gym.references import ReferenceValues
@@ -39,7 +40,9 @@ class VirtualControl(NamedTuple):
 def virtual_control(
     eta: np.ndarray, nu: np.ndarray, ref: ReferenceValues, b: BoundValues, k1: np.ndarray, *, edge: float = 1e-3
 ) -> VirtualControl:
-    """Virtual controls (22)-(24) and their closed-form time derivatives.
+    """Virtual controls (22)-(24) and their closed-form time derivatives, for ``N`` vehicles.
+
+    A batched front of the compiled :func:`baselines.kernels.virtual_control1` the controllers use.
 
     Parameters
     ----------
@@ -50,30 +53,21 @@ def virtual_control(
     edge : the error is kept inside ``[-(1-edge) e_low, (1-edge) e_up]``; outside that the barrier
         is saturated and ``saturated`` says so (eq. (10) is undefined on and past the bound).
     """
-    e_raw = eta - ref.eta
-    lo, hi = -(1.0 - edge) * b.low, (1.0 - edge) * b.up
-    e = np.clip(e_raw, lo, hi)
-    saturated = (e_raw <= lo) | (e_raw >= hi)
+    eta = np.ascontiguousarray(eta, dtype=float)
+    nu = np.ascontiguousarray(nu, dtype=float)
+    n = eta.shape[0]
+    refv = np.ascontiguousarray(np.concatenate([ref.eta, ref.deta, ref.ddeta], axis=1))
+    bv = np.ascontiguousarray(np.stack(list(b), axis=1))
+    k1 = np.ascontiguousarray(k1, dtype=float)
+    T = np.zeros((n, BK.N_TERMS))
+    for i in range(n):
+        BK.virtual_control1(eta[i], nu[i], refv[i], bv[i], k1, float(edge), T[i])
+    e = np.clip(eta - ref.eta, -(1.0 - edge) * b.low, (1.0 - edge) * b.up)
     bp = barrier_partials(e, b)
-    psi = eta[:, 2]
-    c, s = np.cos(psi), np.sin(psi)
-    u, v, r = nu[:, 0], nu[:, 1], nu[:, 2]
-    # ė of (14)-(16) from the measured velocities.
-    edot = np.stack([u * c - v * s, u * s + v * c, r], axis=1) - ref.deta
-    zdot = bp.p * edot + bp.l
-    pdot = bp.p_e * edot + bp.p_t
-    ldot = bp.l_e * edot + bp.l_t
-    num = -k1 * bp.z - bp.l
-    # Ψ_1, Ψ_2 and α_3 share one form: p⁻¹(-k z - l) + η̇_d (22)-(24).
-    Psi = num / bp.p + ref.deta
-    dPsi = -pdot / bp.p**2 * num + (-k1 * zdot - ldot) / bp.p + ref.ddeta
-    a1 = c * Psi[:, 0] + s * Psi[:, 1]
-    a2 = -s * Psi[:, 0] + c * Psi[:, 1]
-    da1 = r * a2 + c * dPsi[:, 0] + s * dPsi[:, 1]
-    da2 = -r * a1 - s * dPsi[:, 0] + c * dPsi[:, 1]
-    alpha = np.stack([a1, a2, Psi[:, 2]], axis=1)
-    dalpha = np.stack([da1, da2, dPsi[:, 2]], axis=1)
-    return VirtualControl(alpha, dalpha, bp.z, bp.p, bp.l, e, saturated)
+    return VirtualControl(
+        alpha=T[:, BK.T_ALPHA : BK.T_ALPHA + 3], dalpha=T[:, BK.T_DALPHA : BK.T_DALPHA + 3],
+        z1=bp.z, p=bp.p, l=bp.l, e=e, saturated=T[:, BK.T_SAT : BK.T_SAT + 3] > 0.5,
+    )  # fmt: skip
 
 
 class Transverse(NamedTuple):
@@ -87,17 +81,14 @@ class Transverse(NamedTuple):
 
 
 def transverse(beta: np.ndarray, p: VesselParams, eps1: float, eps2: float) -> Transverse:
-    """``h_1, h_2`` of (30) with ``h̄_0 = ε_2 arctan β`` and ``∂h/∂β`` of (31)."""
-    h0 = eps2 * np.arctan(beta)
-    sc = np.sin(h0) * np.cos(h0)
-    g = eps1 * eps2 / (1.0 + beta * beta)
-    return Transverse(
-        h0=h0,
-        h1=eps1 / (2.0 * p.m22) * (h0 + sc),
-        h2=eps1 / (2.0 * p.m23) * (h0 - sc),
-        dh1=g * np.cos(h0) ** 2 / p.m22,
-        dh2=g * np.sin(h0) ** 2 / p.m23,
-    )
+    """``h_1, h_2`` of (30) with ``h̄_0 = ε_2 arctan β`` and ``∂h/∂β`` of (31) (kernel ``transverse1``)."""
+    beta = np.atleast_1d(np.asarray(beta, dtype=float))
+    out = np.empty((beta.shape[0], 5))
+    m22 = np.broadcast_to(p.m22, beta.shape)
+    m23 = np.broadcast_to(p.m23, beta.shape)
+    for i in range(beta.shape[0]):
+        BK.transverse1(beta[i], float(m22[i]), float(m23[i]), float(eps1), float(eps2), out[i])
+    return Transverse(*out.T)
 
 
 def q_matrix(tr: Transverse, p: VesselParams) -> np.ndarray:
@@ -111,11 +102,13 @@ def q_matrix(tr: Transverse, p: VesselParams) -> np.ndarray:
 
 
 def q_inverse(beta: np.ndarray, tr: Transverse, p: VesselParams, eps1: float, eps2: float) -> np.ndarray:
-    """``Q⁻¹`` in the closed form (32), shape ``(N, 2, 2)``."""
+    """``Q⁻¹`` in the closed form (32), shape ``(N, 2, 2)`` (kernel ``q_inverse1``)."""
+    beta = np.atleast_1d(np.asarray(beta, dtype=float))
     Qi = np.empty(beta.shape + (2, 2))
-    g = (1.0 + beta * beta) / (eps1 * eps2)
-    Qi[:, 0, 0] = -p.mbar33 * np.sin(tr.h0) ** 2 / p.m23
-    Qi[:, 0, 1] = p.mbar33 * np.cos(tr.h0) ** 2 / p.m22
-    Qi[:, 1, 0] = -p.m22 * g
-    Qi[:, 1, 1] = -p.m23 * g
+    m22 = np.broadcast_to(p.m22, beta.shape)
+    m23 = np.broadcast_to(p.m23, beta.shape)
+    mb33 = np.broadcast_to(p.mbar33, beta.shape)
+    for i in range(beta.shape[0]):
+        BK.q_inverse1(beta[i], float(tr.h0[i]), float(m22[i]), float(m23[i]), float(mb33[i]), float(eps1),
+                      float(eps2), Qi[i])  # fmt: skip
     return Qi

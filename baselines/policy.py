@@ -11,53 +11,49 @@ Sampled-data implementation.  At each sample ``t_k`` the controller (i) advances
 ``t_{k-1}`` and the force actually applied over that period held, by ``substeps`` classical RK4
 steps (forward Euler is unstable there at coarse periods because of the ``(1 + β²)`` gain of
 (39)/(57)); then (ii) computes ``τ`` from the new measurement.  The state is reset whenever a
-vehicle's time is 0 or ``episode_start`` says so.
+vehicle's time is 0 or ``episode_start`` says so.  Both steps run in one compiled call for all
+vehicles (:func:`baselines.kernels.controller_step`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from usv_gym.core import ControllerInput, time_functions
-from usv_gym.params import BatchParams
+from baselines import kernels as BK
+from usv_gym.core import ControllerInput
 from usv_gym.scenarios import Scenario
 
-__all__ = ["read_env", "Sample", "ReferenceController"]
+__all__ = ["read_env", "ReferenceController"]
 
 
 def read_env(env: Any) -> tuple[ControllerInput, list[Scenario]]:
     """The measured state and scenarios of ``env``: a Gymnasium env (possibly wrapped), an SB3
-    ``VecEnv`` of them, or any object with ``controller_input()`` and ``scenarios``/``scenario``."""
+    ``VecEnv`` of them, or any object with ``controller_input()`` and ``scenarios``/``scenario``
+    (the native vector env)."""
     if hasattr(env, "env_method") and hasattr(env, "get_attr"):  # SB3 VecEnv
         cis = env.env_method("controller_input")
         scenarios = env.get_attr("scenario")
-        return ControllerInput(*(np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)), scenarios
+        return ControllerInput(
+            *(np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)
+        ), scenarios
     base = getattr(env, "unwrapped", env)
     ci = base.controller_input()
     scenarios = list(getattr(base, "scenarios", None) or [base.scenario])
     return ci, scenarios
 
 
-@dataclass
-class Sample:
-    """What is frozen over one control period: the measurement and every state-free term."""
-
-    t: np.ndarray
-    terms: dict[str, np.ndarray]
-
-
 class ReferenceController:
-    """Base of the paper's controllers: sampling, RK4 state advance, and ``predict``.
+    """Base of the paper's controllers: packing, the compiled sampled-data step, and ``predict``.
 
-    Subclasses define ``n_state``, :meth:`initial_state`, :meth:`sample_terms`, :meth:`control`
-    and :meth:`derivative`.  ``env`` is what :func:`read_env` reads.
+    Subclasses set ``kind`` (0 MBC, 1 ANNC) and fill ``q`` (gains), ``x0`` (initial state),
+    ``n1, n2, c1, c2`` (RBF layout; empty for MBC) in ``__init__``.
     """
 
-    n_state: int = 0
+    kind: int = 0
     name: str = "controller"
+    n_terms: int = BK.N_TERMS
 
     def __init__(self, env: Any, *, substeps: int = 4) -> None:
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -65,67 +61,61 @@ class ReferenceController:
         self.env = env
         self.substeps = substeps
         self.state: np.ndarray | None = None
-        self._sample: Sample | None = None
+        self.terms: np.ndarray | None = None  # the frozen sample terms T (see baselines.kernels)
+        self.t_prev: np.ndarray | None = None
         self._scenarios: list[Scenario] | None = None
-        self.model: BatchParams | None = None
         self.diagnostics: dict[str, np.ndarray] = {}
+        self.n1 = self.n2 = 0
+        self.c1 = np.zeros((1, 1))
+        self.c2 = np.zeros((1, 2))
 
-    # -- subclass interface ----------------------------------------------------------------------
-    def initial_state(self, n: int) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @property
+    def n_state(self) -> int:
+        return self.x0.shape[0]
 
-    def sample_terms(self, ci: ControllerInput, scenarios: list[Scenario]) -> dict[str, np.ndarray]:
-        raise NotImplementedError  # pragma: no cover
-
-    def control(self, x: np.ndarray, terms: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """``(τ (N, 2), β̇ (N,))`` from controller state ``x`` and the sample's terms."""
-        raise NotImplementedError  # pragma: no cover
-
-    def derivative(self, x: np.ndarray, terms: dict[str, np.ndarray], tau: np.ndarray) -> np.ndarray:
-        """``ẋ`` with the applied ``τ`` held."""
-        raise NotImplementedError  # pragma: no cover
+    def initial_state(self, n: int) -> np.ndarray:
+        return np.tile(self.x0, (n, 1))
 
     # -- machinery -------------------------------------------------------------------------------
-    def _check_scenarios(self, scenarios: list[Scenario]) -> None:
-        if self._scenarios is None or len(scenarios) != len(self._scenarios) or any(
-            a is not b for a, b in zip(scenarios, self._scenarios)
-        ):
-            self._scenarios = list(scenarios)
-            models = [s.controller_model for s in scenarios]
-            for m in models:
-                if m.m23 <= 0:
-                    raise ValueError(
-                        f"{self.name}: the transverse function h_2 of (30) divides by m23; got m23 = {m.m23!r} "
-                        "(the believed model needs x_g or Y_rdot giving m23 > 0)"
-                    )
-            self.model = BatchParams(models)
-            self.scale = np.array([s.actuator.scale for s in scenarios])
-
-    def time_functions(self, ci: ControllerInput, scenarios: list[Scenario]):
-        return time_functions(scenarios, ci.t)
+    def _pack(self, scenarios: list[Scenario]) -> None:
+        same = (
+            self._scenarios is not None
+            and len(scenarios) == len(self._scenarios)
+            and all(a is b for a, b in zip(scenarios, self._scenarios))
+        )
+        if same:
+            return
+        self._scenarios = list(scenarios)
+        n = len(scenarios)
+        self.M = np.zeros((n, 24))
+        for i, s in enumerate(scenarios):
+            m = s.controller_model
+            if m.m23 <= 0:
+                raise ValueError(
+                    f"{self.name}: the transverse function h_2 of (30) divides by m23; got m23 = {m.m23!r} "
+                    "(the believed model needs x_g or Y_rdot giving m23 > 0)"
+                )
+            self.M[i, :5] = (m.m11, m.m22, m.m23, m.m33, m.mbar33)
+            self.M[i, 5:] = m.packed()
+        self.scale = np.array([s.actuator.scale for s in scenarios])
+        self.ref_kind = np.array([s.reference.kind for s in scenarios], dtype=np.int64)
+        self.ref_par = np.array([s.reference.params() if s.reference.kind >= 0 else np.zeros(8) for s in scenarios])
+        self.bnd = np.array([s.bounds.params() for s in scenarios])
+        self.ref_ext = np.zeros((n, 9))
 
     def reset(self, mask: np.ndarray | None = None, n: int | None = None) -> None:
         """Re-initialise the state of the vehicles in ``mask`` (all when ``None``)."""
         n = n if n is not None else (0 if self.state is None else self.state.shape[0])
-        x0 = self.initial_state(n)
         if self.state is None or mask is None or self.state.shape[0] != n:
-            self.state = x0
+            self.state = self.initial_state(n)
+            self.terms = np.zeros((n, self.n_terms))
+            self.t_prev = np.zeros(n)
         else:
-            self.state[mask] = x0[mask]
+            self.state[mask] = self.x0
 
-    def _advance(self, x: np.ndarray, sample: Sample, tau: np.ndarray, h: np.ndarray) -> np.ndarray:
-        dt = (h / self.substeps)[:, None]
-        f = self.derivative
-        terms = sample.terms
-        for _ in range(self.substeps):
-            k1 = f(x, terms, tau)
-            k2 = f(x + 0.5 * dt * k1, terms, tau)
-            k3 = f(x + 0.5 * dt * k2, terms, tau)
-            k4 = f(x + dt * k3, terms, tau)
-            x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return x
-
-    def step(self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None = None) -> np.ndarray:
+    def step(
+        self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None = None
+    ) -> np.ndarray:
         """Physical ``τ`` (N, 2) for the measurement ``ci`` (advancing the state first).
 
         Never raises on the numbers and never returns NaN: a vehicle whose controller state
@@ -133,40 +123,34 @@ class ReferenceController:
         ``diagnostics["non_finite"]``; a measured error on or past its bound is saturated just
         inside the band and flagged in ``diagnostics["edge_saturated"]``.
         """
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return self._step(ci, scenarios, episode_start)
-
-    def _step(self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None) -> np.ndarray:
-        self._check_scenarios(scenarios)
+        self._pack(scenarios)
         n = ci.t.shape[0]
         start = ci.t <= 0.0
         if episode_start is not None:
             start = start | np.asarray(episode_start, dtype=bool).reshape(n)
-        if self.state is None or self.state.shape[0] != n or self._sample is None:
+        if self.state is None or self.state.shape[0] != n:
             self.reset(n=n)
             start = np.ones(n, dtype=bool)
-        elif np.any(start):
-            self.reset(start, n=n)
-        if self._sample is not None and self._sample.t.shape[0] == n:
-            h = np.where(start, 0.0, ci.t - self._sample.t)
-            move = h > 0
-            if np.any(move):
-                x_new = self._advance(self.state, self._sample, ci.tau, np.where(move, h, 0.0))
-                self.state = np.where(move[:, None], x_new, self.state)
-        bad = ~np.all(np.isfinite(self.state), axis=1)
-        if np.any(bad):  # never propagate NaN: restart the faulty vehicles' controller state
-            self.reset(bad, n=n)
-        terms = self.sample_terms(ci, scenarios)
-        self._sample = Sample(ci.t.copy(), terms)
-        tau, beta_dot = self.control(self.state, terms)
-        finite = np.all(np.isfinite(tau), axis=1)
-        tau = np.where(finite[:, None], tau, 0.0)
+        for i in np.flatnonzero(self.ref_kind < 0):  # user references are evaluated in Python
+            r = scenarios[i].reference.evaluate(ci.t[i : i + 1])
+            self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
+        tau = np.empty((n, 2))
+        beta_dot = np.empty(n)
+        flags = np.zeros((n, 2), dtype=np.bool_)
+        with np.errstate(all="ignore"):
+            BK.controller_step(
+                self.kind, np.ascontiguousarray(ci.t, dtype=float), np.ascontiguousarray(ci.eta, dtype=float),
+                np.ascontiguousarray(ci.nu, dtype=float), np.ascontiguousarray(ci.tau, dtype=float),
+                self.ref_kind, self.ref_par, self.ref_ext, self.bnd, self.M, self.q, self.n1, self.n2,
+                self.c1, self.c2, self.state, self.x0, self.terms, self.t_prev, start, self.substeps,
+                tau, beta_dot, flags,
+            )  # fmt: skip
         self.diagnostics = {
-            "tau": tau.copy(),
+            "tau": tau,
             "beta": self.state[:, 0].copy(),
             "beta_dot": beta_dot,
-            "edge_saturated": terms["saturated"].copy(),
-            "non_finite": ~finite | bad,
+            "edge_saturated": self.terms[:, BK.T_SAT : BK.T_SAT + 3] > 0.5,
+            "non_finite": flags[:, 0] | flags[:, 1],
         }
         return tau
 
@@ -195,6 +179,3 @@ class ReferenceController:
         if obs.ndim == 1:
             return action[0], state
         return action, state
-
-    def __getstate__(self):
-        return self.__dict__.copy()

@@ -94,7 +94,9 @@ def rollout(
                    max_episode_steps=steps, **rest)  # fmt: skip
     ctrl = controller_cls(env, **(controller_kwargs or {}))
     obs, info = env.reset(seed=seed)
-    rec = {k: [] for k in ("t", "eta", "nu", "error", "tau", "cmd", "margin", "violation", "low", "up", "eta_d", "edge")}
+    rec = {
+        k: [] for k in ("t", "eta", "nu", "error", "tau", "cmd", "margin", "violation", "low", "up", "eta_d", "edge")
+    }
     bar = None
     if progress:
         from tqdm import tqdm

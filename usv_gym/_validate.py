@@ -25,8 +25,13 @@ def positive(owner: str, name: str, value: float, *, allow_zero: bool = False) -
 
 
 def vector(
-    owner: str, name: str, value: Sequence[float] | np.ndarray, size: int, *,
-    positive_only: bool = False, allow_zero: bool = False,
+    owner: str,
+    name: str,
+    value: Sequence[float] | np.ndarray,
+    size: int,
+    *,
+    positive_only: bool = False,
+    allow_zero: bool = False,
 ) -> tuple[float, ...]:
     arr = np.asarray(value, dtype=float) if not isinstance(value, str) else None
     if arr is None or arr.shape != (size,):

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from usv_gym import _validate as _v
+from usv_gym import kernels as K
 
 __all__ = [
     "BoundValues",
@@ -50,12 +51,6 @@ class BoundValues(NamedTuple):
     ddup: np.ndarray
 
 
-def _exp_bound(t: np.ndarray, e0: np.ndarray, einf: np.ndarray, k: np.ndarray):
-    ex = np.exp(-k[None, :] * t[:, None])
-    a = (e0 - einf)[None, :]
-    return a * ex + einf[None, :], -k[None, :] * a * ex, (k**2)[None, :] * a * ex
-
-
 @dataclass(frozen=True)
 class PerformanceBounds:
     """Asymmetric exponential bounds (4)/(63) on the three tracking errors.
@@ -79,12 +74,16 @@ class PerformanceBounds:
                 self, name, _v.vector(o, name, getattr(self, name), 3, positive_only=True, allow_zero=True)
             )
 
+    def params(self) -> np.ndarray:
+        """Kernel parameters (6, 3): rows ``up0, up_inf, low0, low_inf, rate_up, rate_low``."""
+        return np.array([self.up0, self.up_inf, self.low0, self.low_inf, self.rate_up, self.rate_low])
+
     def evaluate(self, t: np.ndarray) -> BoundValues:
         """Bounds and derivatives at times ``t`` of shape ``(N,)``."""
-        t = np.asarray(t, dtype=float)
-        up, dup, ddup = _exp_bound(t, np.asarray(self.up0), np.asarray(self.up_inf), np.asarray(self.rate_up))
-        low, dlow, ddlow = _exp_bound(t, np.asarray(self.low0), np.asarray(self.low_inf), np.asarray(self.rate_low))
-        return BoundValues(low, up, dlow, dup, ddlow, ddup)
+        t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+        out = np.empty((t.shape[0], 6, 3))
+        K.bound_eval_batch(np.broadcast_to(self.params(), (t.shape[0], 6, 3)), t, out)
+        return BoundValues(*(out[:, k] for k in range(6)))
 
     def check_encloses(self, e0: np.ndarray, *, owner: str = "Scenario") -> None:
         """Raise ``ValueError`` unless ``-e_low(0) < e0 < e_up(0)`` (Assumption 2)."""
@@ -130,8 +129,7 @@ def barrier_p(e: np.ndarray, low: np.ndarray, up: np.ndarray) -> np.ndarray:
 
 def barrier_l(e: np.ndarray, b: BoundValues) -> np.ndarray:
     """``l = ½ [ė_low/(e_low + e) - ė_up/(e_up - e) - γ̇/γ]`` of (20): ``∂z/∂t``."""
-    gdot_over_g = b.dlow / b.low - b.dup / b.up
-    return 0.5 * (b.dlow / (b.low + e) - b.dup / (b.up - e) - gdot_over_g)
+    return barrier_partials(e, b).l
 
 
 class BarrierPartials(NamedTuple):
@@ -147,21 +145,13 @@ class BarrierPartials(NamedTuple):
 
 
 def barrier_partials(e: np.ndarray, b: BoundValues) -> BarrierPartials:
-    """All barrier quantities at once; the total derivative is ``ṗ = p_e ė + p_t``, ``l̇ = l_e ė + l_t``."""
-    a = b.low + e  # distance to the lower bound
-    c = b.up - e  # distance to the upper bound
-    ia, ic = 1.0 / a, 1.0 / c
-    z = 0.5 * np.log(a * b.up / (b.low * c))
-    p = 0.5 * (ia + ic)
-    l = 0.5 * (b.dlow * ia - b.dup * ic - (b.dlow / b.low - b.dup / b.up))  # noqa: E741
-    p_e = 0.5 * (-ia * ia + ic * ic)
-    p_t = 0.5 * (-b.dlow * ia * ia - b.dup * ic * ic)  # = l_e: p = ∂z/∂e and l = ∂z/∂t
-    l_e = 0.5 * (-b.dlow * ia * ia - b.dup * ic * ic)
-    l_t = 0.5 * (
-        b.ddlow * ia - (b.dlow * ia) ** 2 - b.ddup * ic + (b.dup * ic) ** 2
-        - (b.ddlow / b.low - (b.dlow / b.low) ** 2 - b.ddup / b.up + (b.dup / b.up) ** 2)
-    )  # fmt: skip
-    return BarrierPartials(z, p, l, p_e, p_t, l_e, l_t)
+    """All barrier quantities at once (kernel :func:`usv_gym.kernels.barrier`); the total
+    derivatives are ``ṗ = p_e ė + p_t`` and ``l̇ = l_e ė + l_t``."""
+    e = np.ascontiguousarray(e, dtype=float)
+    out = np.empty((7,) + e.shape)
+    args = [np.ascontiguousarray(np.broadcast_to(x, e.shape), dtype=float) for x in b]
+    K.barrier_batch(e, *args, out)
+    return BarrierPartials(*out)
 
 
 def margin(e: np.ndarray, low: np.ndarray, up: np.ndarray) -> np.ndarray:

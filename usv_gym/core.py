@@ -12,22 +12,18 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from usv_gym import _validate as _v
-from usv_gym.bounds import (
-    Z_CLIP,
-    BoundValues,
-    clipped_transformed_error,
-    margin,
-    normalised_error,
-)
-from usv_gym.disturbances import DisturbanceState, fill_state
-from usv_gym.dynamics import plant_kernel
+from usv_gym import kernels as K
+from usv_gym.bounds import Z_CLIP, BoundValues
+from usv_gym.disturbances import DisturbanceState, fill_state, gm_advance
+from usv_gym.dynamics import rk4_vehicle
 from usv_gym.references import ReferenceValues
 from usv_gym.scenarios import Scenario
 
-__all__ = ["OBS_LAYOUT", "OBS_DIM", "RewardWeights", "Engine", "ControllerInput", "observe", "time_functions"]
+__all__ = ["OBS_LAYOUT", "OBS_DIM", "RewardWeights", "Engine", "ControllerInput", "observe", "time_functions", "FAULTS"]
 
 #: Observation elements: (name, unit, meaning). Errors use the *measured* state.
 OBS_LAYOUT: tuple[tuple[str, str, str], ...] = (
@@ -84,23 +80,15 @@ class ControllerInput(NamedTuple):
 
 
 def observe(eta_m: np.ndarray, nu_m: np.ndarray, ref: ReferenceValues, b: BoundValues) -> np.ndarray:
-    """The observation of :data:`OBS_LAYOUT` for ``N`` vehicles, float32 ``(N, OBS_DIM)``."""
-    e = eta_m - ref.eta
-    psi = eta_m[:, 2]
-    c, s = np.cos(psi), np.sin(psi)
-    obs = np.empty((eta_m.shape[0], OBS_DIM))
-    obs[:, 0:3] = np.clip(normalised_error(e, b.low, b.up), -10.0, 10.0)
-    obs[:, 3:6] = clipped_transformed_error(e, b.low, b.up)
-    obs[:, 6:9] = nu_m
-    obs[:, 9] = c * ref.deta[:, 0] + s * ref.deta[:, 1]
-    obs[:, 10] = -s * ref.deta[:, 0] + c * ref.deta[:, 1]
-    obs[:, 11] = ref.deta[:, 2]
-    obs[:, 12:15] = b.low
-    obs[:, 15:18] = b.up
-    obs[:, 18] = c * e[:, 0] + s * e[:, 1]
-    obs[:, 19] = -s * e[:, 0] + c * e[:, 1]
-    obs[:, 20] = e[:, 2]
-    return np.clip(np.nan_to_num(obs, nan=0.0), -OBS_CLIP, OBS_CLIP).astype(np.float32)
+    """The observation of :data:`OBS_LAYOUT` for ``N`` vehicles, float32 ``(N, OBS_DIM)``
+    (a batched front of the kernel :func:`_observe_into` the engine uses)."""
+    n = eta_m.shape[0]
+    out = np.empty((n, OBS_DIM), dtype=np.float32)
+    refv = np.concatenate([ref.eta, ref.deta, ref.ddeta], axis=1)
+    for i in range(n):
+        _observe_into(out[i], np.ascontiguousarray(eta_m[i]), np.ascontiguousarray(nu_m[i]), refv[i],
+                      np.ascontiguousarray(b.low[i]), np.ascontiguousarray(b.up[i]))  # fmt: skip
+    return out
 
 
 def time_functions(
@@ -118,19 +106,162 @@ def time_functions(
     return ref, bnd
 
 
+# -- report layout (one row per vehicle) ---------------------------------------------------------
+R_E, R_MARGIN, R_Z, R_NE, R_LOW, R_UP, R_REF = 0, 3, 6, 9, 12, 15, 18  # R_REF: η_d, η̇_d, η̈_d (9)
+R_VIOL, R_COST, R_TRACK, R_EFFORT, R_VIOLPEN, R_REWARD, R_FAULT = 27, 28, 29, 30, 31, 32, 33
+N_REPORT = 34
+
+FAULTS = {0: None, 1: "non-finite state", 2: "diverged: a body velocity exceeded max_speed"}
+
+
+@numba.njit(cache=True)
+def _clip(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+@numba.njit(cache=True)
+def _observe_into(obs, eta_m, nu_m, ref, low, up):
+    """One vehicle's observation (:data:`OBS_LAYOUT`) from the measured state."""
+    c = math.cos(eta_m[2])
+    s = math.sin(eta_m[2])
+    for a in range(3):
+        e = eta_m[a] - ref[a]
+        n = e / up[a] if e >= 0.0 else e / low[a]
+        obs[a] = _clip(n, -10.0, 10.0)
+        if -low[a] < e < up[a]:
+            z = 0.5 * math.log((low[a] + e) * up[a] / (low[a] * (up[a] - e)))
+        else:
+            z = Z_CLIP if e >= up[a] else -Z_CLIP
+        obs[3 + a] = _clip(z, -Z_CLIP, Z_CLIP)
+        obs[6 + a] = _clip(nu_m[a], -OBS_CLIP, OBS_CLIP)
+        obs[12 + a] = _clip(low[a], -OBS_CLIP, OBS_CLIP)
+        obs[15 + a] = _clip(up[a], -OBS_CLIP, OBS_CLIP)
+    e0 = eta_m[0] - ref[0]
+    e1 = eta_m[1] - ref[1]
+    obs[9] = _clip(c * ref[3] + s * ref[4], -OBS_CLIP, OBS_CLIP)
+    obs[10] = _clip(-s * ref[3] + c * ref[4], -OBS_CLIP, OBS_CLIP)
+    obs[11] = _clip(ref[5], -OBS_CLIP, OBS_CLIP)
+    obs[18] = _clip(c * e0 + s * e1, -OBS_CLIP, OBS_CLIP)
+    obs[19] = _clip(-s * e0 + c * e1, -OBS_CLIP, OBS_CLIP)
+    obs[20] = _clip(eta_m[2] - ref[2], -OBS_CLIP, OBS_CLIP)
+    for j in range(OBS_DIM):
+        if obs[j] != obs[j]:  # NaN from a user reference never leaves the engine
+            obs[j] = 0.0
+
+
+@numba.njit(cache=True)
+def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, ref_ext, bnd, bvals):
+    """Reference, bounds, constraint check (true state) and observation (measured) at ``t``."""
+    ref = rep[R_REF : R_REF + 9]
+    if ref_kind[i] >= 0:
+        K.ref_eval(ref_kind[i], ref_par[i], t, ref)
+    else:
+        for j in range(9):
+            ref[j] = ref_ext[i, j]
+    K.bound_eval(bnd[i], t, bvals)
+    viol = 0.0
+    for a in range(3):
+        low = bvals[0, a]
+        up = bvals[1, a]
+        e = eta[i, a] - ref[a]
+        rep[R_E + a] = e
+        m = min(e + low, up - e) / (0.5 * (up + low))
+        rep[R_MARGIN + a] = m
+        if m <= 0.0:
+            viol = 1.0
+        if -low < e < up:
+            z = 0.5 * math.log((low + e) * up / (low * (up - e)))
+        else:
+            z = Z_CLIP if e >= up else -Z_CLIP
+        rep[R_Z + a] = _clip(z, -Z_CLIP, Z_CLIP)
+        rep[R_NE + a] = abs(e / up if e >= 0.0 else e / low)
+        rep[R_LOW + a] = low
+        rep[R_UP + a] = up
+    rep[R_VIOL] = viol
+    rep[R_COST] = viol
+    _observe_into(obs, eta_m_row, nu_m_row, ref, bvals[0], bvals[1])
+
+
+@numba.njit(cache=True)
+def engine_step(  # noqa: PLR0913
+    action, t, k, eta, nu, eta_m, nu_m, tau, dt, substeps, P, act_scale, act_limit, noise_std,
+    G, c, amp, omega, phase, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w,
+    ref_kind, ref_par, ref_ext, bnd, noise_draw, gm_draw, weights, max_speed, obs, rep,
+):  # fmt: skip
+    """One control period for ``N`` vehicles (ARCHITECTURE's data flow, steps 5 then 1-2).
+
+    ``action`` (N, 2) in [-1, 1]; ``noise_draw`` (N, 6) and ``gm_draw`` (N, 3) standard normals
+    drawn by the caller from each env's ``np_random``; writes ``obs`` (N, 21) and ``rep``
+    (N, :data:`N_REPORT`) and updates the state arrays in place.
+    """
+    x = np.empty(6)
+    work = np.empty((6, 6))
+    bvals = np.empty((6, 3))
+    for i in range(action.shape[0]):
+        tu = _clip(action[i, 0], -1.0, 1.0) * act_scale[i, 0]
+        tr = _clip(action[i, 1], -1.0, 1.0) * act_scale[i, 1]
+        tu = _clip(tu, -act_limit[i, 0], act_limit[i, 0])
+        tr = _clip(tr, -act_limit[i, 1], act_limit[i, 1])
+        tau[i, 0] = tu
+        tau[i, 1] = tr
+        for j in range(3):
+            x[j] = eta[i, j]
+            x[3 + j] = nu[i, j]
+        rk4_vehicle(x, tu, tr, t[i], dt[i], substeps[i], P[i], i, G, c, amp, omega, phase, gm_T, gm_b, gm_w, work)
+        fault = 0.0
+        for j in range(6):
+            if not math.isfinite(x[j]):
+                fault = 1.0
+        if fault == 0.0:
+            for j in range(3):
+                if abs(x[3 + j]) > max_speed:
+                    fault = 2.0
+        if fault == 0.0:  # a faulted vehicle keeps its last finite state
+            for j in range(3):
+                eta[i, j] = x[j]
+                nu[i, j] = x[3 + j]
+        gm_advance(i, dt[i], gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_draw[i])
+        k[i] += 1
+        t[i] = k[i] * dt[i]
+        for j in range(3):
+            eta_m[i, j] = eta[i, j] + noise_draw[i, j] * noise_std[i, j]
+            nu_m[i, j] = nu[i, j] + noise_draw[i, 3 + j] * noise_std[i, 3 + j]
+        r = rep[i]
+        _report_into(r, obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd, bvals)
+        ne = 0.0
+        for a in range(3):
+            ne += min(r[R_NE + a], 10.0) ** 2
+        r[R_TRACK] = -weights[0] * ne / 3.0
+        r[R_EFFORT] = -weights[1] * 0.5 * (_clip(action[i, 0], -1.0, 1.0) ** 2 + _clip(action[i, 1], -1.0, 1.0) ** 2)
+        r[R_VIOLPEN] = -weights[2] * r[R_VIOL]
+        r[R_REWARD] = r[R_TRACK] + r[R_EFFORT] + r[R_VIOLPEN]
+        r[R_FAULT] = fault
+
+
+@numba.njit(cache=True)
+def engine_report(t, eta, eta_m, nu_m, ref_kind, ref_par, ref_ext, bnd, idx, obs, rep):
+    """Report and observation of the vehicles ``idx`` at their current time (after a reset)."""
+    bvals = np.empty((6, 3))
+    for i in idx:
+        _report_into(rep[i], obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd, bvals)
+        for j in range(R_TRACK, N_REPORT):
+            rep[i, j] = 0.0
+
+
 class Engine:
-    """State and step of ``N`` vehicles. Vehicle ``i`` follows ``scenarios[i]``.
+    """State and step of ``N`` vehicles; vehicle ``i`` follows ``scenarios[i]``.
 
     The engine owns no random generator: callers pass one generator per vehicle (the envs pass
-    their ``np_random``), so every random number flows from the env's seed.
+    their ``np_random``), so every random number flows from the env's seed.  Per-vehicle scenario
+    data is packed into arrays at reset, so one compiled call steps every vehicle.
     """
 
     def __init__(self, scenarios: list[Scenario], *, reward: RewardWeights, max_speed: float = 100.0) -> None:
-        self.n = len(scenarios)
+        self.n = n = len(scenarios)
         self.scenarios = list(scenarios)
         self.reward_weights = reward
         self.max_speed = _v.positive("Engine", "max_speed", max_speed)
-        n = self.n
+        self.weights = np.array([reward.tracking, reward.effort, reward.violation])
         self.t = np.zeros(n)
         self.k = np.zeros(n, dtype=np.int64)  # steps since reset; t = k dt without drift
         self.eta = np.zeros((n, 3))
@@ -139,114 +270,100 @@ class Engine:
         self.nu_m = np.zeros((n, 3))
         self.tau = np.zeros((n, 2))
         self.dist = DisturbanceState.zeros(n)
-        self._refresh_static()
+        self.dt = np.zeros(n)
+        self.substeps = np.ones(n, dtype=np.int64)
+        self.P = np.zeros((n, 19))
+        self.act_scale = np.ones((n, 2))
+        self.act_limit = np.full((n, 2), np.inf)
+        self.noise_std = np.zeros((n, 6))
+        self.ref_kind = np.zeros(n, dtype=np.int64)
+        self.ref_par = np.zeros((n, K.N_REF_PARAMS))
+        self.ref_ext = np.zeros((n, 9))
+        self.bnd = np.zeros((n, 6, 3))
+        self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
+        self.rep = np.zeros((n, N_REPORT))
+        for i, s in enumerate(scenarios):
+            self._pack(i, s)
 
-    def _refresh_static(self) -> None:
-        self.P = np.stack([s.vessel.packed() for s in self.scenarios])
-        self._uniform = all(s is self.scenarios[0] for s in self.scenarios)
-        s0 = self.scenarios[0]
-        self._uniform_dt = all(s.dt == s0.dt and s.substeps == s0.substeps for s in self.scenarios)
+    def _pack(self, i: int, s: Scenario) -> None:
+        self.scenarios[i] = s
+        self.dt[i] = s.dt
+        self.substeps[i] = s.substeps
+        self.P[i] = s.vessel.packed()
+        self.act_scale[i] = s.actuator.scale
+        self.act_limit[i] = np.inf if s.actuator.limit is None else s.actuator.limit
+        self.noise_std[i] = s.noise.eta_std + s.noise.nu_std
+        self.ref_kind[i] = s.reference.kind
+        self.ref_par[i] = s.reference.params() if s.reference.kind >= 0 else 0.0
+        self.bnd[i] = s.bounds.params()
 
     # -- reset --------------------------------------------------------------------------------
     def reset_vehicle(self, i: int, scenario: Scenario, rng: np.random.Generator) -> None:
         """Put vehicle ``i`` at the start of ``scenario`` and take its first measurement."""
-        if scenario is not self.scenarios[i]:
-            self.scenarios[i] = scenario
-            self._refresh_static()
+        self._pack(i, scenario)
         self.t[i] = 0.0
         self.k[i] = 0
         self.eta[i] = scenario.eta0
         self.nu[i] = scenario.nu0
         self.tau[i] = 0.0
         fill_state(scenario.disturbance, self.dist, i, rng, scenario.vessel, scenario.dt)
-        self._measure(np.array([i]), [rng])
+        self.eta_m[i] = self.eta[i]
+        self.nu_m[i] = self.nu[i]
+        if scenario.noise.enabled:
+            draw = rng.normal(0.0, 1.0, 6) * self.noise_std[i]
+            self.eta_m[i] += draw[:3]
+            self.nu_m[i] += draw[3:]
+        self._user_references(np.array([i]), self.t)
+        engine_report(self.t, self.eta, self.eta_m, self.nu_m, self.ref_kind, self.ref_par, self.ref_ext,
+                      self.bnd, np.array([i], dtype=np.int64), self.obs, self.rep)  # fmt: skip
 
-    def _measure(self, idx: np.ndarray, rngs: list[np.random.Generator]) -> None:
-        for k, i in enumerate(idx):
-            noise = self.scenarios[i].noise
-            self.eta_m[i] = self.eta[i]
-            self.nu_m[i] = self.nu[i]
-            if noise.enabled:
-                self.eta_m[i] += rngs[k].normal(0.0, 1.0, 3) * np.asarray(noise.eta_std)
-                self.nu_m[i] += rngs[k].normal(0.0, 1.0, 3) * np.asarray(noise.nu_std)
+    def _user_references(self, idx: np.ndarray, t: np.ndarray) -> None:
+        for i in idx:
+            if self.ref_kind[i] < 0:
+                r = self.scenarios[i].reference.evaluate(t[i : i + 1])
+                self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
 
     # -- evaluation of time functions -----------------------------------------------------------
     def reference_and_bounds(self) -> tuple[ReferenceValues, BoundValues]:
-        return time_functions(self.scenarios, self.t, uniform=self._uniform)
+        r = self.rep
+        ref = ReferenceValues(r[:, R_REF : R_REF + 3].copy(), r[:, R_REF + 3 : R_REF + 6].copy(),
+                              r[:, R_REF + 6 : R_REF + 9].copy())  # fmt: skip
+        return ref, time_functions(self.scenarios, self.t)[1]
 
     def controller_input(self) -> ControllerInput:
         return ControllerInput(self.t.copy(), self.eta_m.copy(), self.nu_m.copy(), self.tau.copy())
 
     # -- step ---------------------------------------------------------------------------------
-    def step(self, action: np.ndarray, rngs: list[np.random.Generator]) -> dict:
-        """Advance all vehicles one control period with normalised actions ``(N, 2)`` in [-1, 1].
+    def step(self, action: np.ndarray, rngs: list[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """Advance all vehicles one control period with normalised actions ``(N, 2)``.
 
-        Returns a dict of arrays (leading axis ``N``): ``obs, reward, reward_<term>, violation,
-        cost, margin, z, fault`` (0: none, 1: non-finite, 2: diverged).
+        Returns ``(obs, rep)``: float32 observations (N, 21) and the report rows (N, 34) (see
+        ``R_*``); both are fresh arrays.
         """
         n = self.n
-        tau = np.empty((n, 2))
-        for i, s in enumerate(self.scenarios):
-            tau[i] = s.actuator.apply(action[i : i + 1])[0]
-        eta_new = self.eta.copy()
-        nu_new = self.nu.copy()
-        dts = np.array([s.dt for s in self.scenarios])
-        subs = [s.substeps for s in self.scenarios]
+        gm_draw = np.zeros((n, 3))
+        noise_draw = np.zeros((n, 6))
         d = self.dist
-        if self._uniform_dt:
-            plant_kernel(eta_new, nu_new, tau, self.t, float(dts[0]), int(subs[0]), self.P,
-                         d.G, d.c, d.amp, d.omega, d.phase, d.gm_T, d.gm_b, d.gm_w)  # fmt: skip
-        else:
-            for i in range(n):
-                sl = slice(i, i + 1)
-                plant_kernel(eta_new[sl], nu_new[sl], tau[sl], self.t[sl], float(dts[i]), int(subs[i]),
-                             self.P[sl], d.G[sl], d.c[sl], d.amp[sl], d.omega[sl], d.phase[sl],
-                             d.gm_T[sl], d.gm_b[sl], d.gm_w[sl])  # fmt: skip
-        finite = np.all(np.isfinite(eta_new), axis=1) & np.all(np.isfinite(nu_new), axis=1)
-        fast = np.any(np.abs(nu_new) > self.max_speed, axis=1)
-        fault = np.where(~finite, 1, np.where(fast, 2, 0))
-        ok = fault == 0
-        # A faulted vehicle keeps its last finite state, so nothing non-finite leaves the engine.
-        self.eta[ok] = eta_new[ok]
-        self.nu[ok] = nu_new[ok]
-        self.tau = tau
-        if self._uniform_dt:
-            d.advance(float(dts[0]), rngs)
-        else:
-            for i in range(n):
-                sub = DisturbanceState(*(getattr(d, f)[i : i + 1] for f in d.__dataclass_fields__))
-                sub.advance(float(dts[i]), [rngs[i]])
-                d.gm_b[i], d.gm_w[i] = sub.gm_b[0], sub.gm_w[0]
-        self.k = self.k + 1
-        self.t = self.k * dts
-        self._measure(np.arange(n), rngs)
-        out = self.report()
-        w = self.reward_weights
-        out["reward_tracking"] = -w.tracking * np.mean(np.minimum(out["n_e"], 10.0) ** 2, axis=1)
-        out["reward_effort"] = -w.effort * np.mean(action**2, axis=1)
-        out["reward_violation"] = -w.violation * out["violation"].astype(float)
-        out["reward"] = out["reward_tracking"] + out["reward_effort"] + out["reward_violation"]
-        out["fault"] = fault
-        return out
+        for i in range(n):
+            s = self.scenarios[i]
+            if d.gm_sigma_w[i, 0] > 0 or d.gm_sigma_w[i, 1] > 0 or d.gm_sigma_w[i, 2] > 0:
+                gm_draw[i] = rngs[i].normal(0.0, 1.0, 3)
+            if s.noise.enabled:
+                noise_draw[i] = rngs[i].normal(0.0, 1.0, 6)
+            if self.ref_kind[i] < 0:
+                self._user_references(np.array([i]), (self.k + 1) * self.dt)
+        obs = np.empty((n, OBS_DIM), dtype=np.float32)
+        rep = np.empty((n, N_REPORT))
+        engine_step(
+            np.ascontiguousarray(action, dtype=np.float64), self.t, self.k, self.eta, self.nu, self.eta_m,
+            self.nu_m, self.tau, self.dt, self.substeps, self.P, self.act_scale, self.act_limit, self.noise_std,
+            d.G, d.c, d.amp, d.omega, d.phase, d.gm_T, d.gm_sigma_w, d.gm_wmax, d.gm_b, d.gm_w,
+            self.ref_kind, self.ref_par, self.ref_ext, self.bnd, noise_draw, gm_draw, self.weights,
+            self.max_speed, obs, rep,
+        )  # fmt: skip
+        self.obs, self.rep = obs, rep
+        return obs, rep
 
-    def report(self) -> dict:
-        """Observation and constraint check at the current time (true state for the check)."""
-        ref, b = self.reference_and_bounds()
-        e = self.eta - ref.eta
-        m = margin(e, b.low, b.up)
-        violation = np.any(m <= 0.0, axis=1)
-        return {
-            "obs": observe(self.eta_m, self.nu_m, ref, b),
-            "ref": ref,
-            "bounds": b,
-            "e": e,
-            "margin": m,
-            "z": clipped_transformed_error(e, b.low, b.up),
-            "n_e": np.abs(normalised_error(e, b.low, b.up)),
-            "violation": violation,
-            "cost": violation.astype(float),
-        }
-
-
-FAULTS = {0: None, 1: "non-finite state", 2: "diverged: a body velocity exceeded max_speed"}
-
+    def report(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current ``(obs, rep)`` (as of the last reset or step)."""
+        return self.obs, self.rep

@@ -67,16 +67,18 @@ class DisturbanceState:
             gm_b=z3.copy(), gm_w=z3.copy(),
         )  # fmt: skip
 
+    @property
+    def gm_active(self) -> np.ndarray:
+        """(N,) bool: which vehicles have a Gauss-Markov component (and so draw numbers)."""
+        return np.any(self.gm_sigma_w > 0, axis=1)
+
     def advance(self, h: float, rngs: list[np.random.Generator]) -> None:
         """Move the Gauss-Markov state over one period and draw the next held forcing."""
-        phi = np.exp(-h / self.gm_T)
-        self.gm_b = self.gm_b * phi + self.gm_T * self.gm_w * (1.0 - phi)
-        active = self.gm_sigma_w > 0
-        if np.any(active):
-            for i, rng in enumerate(rngs):
-                if np.any(active[i]):
-                    w = rng.normal(0.0, 1.0, 3) * self.gm_sigma_w[i]
-                    self.gm_w[i] = np.clip(w, -self.gm_wmax[i], self.gm_wmax[i])
+        draws = np.zeros((len(rngs), 3))
+        for i in np.flatnonzero(self.gm_active):
+            draws[i] = rngs[i].normal(0.0, 1.0, 3)
+        for i in range(len(rngs)):
+            gm_advance(i, h, self.gm_T, self.gm_sigma_w, self.gm_wmax, self.gm_b, self.gm_w, draws[i])
 
     def force(self, t: np.ndarray, t_k: np.ndarray) -> np.ndarray:
         """``τ_w`` at times ``t`` (N,) for periods starting at ``t_k`` (N,), shape (N, 3)."""
@@ -116,6 +118,18 @@ def _force_into(out, i, t, s, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noq
 
 
 disturbance_force = _force_into
+
+
+@numba.njit(cache=True)
+def gm_advance(i, h, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, draw):
+    """Gauss-Markov state of vehicle ``i`` over one period ``h``: exact for the held forcing,
+    then the next forcing ``clip(σ_w · draw, ±w_max)`` from standard normals ``draw`` (3,)."""
+    for a in range(3):
+        phi = math.exp(-h / gm_T[i, a])
+        gm_b[i, a] = gm_b[i, a] * phi + gm_T[i, a] * gm_w[i, a] * (1.0 - phi)
+        if gm_sigma_w[i, a] > 0.0:
+            w = draw[a] * gm_sigma_w[i, a]
+            gm_w[i, a] = min(max(w, -gm_wmax[i, a]), gm_wmax[i, a])
 
 
 @dataclass(frozen=True)
@@ -243,7 +257,8 @@ class WaveDisturbance(Disturbance):
         if hi < lo:
             raise ValueError(f"{o}.omega_range must be increasing, got {self.omega_range!r}")
         object.__setattr__(self, "omega_range", (lo, hi))
-        if not isinstance(self.n_components, int) or not 1 <= self.n_components <= MAX_SINES:
+        k = self.n_components
+        if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= MAX_SINES:
             raise ValueError(f"{o}.n_components must be an int in [1, {MAX_SINES}], got {self.n_components!r}")
 
     def fill(self, st, i, rng, vessel):
@@ -266,12 +281,15 @@ DISTURBANCES: dict[str, type[Disturbance]] = {
 
 
 def fill_state(
-    dist: Disturbance, st: DisturbanceState, i: int, rng: np.random.Generator,
-    vessel: VesselParams, period: float,
+    dist: Disturbance,
+    st: DisturbanceState,
+    i: int,
+    rng: np.random.Generator,
+    vessel: VesselParams,
+    period: float,
 ) -> None:
     """Fill vehicle ``i`` of ``st`` from ``dist`` (the period sets the Gauss-Markov discretisation)."""
     if isinstance(dist, GaussMarkovDisturbance):
         dist.fill(st, i, rng, vessel, period=period)
     else:
         dist.fill(st, i, rng, vessel)
-

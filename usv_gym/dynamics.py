@@ -172,54 +172,65 @@ def _deriv(out, eta_psi, nu, tau_u, tau_r, tw, P):
 
 
 @numba.njit(cache=True)
+def rk4_vehicle(x, tu, tr, t0, h, substeps, Pi, i, G, c, amp, omega, phase, gm_T, gm_b, gm_w, work):  # noqa: PLR0913
+    """Integrate vehicle ``i``'s state ``x = [η, ν]`` (6,) in place over one period ``h``.
+
+    ``τ`` is held (zero-order hold); the disturbance is evaluated at every RK4 stage time.
+    ``work`` is scratch space of shape (6, 6).
+    """
+    dt = h / substeps
+    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
+    tw = work[5, :3]
+    for step in range(substeps):
+        s0 = step * dt
+        t = t0 + s0
+        disturbance_force(tw, i, t, s0, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+        _deriv(k1, x[2], x[3:], tu, tr, tw, Pi)
+        for j in range(6):
+            xs[j] = x[j] + 0.5 * dt * k1[j]
+        disturbance_force(tw, i, t + 0.5 * dt, s0 + 0.5 * dt, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+        _deriv(k2, xs[2], xs[3:], tu, tr, tw, Pi)
+        for j in range(6):
+            xs[j] = x[j] + 0.5 * dt * k2[j]
+        _deriv(k3, xs[2], xs[3:], tu, tr, tw, Pi)
+        for j in range(6):
+            xs[j] = x[j] + dt * k3[j]
+        disturbance_force(tw, i, t + dt, s0 + dt, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+        _deriv(k4, xs[2], xs[3:], tu, tr, tw, Pi)
+        for j in range(6):
+            x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+@numba.njit(cache=True)
 def plant_kernel(eta, nu, tau, t0, h, substeps, P, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
     """Integrate ``N`` vehicles over one control period ``h`` with ``substeps`` RK4 steps, in place.
 
-    ``τ`` is held over the period (zero-order hold); the disturbance is evaluated at every RK4
-    stage time.  ``P`` is ``(N, 19)`` (:meth:`VesselParams.packed`), ``t0`` is ``(N,)``.
+    This is the plant alone (the benchmark's machine limit). ``P`` is ``(N, 19)``
+    (:meth:`VesselParams.packed`), ``t0`` is ``(N,)``.
     """
-    n = eta.shape[0]
-    dt = h / substeps
     x = np.empty(6)
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    xs = np.empty(6)
-    tw = np.empty(3)
-    for i in range(n):
+    work = np.empty((6, 6))
+    for i in range(eta.shape[0]):
         for j in range(3):
             x[j] = eta[i, j]
             x[3 + j] = nu[i, j]
-        tu = tau[i, 0]
-        tr = tau[i, 1]
-        Pi = P[i]
-        for step in range(substeps):
-            s0 = step * dt
-            t = t0[i] + s0
-            disturbance_force(tw, i, t, s0, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-            _deriv(k1, x[2], x[3:], tu, tr, tw, Pi)
-            for j in range(6):
-                xs[j] = x[j] + 0.5 * dt * k1[j]
-            disturbance_force(tw, i, t + 0.5 * dt, s0 + 0.5 * dt, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-            _deriv(k2, xs[2], xs[3:], tu, tr, tw, Pi)
-            for j in range(6):
-                xs[j] = x[j] + 0.5 * dt * k2[j]
-            _deriv(k3, xs[2], xs[3:], tu, tr, tw, Pi)
-            for j in range(6):
-                xs[j] = x[j] + dt * k3[j]
-            disturbance_force(tw, i, t + dt, s0 + dt, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-            _deriv(k4, xs[2], xs[3:], tu, tr, tw, Pi)
-            for j in range(6):
-                x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        rk4_vehicle(
+            x, tau[i, 0], tau[i, 1], t0[i], h, substeps, P[i], i, G, c, amp, omega, phase, gm_T, gm_b, gm_w, work
+        )
         for j in range(3):
             eta[i, j] = x[j]
             nu[i, j] = x[3 + j]
 
 
 def rk4_period(
-    eta: np.ndarray, nu: np.ndarray, tau: np.ndarray, t0: np.ndarray, h: float, substeps: int,
-    P: np.ndarray, dist: DisturbanceState,
+    eta: np.ndarray,
+    nu: np.ndarray,
+    tau: np.ndarray,
+    t0: np.ndarray,
+    h: float,
+    substeps: int,
+    P: np.ndarray,
+    dist: DisturbanceState,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(η, ν)`` after one control period (copies; the inputs are not changed).
 

@@ -10,7 +10,27 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from usv_gym.bounds import Z_CLIP
-from usv_gym.core import FAULTS, OBS_CLIP, OBS_DIM, OBS_LAYOUT, ControllerInput, Engine, RewardWeights
+from usv_gym.core import (
+    FAULTS,
+    OBS_CLIP,
+    OBS_DIM,
+    R_COST,
+    R_E,
+    R_EFFORT,
+    R_FAULT,
+    R_LOW,
+    R_MARGIN,
+    R_REF,
+    R_REWARD,
+    R_TRACK,
+    R_UP,
+    R_VIOL,
+    R_VIOLPEN,
+    R_Z,
+    ControllerInput,
+    Engine,
+    RewardWeights,
+)
 from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
 
 __all__ = ["UnderactuatedUSVEnv", "validate_action", "observation_bounds"]
@@ -31,30 +51,35 @@ def validate_action(action: Any, shape: tuple[int, ...] = (2,)) -> np.ndarray:
         raise ValueError(f"action must be numeric with shape {shape}, got {action!r}") from exc
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {action!r}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"action must be finite, got {action!r}")
     return np.clip(a, -1.0, 1.0)
 
 
-def _row_info(out: dict, i: int, eng: Engine, fault: str | None) -> dict[str, Any]:
-    ref, b = out["ref"], out["bounds"]
-    info = {
+def row_info(rep: np.ndarray, eng: Engine, i: int, fault: str | None) -> dict[str, Any]:
+    """The documented ``info`` of vehicle ``i`` from its report row (arrays are fresh copies)."""
+    r = rep[i]
+    return {
         "t": float(eng.t[i]),
         "state": {"eta": eng.eta[i].copy(), "nu": eng.nu[i].copy()},
         "measurement": {"eta": eng.eta_m[i].copy(), "nu": eng.nu_m[i].copy()},
-        "reference": {"eta_d": ref.eta[i].copy(), "deta_d": ref.deta[i].copy(), "ddeta_d": ref.ddeta[i].copy()},
-        "bounds": {"low": b.low[i].copy(), "up": b.up[i].copy()},
-        "error": out["e"][i].copy(),
-        "margin": out["margin"][i].copy(),
-        "z": out["z"][i].copy(),
-        "violation": bool(out["violation"][i]),
-        "cost": float(out["cost"][i]),
+        "reference": {
+            "eta_d": r[R_REF : R_REF + 3].copy(),
+            "deta_d": r[R_REF + 3 : R_REF + 6].copy(),
+            "ddeta_d": r[R_REF + 6 : R_REF + 9].copy(),
+        },  # fmt: skip
+        "bounds": {"low": r[R_LOW : R_LOW + 3].copy(), "up": r[R_UP : R_UP + 3].copy()},
+        "error": r[R_E : R_E + 3].copy(),
+        "margin": r[R_MARGIN : R_MARGIN + 3].copy(),
+        "z": r[R_Z : R_Z + 3].copy(),
+        "violation": bool(r[R_VIOL]),
+        "cost": float(r[R_COST]),
         "fault": fault,
         "tau": eng.tau[i].copy(),
+        "reward_tracking": float(r[R_TRACK]),
+        "reward_effort": float(r[R_EFFORT]),
+        "reward_violation": float(r[R_VIOLPEN]),
     }
-    for k in ("reward_tracking", "reward_effort", "reward_violation"):
-        info[k] = float(out[k][i]) if k in out else 0.0
-    return info
 
 
 class UnderactuatedUSVEnv(gym.Env):
@@ -185,28 +210,28 @@ class UnderactuatedUSVEnv(gym.Env):
             scenario = self.sampler.sample(self.np_random)
         self.engine.reset_vehicle(0, scenario, self.np_random)
         self._needs_reset = False
-        out = self.engine.report()
-        info = _row_info(out, 0, self.engine, None)
+        obs, rep = self.engine.report()
+        info = row_info(rep, self.engine, 0, None)
         self._history = [info] if self.render_mode else []
         if self.render_mode == "human":
             self.render()
-        return out["obs"][0], info
+        return obs[0].copy(), info
 
     def step(self, action):
         if self._needs_reset:
             raise ResetNeeded("call reset() before step() (and again after an episode ends)")
         a = validate_action(action)
-        out = self.engine.step(a[None, :], [self.np_random])
-        fault = FAULTS[int(out["fault"][0])]
-        violation = bool(out["violation"][0])
+        obs, rep = self.engine.step(a[None, :], [self.np_random])
+        fault = FAULTS[int(rep[0, R_FAULT])]
+        violation = bool(rep[0, R_VIOL])
         terminated = fault is not None or (violation and self.terminate_on_violation)
         self._needs_reset = terminated
-        info = _row_info(out, 0, self.engine, fault)
+        info = row_info(rep, self.engine, 0, fault)
         if self.render_mode:
             self._history.append(info)
-        if self.render_mode == "human":
-            self.render()
-        return out["obs"][0], float(out["reward"][0]), terminated, False, info
+            if self.render_mode == "human":
+                self.render()
+        return obs[0], float(rep[0, R_REWARD]), terminated, False, info
 
     def render(self):
         if self.render_mode is None:

@@ -98,9 +98,7 @@ class VesselParams:
 
     def mass_matrix(self) -> np.ndarray:
         """The inertia matrix ``M`` of eq. (1), shape (3, 3)."""
-        return np.array(
-            [[self.m11, 0.0, 0.0], [0.0, self.m22, self.m23], [0.0, self.m23, self.m33]]
-        )
+        return np.array([[self.m11, 0.0, 0.0], [0.0, self.m22, self.m23], [0.0, self.m23, self.m33]])
 
     def packed(self) -> np.ndarray:
         """The coefficients as the flat float64 vector the compiled kernels read.
@@ -133,9 +131,7 @@ PAPER_TABLE1 = VesselParams()
 
 #: Skjetne, Smogeli and Fossen (2004): the better-known CyberShip II set. Its symmetric damping
 #: part is indefinite at low speed (ERRATA), so energy need not decay monotonically with it.
-SKJETNE_2004 = dataclasses.replace(
-    PAPER_TABLE1, Y_v=-0.88965, Y_vv=-36.47287, Y_r=-7.250, N_v=0.03130, N_vv=3.95645
-)
+SKJETNE_2004 = dataclasses.replace(PAPER_TABLE1, Y_v=-0.88965, Y_vv=-36.47287, Y_r=-7.250, N_v=0.03130, N_vv=3.95645)
 
 VESSELS: dict[str, VesselParams] = {"paper": PAPER_TABLE1, "skjetne2004": SKJETNE_2004}
 

@@ -8,7 +8,6 @@ the error ``e_3 = ψ - ψ_d`` of (2) is.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
@@ -16,6 +15,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from usv_gym import _validate as _v
+from usv_gym import kernels as K
 
 __all__ = [
     "ReferenceValues",
@@ -39,16 +39,29 @@ class ReferenceValues(NamedTuple):
 
 
 class Reference:
-    """Base class; subclasses implement :meth:`evaluate`."""
+    """Base class. Built-in references are evaluated by the compiled kernel
+    :func:`usv_gym.kernels.ref_eval` from ``(kind, params())``; a user reference overrides
+    :meth:`evaluate` and has ``kind = -1``."""
 
     name: ClassVar[str] = "base"
+    kind: ClassVar[int] = K.REF_USER
 
-    def evaluate(self, t: np.ndarray) -> ReferenceValues:  # pragma: no cover - abstract
-        raise NotImplementedError
+    def params(self) -> np.ndarray:
+        """The parameter vector of the kernel, shape (8,)."""
+        raise NotImplementedError  # pragma: no cover
+
+    def evaluate(self, t: np.ndarray) -> ReferenceValues:
+        t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+        n = t.shape[0]
+        out = np.empty((n, 9))
+        K.ref_eval_batch(np.full(n, self.kind, dtype=np.int64), np.tile(self.params(), (n, 1)), t, out)
+        return ReferenceValues(out[:, 0:3], out[:, 3:6], out[:, 6:9])
 
 
-def _zeros(t: np.ndarray) -> np.ndarray:
-    return np.zeros((t.shape[0], 3))
+def _pad(*values: float) -> np.ndarray:
+    out = np.zeros(K.N_REF_PARAMS)
+    out[: len(values)] = values
+    return out
 
 
 @dataclass(frozen=True)
@@ -66,28 +79,15 @@ class PaperLineEllipse(Reference):
     b: float = 20.0  # m
     omega: float = 0.1  # rad/s
     name: ClassVar[str] = "paper"
+    kind: ClassVar[int] = K.REF_PAPER
 
     def __post_init__(self) -> None:
         _v.positive("PaperLineEllipse", "t_c", self.t_c, allow_zero=True)
         for n in ("speed", "a", "b", "omega"):
             _v.finite("PaperLineEllipse", n, getattr(self, n))
 
-    def evaluate(self, t):
-        t = np.asarray(t, dtype=float)
-        eta, de, dde = _zeros(t), _zeros(t), _zeros(t)
-        line = t <= self.t_c
-        s = np.where(line, 0.0, t - self.t_c)
-        w = self.omega
-        sn, cs = np.sin(w * s), np.cos(w * s)
-        eta[:, 0] = np.where(line, self.speed * t, self.speed * self.t_c + self.a * sn)
-        eta[:, 1] = np.where(line, 0.0, self.b - self.b * cs)
-        eta[:, 2] = np.where(line, 0.0, w * s)
-        de[:, 0] = np.where(line, self.speed, self.a * w * cs)
-        de[:, 1] = np.where(line, 0.0, self.b * w * sn)
-        de[:, 2] = np.where(line, 0.0, w)
-        dde[:, 0] = np.where(line, 0.0, -self.a * w * w * sn)
-        dde[:, 1] = np.where(line, 0.0, self.b * w * w * cs)
-        return ReferenceValues(eta, de, dde)
+    def params(self) -> np.ndarray:
+        return _pad(self.t_c, self.speed, self.a, self.b, self.omega)
 
 
 @dataclass(frozen=True)
@@ -98,22 +98,15 @@ class StraightLine(Reference):
     speed: float = 0.5  # m/s
     heading: float = 0.0  # rad
     name: ClassVar[str] = "line"
+    kind: ClassVar[int] = K.REF_LINE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "origin", _v.vector("StraightLine", "origin", self.origin, 2))
         _v.finite("StraightLine", "speed", self.speed)
         _v.finite("StraightLine", "heading", self.heading)
 
-    def evaluate(self, t):
-        t = np.asarray(t, dtype=float)
-        eta, de = _zeros(t), _zeros(t)
-        c, s = math.cos(self.heading), math.sin(self.heading)
-        eta[:, 0] = self.origin[0] + self.speed * c * t
-        eta[:, 1] = self.origin[1] + self.speed * s * t
-        eta[:, 2] = self.heading
-        de[:, 0] = self.speed * c
-        de[:, 1] = self.speed * s
-        return ReferenceValues(eta, de, _zeros(t))
+    def params(self) -> np.ndarray:
+        return _pad(self.origin[0], self.origin[1], self.speed, self.heading)
 
 
 @dataclass(frozen=True)
@@ -125,28 +118,15 @@ class Circle(Reference):
     radius: float = 5.0  # m
     omega: float = 0.08  # rad/s
     name: ClassVar[str] = "circle"
+    kind: ClassVar[int] = K.REF_CIRCLE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "origin", _v.vector("Circle", "origin", self.origin, 2))
         _v.positive("Circle", "radius", self.radius)
         _v.finite("Circle", "omega", self.omega)
 
-    def evaluate(self, t):
-        t = np.asarray(t, dtype=float)
-        eta, de, dde = _zeros(t), _zeros(t), _zeros(t)
-        R, w = self.radius, self.omega
-        sgn = 1.0 if w >= 0 else -1.0
-        sn, cs = np.sin(w * t), np.cos(w * t)
-        # Start at origin heading +x; turn left (w > 0) or right (w < 0).
-        eta[:, 0] = self.origin[0] + sgn * R * sn
-        eta[:, 1] = self.origin[1] + sgn * R * (1.0 - cs)
-        eta[:, 2] = w * t
-        de[:, 0] = sgn * R * w * cs
-        de[:, 1] = sgn * R * w * sn
-        de[:, 2] = w
-        dde[:, 0] = -sgn * R * w * w * sn
-        dde[:, 1] = sgn * R * w * w * cs
-        return ReferenceValues(eta, de, dde)
+    def params(self) -> np.ndarray:
+        return _pad(self.origin[0], self.origin[1], self.radius, self.omega)
 
 
 @dataclass(frozen=True)
@@ -158,29 +138,15 @@ class FigureEight(Reference):
     a: float = 6.0  # m
     omega: float = 0.05  # rad/s
     name: ClassVar[str] = "figure-eight"
+    kind: ClassVar[int] = K.REF_EIGHT
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "origin", _v.vector("FigureEight", "origin", self.origin, 2))
         _v.positive("FigureEight", "a", self.a)
         _v.positive("FigureEight", "omega", self.omega)
 
-    def evaluate(self, t):
-        t = np.asarray(t, dtype=float)
-        a, w = self.a, self.omega
-        s1, c1 = np.sin(w * t), np.cos(w * t)
-        s2, c2 = np.sin(2 * w * t), np.cos(2 * w * t)
-        x, y = a * s1, 0.5 * a * s2
-        xd, yd = a * w * c1, a * w * c2
-        xdd, ydd = -a * w * w * s1, -2 * a * w * w * s2
-        xddd, yddd = -a * w**3 * c1, -4 * a * w**3 * c2
-        # The heading sweeps [-5π/4, π/4]; measuring it from -π/2 keeps it off the branch cut.
-        psi = -0.5 * math.pi + np.angle(np.exp(1j * (np.arctan2(yd, xd) + 0.5 * math.pi)))
-        den = xd * xd + yd * yd
-        num = xd * ydd - yd * xdd
-        dpsi = num / den
-        ddpsi = ((xd * yddd - yd * xddd) * den - num * 2.0 * (xd * xdd + yd * ydd)) / den**2
-        eta = np.stack([self.origin[0] + x, self.origin[1] + y, psi], axis=1)
-        return ReferenceValues(eta, np.stack([xd, yd, dpsi], 1), np.stack([xdd, ydd, ddpsi], 1))
+    def params(self) -> np.ndarray:
+        return _pad(self.origin[0], self.origin[1], self.a, self.omega)
 
 
 @dataclass(frozen=True)
@@ -192,16 +158,14 @@ class FixedPoint(Reference):
     y: float = 0.0  # m
     psi: float = 0.0  # rad
     name: ClassVar[str] = "fixed-point"
+    kind: ClassVar[int] = K.REF_FIXED
 
     def __post_init__(self) -> None:
         for n in ("x", "y", "psi"):
             _v.finite("FixedPoint", n, getattr(self, n))
 
-    def evaluate(self, t):
-        t = np.asarray(t, dtype=float)
-        eta = _zeros(t)
-        eta[:] = (self.x, self.y, self.psi)
-        return ReferenceValues(eta, _zeros(t), _zeros(t))
+    def params(self) -> np.ndarray:
+        return _pad(self.x, self.y, self.psi)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,9 @@ from usv_gym.scenarios import Scenario
 def hull_outline(x: float, y: float, psi: float, length: float) -> np.ndarray:
     """A pointed hull polygon of ``length`` (beam ``length/4``) at ``(x, y)`` heading ``psi``."""
     half_l, half_b = 0.5 * length, 0.125 * length
-    body = np.array([[half_l, 0.0], [0.4 * half_l, half_b], [-half_l, half_b], [-half_l, -half_b], [0.4 * half_l, -half_b]])
+    body = np.array(
+        [[half_l, 0.0], [0.4 * half_l, half_b], [-half_l, half_b], [-half_l, -half_b], [0.4 * half_l, -half_b]]
+    )
     c, s = np.cos(psi), np.sin(psi)
     return body @ np.array([[c, s], [-s, c]]) + np.array([x, y])
 

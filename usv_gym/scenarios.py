@@ -175,12 +175,17 @@ def _lab() -> Scenario:
         name="cybership-lab",
         reference=PaperLineEllipse(t_c=10.0, speed=0.3, a=3.0, b=2.0, omega=0.1),
         bounds=PerformanceBounds(
-            up0=(1.0, 1.0, 3.0), up_inf=(0.1, 0.1, 0.05),
-            low0=(1.0, 1.0, 6.0), low_inf=(0.1, 0.1, 3.2),
-            rate_up=(0.2, 0.2, 0.5), rate_low=(0.2, 0.2, 0.5),
+            up0=(1.0, 1.0, 3.0),
+            up_inf=(0.1, 0.1, 0.05),
+            low0=(1.0, 1.0, 6.0),
+            low_inf=(0.1, 0.1, 3.2),
+            rate_up=(0.2, 0.2, 0.5),
+            rate_low=(0.2, 0.2, 0.5),
         ),  # fmt: skip
         disturbance=GaussMarkovDisturbance(
-            mean=(0.2, 0.1, 0.0), std=(0.2, 0.2, 0.05), time_constant=(30.0, 30.0, 30.0),
+            mean=(0.2, 0.1, 0.0),
+            std=(0.2, 0.2, 0.05),
+            time_constant=(30.0, 30.0, 30.0),
             max_rate=(0.1, 0.1, 0.03),
         ),  # fmt: skip
         actuator=Actuator(scale=(2.0, 1.5), limit=(2.0, 1.5)),
@@ -196,7 +201,10 @@ def _station() -> Scenario:
         name="station-keeping",
         reference=FixedPoint(0.0, 0.0, 0.0),
         bounds=PerformanceBounds(
-            up0=(2.0, 2.0, 2.0), up_inf=(0.5, 0.5, 1.0), low0=(2.0, 2.0, 2.0), low_inf=(0.5, 0.5, 1.0),
+            up0=(2.0, 2.0, 2.0),
+            up_inf=(0.5, 0.5, 1.0),
+            low0=(2.0, 2.0, 2.0),
+            low_inf=(0.5, 0.5, 1.0),
         ),
         disturbance=ConstantDisturbance(force=(0.0, 2.0, 0.0)),
         eta0=(0.5, -0.5, 0.3),
@@ -227,7 +235,9 @@ def stressed(base: Scenario, kind: str) -> Scenario:
     if kind == "mismatch":
         return base.replace(name=name, nominal=base.vessel.scaled_damping(0.5))
     factor = 2.0 if kind == "2x" else 4.0
-    return base.replace(name=name, disturbance=dataclasses.replace(base.disturbance, scale=base.disturbance.scale * factor))
+    return base.replace(
+        name=name, disturbance=dataclasses.replace(base.disturbance, scale=base.disturbance.scale * factor)
+    )
 
 
 SCENARIOS = {"paper": _paper, "cybership-lab": _lab, "station-keeping": _station}
@@ -270,10 +280,15 @@ class ScenarioSampler:
             raise ValueError(f"{o}.base must be one of {sorted(SCENARIOS)}, got {self.base!r}")
         allowed_refs = {"paper", "line", "circle", "figure-eight", "fixed-point"}
         if not self.references or not set(self.references) <= allowed_refs:
-            raise ValueError(f"{o}.references must be a non-empty subset of {sorted(allowed_refs)}, got {self.references!r}")
+            raise ValueError(
+                f"{o}.references must be a non-empty subset of {sorted(allowed_refs)}, got {self.references!r}"
+            )
         allowed_d = {"paper", "gauss-markov", "wave", "none", "constant"}
         if not self.disturbance_types or not set(self.disturbance_types) <= allowed_d:
-            raise ValueError(f"{o}.disturbance_types must be a non-empty subset of {sorted(allowed_d)}, got {self.disturbance_types!r}")
+            raise ValueError(
+                f"{o}.disturbance_types must be a non-empty subset of {sorted(allowed_d)}, "
+                f"got {self.disturbance_types!r}"
+            )
         f = _v.positive(o, "initial_fraction", self.initial_fraction)
         if f >= 1:
             raise ValueError(f"{o}.initial_fraction must be in (0, 1), got {self.initial_fraction!r}")
@@ -290,11 +305,20 @@ class ScenarioSampler:
         speed = base.reference.speed if isinstance(base.reference, PaperLineEllipse) else 1.0
         kind = self.references[rng.integers(len(self.references))]
         if kind == "paper":
-            ref: Reference = dataclasses.replace(base.reference, t_c=float(rng.uniform(5.0, 15.0)))
+            t_c = float(rng.uniform(5.0, 15.0))
+            if isinstance(base.reference, PaperLineEllipse):
+                ref: Reference = dataclasses.replace(base.reference, t_c=t_c)
+            else:  # a base without the §5 reference (station keeping): §5's shape at this length scale
+                ref = PaperLineEllipse(t_c=t_c, speed=speed, a=10.0 * speed, b=20.0 / 3.0 * speed, omega=0.1)
         elif kind == "line":
-            ref = StraightLine(speed=float(speed * rng.uniform(0.3, 1.0)), heading=float(rng.uniform(-math.pi, math.pi)))
+            ref = StraightLine(
+                speed=float(speed * rng.uniform(0.3, 1.0)), heading=float(rng.uniform(-math.pi, math.pi))
+            )
         elif kind == "circle":
-            ref = Circle(radius=float(10 * speed * rng.uniform(0.5, 1.5)), omega=float(rng.choice([-1, 1]) * rng.uniform(0.05, 0.12)))
+            ref = Circle(
+                radius=float(10 * speed * rng.uniform(0.5, 1.5)),
+                omega=float(rng.choice([-1, 1]) * rng.uniform(0.05, 0.12)),
+            )
         elif kind == "figure-eight":
             ref = FigureEight(a=float(10 * speed * rng.uniform(0.5, 1.5)), omega=float(rng.uniform(0.04, 0.08)))
         else:
@@ -316,7 +340,11 @@ class ScenarioSampler:
         ref_vel = ref.evaluate(np.zeros(1)).deta[0]
         c, s = math.cos(eta_d0[2] + e0[2]), math.sin(eta_d0[2] + e0[2])
         u_d = c * ref_vel[0] + s * ref_vel[1]
-        nu0 = (float(u_d + speed * rng.uniform(-0.2, 0.2)), float(speed * rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2)))
+        nu0 = (
+            float(u_d + speed * rng.uniform(-0.2, 0.2)),
+            float(speed * rng.uniform(-0.2, 0.2)),
+            float(rng.uniform(-0.2, 0.2)),
+        )
         return base.replace(
             name=f"{self.base}-random",
             reference=ref,

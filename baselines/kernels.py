@@ -1,0 +1,366 @@
+"""Compiled kernels of both controllers: one implementation, per vehicle, batched over ``N``.
+
+Layout of the *sample terms* ``T`` (what is frozen over a control period), per vehicle::
+
+    0 u, 1 v, 2 r, 3-5 α_1..α_3 (22)-(24), 6-8 α̇_1..α̇_3, 9 z_21 (13),
+    10-12 cross terms of (37)-(39)/(55)-(57), 13-15 φ_u, φ_v, φ_r (11), 16-18 f_u, f_v, f_r (12),
+    19-21 edge flags, then (ANNC) S_1(u) and S_2(v, r) of (48).
+
+Model rows ``M``: ``m11, m22, m23, m33, m̄33`` followed by the 19 packed coefficients' damping
+part (:meth:`usv_gym.params.VesselParams.packed`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from usv_gym import kernels as UK
+
+T_U, T_V, T_R, T_ALPHA, T_DALPHA, T_Z21, T_CROSS, T_PHI, T_F, T_SAT = 0, 1, 2, 3, 6, 9, 10, 13, 16, 19
+N_TERMS = 22
+
+# MBC parameter vector: k11 k12 k13 k21 k22 k31 kd1 kd21 kd22 eps1 eps2 edge
+MBC_NP = 12
+# ANNC parameter vector: k11 k12 k13 k41 k51 k52 g1 g2 g3 s1 s2 s3 kd3 kd41 kd42 kwu kwv kwr eps1 eps2 edge
+#                        u_width vr_width width_factor
+ANNC_NP = 24
+
+
+@numba.njit(cache=True)
+def transverse1(beta, m22, m23, eps1, eps2, out):
+    """``h̄_0, h_1, h_2, ∂h_1/∂β, ∂h_2/∂β`` of (30)-(31) into ``out`` (5,)."""
+    h0 = eps2 * math.atan(beta)
+    sn = math.sin(h0)
+    cs = math.cos(h0)
+    g = eps1 * eps2 / (1.0 + beta * beta)
+    out[0] = h0
+    out[1] = eps1 / (2.0 * m22) * (h0 + sn * cs)
+    out[2] = eps1 / (2.0 * m23) * (h0 - sn * cs)
+    out[3] = g * cs * cs / m22
+    out[4] = g * sn * sn / m23
+
+
+@numba.njit(cache=True)
+def q_inverse1(beta, h0, m22, m23, mb33, eps1, eps2, out):
+    """``Q⁻¹`` of (32) into ``out`` (2, 2)."""
+    g = (1.0 + beta * beta) / (eps1 * eps2)
+    sn = math.sin(h0)
+    cs = math.cos(h0)
+    out[0, 0] = -mb33 * sn * sn / m23
+    out[0, 1] = mb33 * cs * cs / m22
+    out[1, 0] = -m22 * g
+    out[1, 1] = -m23 * g
+
+
+@numba.njit(cache=True)
+def virtual_control1(eta, nu, ref, bv, k1, edge, T):
+    """Step 1 of the design for one vehicle: ``α``, ``α̇`` (closed form, ERRATA), ``z_1``, ``p``.
+
+    ``ref`` (9,) is ``η_d, η̇_d, η̈_d``; ``bv`` (6, 3) the bound values.  Writes ``T[3:13]`` and the
+    edge flags ``T[19:22]``; returns nothing.  Errors at or past ``(1 - edge)`` of a bound are
+    saturated there (the barrier is undefined on the bound).
+    """
+    psi = eta[2]
+    c = math.cos(psi)
+    s = math.sin(psi)
+    u = nu[0]
+    v = nu[1]
+    r = nu[2]
+    edot0 = u * c - v * s - ref[3]
+    edot1 = u * s + v * c - ref[4]
+    edot2 = r - ref[5]
+    bp = np.empty(7)
+    Psi = np.empty(3)
+    dPsi = np.empty(3)
+    zp = np.empty(3)
+    for a in range(3):
+        lo = -(1.0 - edge) * bv[0, a]
+        hi = (1.0 - edge) * bv[1, a]
+        e = eta[a] - ref[a]
+        T[T_SAT + a] = 1.0 if (e <= lo or e >= hi) else 0.0
+        e = min(max(e, lo), hi)
+        UK.barrier(e, bv[0, a], bv[1, a], bv[2, a], bv[3, a], bv[4, a], bv[5, a], bp)
+        z, p, l, p_e, p_t, l_e, l_t = bp[0], bp[1], bp[2], bp[3], bp[4], bp[5], bp[6]
+        ed = edot0 if a == 0 else (edot1 if a == 1 else edot2)
+        zdot = p * ed + l
+        pdot = p_e * ed + p_t
+        ldot = l_e * ed + l_t
+        num = -k1[a] * z - l
+        # Ψ_1, Ψ_2 of (22)-(23) and α_3 of (24) share one form: p⁻¹(-k z - l) + η̇_d.
+        Psi[a] = num / p + ref[3 + a]
+        dPsi[a] = -pdot / (p * p) * num + (-k1[a] * zdot - ldot) / p + ref[6 + a]
+        zp[a] = z * p
+    a1 = c * Psi[0] + s * Psi[1]
+    a2 = -s * Psi[0] + c * Psi[1]
+    T[T_ALPHA] = a1
+    T[T_ALPHA + 1] = a2
+    T[T_ALPHA + 2] = Psi[2]
+    T[T_DALPHA] = r * a2 + c * dPsi[0] + s * dPsi[1]
+    T[T_DALPHA + 1] = -r * a1 - s * dPsi[0] + c * dPsi[1]
+    T[T_DALPHA + 2] = dPsi[2]
+    T[T_Z21] = u - a1
+    T[T_CROSS] = -zp[0] * c - zp[1] * s
+    T[T_CROSS + 1] = zp[0] * s - zp[1] * c
+    T[T_CROSS + 2] = -zp[2]
+
+
+@numba.njit(cache=True)
+def expanded1(nu, M, T, with_damping):
+    """``φ_u, φ_v, φ_r`` of (11) and, if ``with_damping``, ``f_u, f_v, f_r`` of (12) into ``T``."""
+    u = nu[0]
+    v = nu[1]
+    r = nu[2]
+    m11, m22, m23, m33, mb33 = M[0], M[1], M[2], M[3], M[4]
+    T[T_U] = u
+    T[T_V] = v
+    T[T_R] = r
+    T[T_PHI] = (m22 * v * r + m23 * r * r) / m11
+    T[T_PHI + 1] = ((-m11 * m33 + m23 * m23) * u * r + (m22 * m23 - m11 * m23) * u * v) / mb33
+    T[T_PHI + 2] = ((m11 * m22 - m22 * m22) * u * v + (m11 * m23 - m22 * m23) * u * r) / mb33
+    if with_damping:
+        P = M[5:]
+        au = abs(u)
+        av = abs(v)
+        ar = abs(r)
+        d11 = -(P[4] + P[5] * au + P[6] * u * u)
+        d22 = -(P[7] + P[8] * av + P[9] * ar)
+        d23 = -(P[10] + P[11] * av + P[12] * ar)
+        d32 = -(P[13] + P[14] * av + P[15] * ar)
+        d33 = -(P[16] + P[17] * av + P[18] * ar)
+        T[T_F] = d11 * u / m11
+        T[T_F + 1] = -(m23 * d32 * v - m33 * d22 * v + m23 * d33 * r - m33 * d23 * r) / mb33
+        T[T_F + 2] = -(m23 * d22 * v - m22 * d32 * v - m22 * d33 * r + m23 * d23 * r) / mb33
+    else:
+        T[T_F] = 0.0
+        T[T_F + 1] = 0.0
+        T[T_F + 2] = 0.0
+
+
+# -- MBC, §3 ----------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def mbc_laws(x, T, M, q, out):
+    """Control laws (37)-(39) with observers (33), (35) for state ``x = [β, ξ_1, ξ_2]``.
+
+    ``out`` (10,): ``τ_u, τ_r, β̇, z_22, z_23, τ̂_wu, τ̂_wv, τ̂_wr, ∂h_1/∂β, ∂h_2/∂β``.
+    """
+    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    tr = np.empty(5)
+    Qi = np.empty((2, 2))
+    beta = x[0]
+    transverse1(beta, m22, m23, q[9], q[10], tr)
+    z22 = T[T_V] - T[T_ALPHA + 1] - tr[1]
+    z23 = T[T_R] - T[T_ALPHA + 2] - tr[2]
+    tw_u = x[1] + q[6] * T[T_Z21]
+    tw_v = x[2] + q[7] * z22
+    tw_r = x[3] + q[8] * z23
+    tau_u = m11 * (-q[5] * T[T_Z21] - T[T_PHI] + T[T_F] - tw_u + T[T_DALPHA] + T[T_CROSS])
+    zb22 = -q[3] * z22 - T[T_PHI + 1] + T[T_F + 1] + T[T_DALPHA + 1] - tw_v + T[T_CROSS + 1]
+    zb31 = -q[4] * z23 - T[T_PHI + 2] + T[T_F + 2] + T[T_DALPHA + 2] - tw_r + T[T_CROSS + 2]
+    q_inverse1(beta, tr[0], m22, m23, mb33, q[9], q[10], Qi)
+    out[0] = tau_u
+    out[1] = Qi[0, 0] * zb22 + Qi[0, 1] * zb31
+    out[2] = Qi[1, 0] * zb22 + Qi[1, 1] * zb31
+    out[3] = z22
+    out[4] = z23
+    out[5] = tw_u
+    out[6] = tw_v
+    out[7] = tw_r
+    out[8] = tr[3]
+    out[9] = tr[4]
+
+
+@numba.njit(cache=True)
+def mbc_deriv(x, T, M, q, tau_u, tau_r, dx, lw):
+    """``ẋ`` of the MBC state with the applied ``τ`` held: (39), (33), (35)."""
+    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    mbc_laws(x, T, M, q, lw)
+    beta_dot = lw[2]
+    q_v = -m23 / mb33 * tau_r - lw[8] * beta_dot  # Q [τ_r, β̇] of (28)
+    q_r = m22 / mb33 * tau_r - lw[9] * beta_dot
+    dx[0] = beta_dot
+    dx[1] = T[T_Z21] - q[6] * (T[T_PHI] - T[T_F] + tau_u / m11 - T[T_DALPHA] + lw[5])
+    dx[2] = lw[3] - q[7] * (T[T_PHI + 1] - T[T_F + 1] + q_v - T[T_DALPHA + 1]) - q[7] * lw[6]
+    dx[3] = lw[4] - q[8] * (T[T_PHI + 2] - T[T_F + 2] + q_r - T[T_DALPHA + 2]) - q[8] * lw[7]
+
+
+# -- ANNC, §4 ---------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def annc_laws(x, T, M, q, n1, n2, out):
+    """Control laws (55)-(57) with observers (51), (53); ``x = [β, ξ_3, ξ_4, Ŵ_1, Ŵ_2, Ŵ_3]``.
+
+    ``out`` (13,): ``τ_u, τ_r, β̇, z_22, z_23, d̂_wu, d̂_wv, d̂_wr, ∂h_1/∂β, ∂h_2/∂β, Ŵ_1ᵀS_1,
+    Ŵ_2ᵀS_2, Ŵ_3ᵀS_3``.
+    """
+    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    tr = np.empty(5)
+    Qi = np.empty((2, 2))
+    beta = x[0]
+    transverse1(beta, m22, m23, q[18], q[19], tr)
+    z22 = T[T_V] - T[T_ALPHA + 1] - tr[1]
+    z23 = T[T_R] - T[T_ALPHA + 2] - tr[2]
+    d_u = x[1] + q[12] * T[T_Z21]
+    d_v = x[2] + q[13] * z22
+    d_r = x[3] + q[14] * z23
+    nn1 = 0.0
+    for j in range(n1):
+        nn1 += x[4 + j] * T[N_TERMS + j]
+    nn2 = 0.0
+    nn3 = 0.0
+    for j in range(n2):
+        s2 = T[N_TERMS + n1 + j]
+        nn2 += x[4 + n1 + j] * s2
+        nn3 += x[4 + n1 + n2 + j] * s2
+    tau_u = m11 * (-q[3] * T[T_Z21] - T[T_PHI] + nn1 - q[15] * d_u + T[T_DALPHA] + T[T_CROSS])
+    zb22 = -q[4] * z22 - T[T_PHI + 1] + nn2 + T[T_DALPHA + 1] - q[16] * d_v + T[T_CROSS + 1]
+    zb31 = -q[5] * z23 - T[T_PHI + 2] + nn3 + T[T_DALPHA + 2] - q[17] * d_r + T[T_CROSS + 2]
+    q_inverse1(beta, tr[0], m22, m23, mb33, q[18], q[19], Qi)
+    out[0] = tau_u
+    out[1] = Qi[0, 0] * zb22 + Qi[0, 1] * zb31
+    out[2] = Qi[1, 0] * zb22 + Qi[1, 1] * zb31
+    out[3] = z22
+    out[4] = z23
+    out[5] = d_u
+    out[6] = d_v
+    out[7] = d_r
+    out[8] = tr[3]
+    out[9] = tr[4]
+    out[10] = nn1
+    out[11] = nn2
+    out[12] = nn3
+
+
+@numba.njit(cache=True)
+def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw):
+    """``ẋ`` of the ANNC state with the applied ``τ`` held: (57), (51), (53), (58)."""
+    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    annc_laws(x, T, M, q, n1, n2, lw)
+    beta_dot = lw[2]
+    z21 = T[T_Z21]
+    z22 = lw[3]
+    z23 = lw[4]
+    q_v = -m23 / mb33 * tau_r - lw[8] * beta_dot
+    q_r = m22 / mb33 * tau_r - lw[9] * beta_dot
+    kd3, kd41, kd42, kwu, kwv, kwr = q[12], q[13], q[14], q[15], q[16], q[17]
+    dx[0] = beta_dot
+    dx[1] = kwu * z21 - kd3 * (T[T_PHI] - lw[10] + tau_u / m11 - T[T_DALPHA]) - kd3 * kwu * lw[5]
+    dx[2] = kwv * z22 - kd41 * (T[T_PHI + 1] - T[T_DALPHA + 1] + kwv * lw[6]) - kd41 * (-lw[11] + q_v)
+    dx[3] = kwr * z23 - kd42 * (T[T_PHI + 2] - T[T_DALPHA + 2] + kwr * lw[7]) - kd42 * (-lw[12] + q_r)
+    g1, g2, g3, s1, s2, s3 = q[6], q[7], q[8], q[9], q[10], q[11]
+    for j in range(n1):  # (58), i = 1 adapts with z_21
+        dx[4 + j] = -g1 * (T[N_TERMS + j] * z21 + s1 * x[4 + j])
+    for j in range(n2):  # i = 2 with z_22, i = 3 with z_23 (ERRATA); S_2 = S_3 on Z_2 = [v, r]
+        sj = T[N_TERMS + n1 + j]
+        dx[4 + n1 + j] = -g2 * (sj * z22 + s2 * x[4 + n1 + j])
+        dx[4 + n1 + n2 + j] = -g3 * (sj * z23 + s3 * x[4 + n1 + n2 + j])
+
+
+@numba.njit(cache=True)
+def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
+    for j in range(n1):
+        d = u - c1[j, 0]
+        T[N_TERMS + j] = math.exp(-d * d / (factor * w1 * w1))
+    for j in range(n2):
+        dv = v - c2[j, 0]
+        dr = r - c2[j, 1]
+        T[N_TERMS + n1 + j] = math.exp(-(dv * dv + dr * dr) / (factor * w2 * w2))
+
+
+# -- the sampled-data step, both controllers ------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _deriv(kind, x, T, M, q, n1, n2, tu, tr, dx, lw):
+    if kind == 0:
+        mbc_deriv(x, T, M, q, tu, tr, dx, lw)
+    else:
+        annc_deriv(x, T, M, q, n1, n2, tu, tr, dx, lw)
+
+
+@numba.njit(cache=True)
+def controller_step(  # noqa: PLR0913
+    kind, t, eta, nu, tau_applied, ref_kind, ref_par, ref_ext, bnd, M, q, n1, n2, c1, c2,
+    state, x0, T, t_prev, start, substeps, tau_out, beta_dot_out, flags,
+):  # fmt: skip
+    """One sample of the reference controller ``kind`` (0 MBC, 1 ANNC) for ``N`` vehicles.
+
+    For each vehicle: re-initialise the state on ``start``; otherwise advance it from ``t_prev``
+    to ``t`` with the frozen sample ``T`` and the applied force held (``substeps`` RK4 steps);
+    restart it if it is no longer finite (``flags[:, 0]``); form the new sample terms from the
+    measurement; compute ``τ`` (set to 0 and flagged in ``flags[:, 1]`` if not finite).
+    """
+    nx = state.shape[1]
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    xs = np.empty(nx)
+    lw = np.empty(13)
+    ref = np.empty(9)
+    bv = np.empty((6, 3))
+    for i in range(t.shape[0]):
+        x = state[i]
+        Ti = T[i]
+        h = t[i] - t_prev[i]
+        if start[i]:
+            for j in range(nx):
+                x[j] = x0[j]
+        elif h > 0.0:
+            dt = h / substeps
+            tu = tau_applied[i, 0]
+            tr = tau_applied[i, 1]
+            Mi = M[i]
+            for _ in range(substeps):
+                _deriv(kind, x, Ti, Mi, q, n1, n2, tu, tr, k1, lw)
+                for j in range(nx):
+                    xs[j] = x[j] + 0.5 * dt * k1[j]
+                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k2, lw)
+                for j in range(nx):
+                    xs[j] = x[j] + 0.5 * dt * k2[j]
+                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k3, lw)
+                for j in range(nx):
+                    xs[j] = x[j] + dt * k3[j]
+                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k4, lw)
+                for j in range(nx):
+                    x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        bad = False
+        for j in range(nx):
+            if not math.isfinite(x[j]):
+                bad = True
+        flags[i, 0] = bad
+        if bad:  # never propagate NaN: restart this vehicle's controller state
+            for j in range(nx):
+                x[j] = x0[j]
+        # New sample terms from the measurement at t.
+        if ref_kind[i] >= 0:
+            UK.ref_eval(ref_kind[i], ref_par[i], t[i], ref)
+        else:
+            for j in range(9):
+                ref[j] = ref_ext[i, j]
+        UK.bound_eval(bnd[i], t[i], bv)
+        edge = q[11] if kind == 0 else q[20]
+        k1g = q[0:3]
+        virtual_control1(eta[i], nu[i], ref, bv, k1g, edge, Ti)
+        expanded1(nu[i], M[i], Ti, kind == 0)
+        if kind == 1:
+            rbf_into(Ti, n1, n2, nu[i, 0], nu[i, 1], nu[i, 2], c1, c2, q[21], q[22], q[23])
+        t_prev[i] = t[i]
+        if kind == 0:
+            mbc_laws(x, Ti, M[i], q, lw)
+        else:
+            annc_laws(x, Ti, M[i], q, n1, n2, lw)
+        if math.isfinite(lw[0]) and math.isfinite(lw[1]):
+            tau_out[i, 0] = lw[0]
+            tau_out[i, 1] = lw[1]
+            flags[i, 1] = False
+        else:
+            tau_out[i, 0] = 0.0
+            tau_out[i, 1] = 0.0
+            flags[i, 1] = True
+        beta_dot_out[i] = lw[2]
