@@ -27,7 +27,12 @@ ENV_ID = "UnderactuatedUSV-v0"
 MAX_EPISODE_STEPS = 4000
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="usv_gym.env:UnderactuatedUSVEnv", max_episode_steps=MAX_EPISODE_STEPS)
+    register(
+        id=ENV_ID,
+        entry_point="usv_gym.env:UnderactuatedUSVEnv",
+        vector_entry_point="usv_gym.vector_env:UnderactuatedUSVVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
 
 
 def make(scenario: str | Scenario = "paper", **kwargs):

@@ -185,19 +185,22 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
 @numba.njit(cache=True)
 def engine_step(  # noqa: PLR0913
     action, t, k, eta, nu, eta_m, nu_m, tau, dt, substeps, P, act_scale, act_limit, noise_std,
-    G, c, amp, omega, phase, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w,
-    ref_kind, ref_par, ref_ext, bnd, noise_draw, gm_draw, weights, max_speed, obs, rep,
+    G, c, amp, omega, phase, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed,
+    ref_kind, ref_par, ref_ext, bnd, noise_draw, gm_draw, weights, max_speed, active, obs, rep,
 ):  # fmt: skip
     """One control period for ``N`` vehicles (ARCHITECTURE's data flow, steps 5 then 1-2).
 
     ``action`` (N, 2) in [-1, 1]; ``noise_draw`` (N, 6) and ``gm_draw`` (N, 3) standard normals
     drawn by the caller from each env's ``np_random``; writes ``obs`` (N, 21) and ``rep``
-    (N, :data:`N_REPORT`) and updates the state arrays in place.
+    (N, :data:`N_REPORT`) and updates the state arrays in place.  Vehicles with ``active[i]``
+    false are left untouched (the vector env resets them instead of stepping them).
     """
     x = np.empty(6)
     work = np.empty((6, 6))
     bvals = np.empty((6, 3))
     for i in range(action.shape[0]):
+        if not active[i]:
+            continue
         tu = _clip(action[i, 0], -1.0, 1.0) * act_scale[i, 0]
         tr = _clip(action[i, 1], -1.0, 1.0) * act_scale[i, 1]
         tu = _clip(tu, -act_limit[i, 0], act_limit[i, 0])
@@ -220,7 +223,7 @@ def engine_step(  # noqa: PLR0913
             for j in range(3):
                 eta[i, j] = x[j]
                 nu[i, j] = x[3 + j]
-        gm_advance(i, dt[i], gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_draw[i])
+        gm_advance(i, dt[i], gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed, gm_draw[i])
         k[i] += 1
         t[i] = k[i] * dt[i]
         for j in range(3):
@@ -276,6 +279,7 @@ class Engine:
         self.act_scale = np.ones((n, 2))
         self.act_limit = np.full((n, 2), np.inf)
         self.noise_std = np.zeros((n, 6))
+        self.noise_on = np.zeros(n, dtype=bool)
         self.ref_kind = np.zeros(n, dtype=np.int64)
         self.ref_par = np.zeros((n, K.N_REF_PARAMS))
         self.ref_ext = np.zeros((n, 9))
@@ -293,6 +297,7 @@ class Engine:
         self.act_scale[i] = s.actuator.scale
         self.act_limit[i] = np.inf if s.actuator.limit is None else s.actuator.limit
         self.noise_std[i] = s.noise.eta_std + s.noise.nu_std
+        self.noise_on[i] = s.noise.enabled
         self.ref_kind[i] = s.reference.kind
         self.ref_par[i] = s.reference.params() if s.reference.kind >= 0 else 0.0
         self.bnd[i] = s.bounds.params()
@@ -334,32 +339,35 @@ class Engine:
         return ControllerInput(self.t.copy(), self.eta_m.copy(), self.nu_m.copy(), self.tau.copy())
 
     # -- step ---------------------------------------------------------------------------------
-    def step(self, action: np.ndarray, rngs: list[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
-        """Advance all vehicles one control period with normalised actions ``(N, 2)``.
+    def step(
+        self, action: np.ndarray, rngs: list[np.random.Generator], active: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Advance the vehicles (all, or those in ``active``) one period with actions ``(N, 2)``.
 
         Returns ``(obs, rep)``: float32 observations (N, 21) and the report rows (N, 34) (see
-        ``R_*``); both are fresh arrays.
+        ``R_*``); both are fresh arrays (inactive rows keep their last values).
         """
         n = self.n
+        act = np.ones(n, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
+        d = self.dist
         gm_draw = np.zeros((n, 3))
         noise_draw = np.zeros((n, 6))
-        d = self.dist
-        for i in range(n):
-            s = self.scenarios[i]
-            if d.gm_sigma_w[i, 0] > 0 or d.gm_sigma_w[i, 1] > 0 or d.gm_sigma_w[i, 2] > 0:
-                gm_draw[i] = rngs[i].normal(0.0, 1.0, 3)
-            if s.noise.enabled:
-                noise_draw[i] = rngs[i].normal(0.0, 1.0, 6)
-            if self.ref_kind[i] < 0:
-                self._user_references(np.array([i]), (self.k + 1) * self.dt)
-        obs = np.empty((n, OBS_DIM), dtype=np.float32)
-        rep = np.empty((n, N_REPORT))
+        # Random numbers in a fixed order per vehicle: the Gauss-Markov forcing (when due), then
+        # the measurement noise, each from that vehicle's generator.
+        for i in np.flatnonzero(act & d.draws_due(self.dt)):
+            gm_draw[i] = rngs[i].normal(0.0, 1.0, 3)
+        for i in np.flatnonzero(act & self.noise_on):
+            noise_draw[i] = rngs[i].normal(0.0, 1.0, 6)
+        for i in np.flatnonzero(act & (self.ref_kind < 0)):
+            self._user_references(np.array([i]), (self.k + 1) * self.dt)
+        obs = self.obs.copy()
+        rep = self.rep.copy()
         engine_step(
             np.ascontiguousarray(action, dtype=np.float64), self.t, self.k, self.eta, self.nu, self.eta_m,
             self.nu_m, self.tau, self.dt, self.substeps, self.P, self.act_scale, self.act_limit, self.noise_std,
-            d.G, d.c, d.amp, d.omega, d.phase, d.gm_T, d.gm_sigma_w, d.gm_wmax, d.gm_b, d.gm_w,
-            self.ref_kind, self.ref_par, self.ref_ext, self.bnd, noise_draw, gm_draw, self.weights,
-            self.max_speed, obs, rep,
+            d.G, d.c, d.amp, d.omega, d.phase, d.gm_T, d.gm_sigma_w, d.gm_wmax, d.gm_b, d.gm_w, d.gm_hold,
+            d.gm_elapsed, self.ref_kind, self.ref_par, self.ref_ext, self.bnd, noise_draw, gm_draw, self.weights,
+            self.max_speed, act, obs, rep,
         )  # fmt: skip
         self.obs, self.rep = obs, rep
         return obs, rep

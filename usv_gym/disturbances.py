@@ -56,6 +56,8 @@ class DisturbanceState:
     gm_wmax: np.ndarray  # (N, 3) bound of the held forcing
     gm_b: np.ndarray  # (N, 3) state at the start of the period
     gm_w: np.ndarray  # (N, 3) forcing held over the period
+    gm_hold: np.ndarray  # (N,) s, how long a forcing draw is held
+    gm_elapsed: np.ndarray  # (N,) s since the last draw
 
     @classmethod
     def zeros(cls, n: int) -> DisturbanceState:
@@ -64,7 +66,7 @@ class DisturbanceState:
         return cls(
             G=np.zeros((n, 3, 3)), c=z3.copy(), amp=zk.copy(), omega=zk.copy(), phase=zk.copy(),
             gm_T=np.ones((n, 3)), gm_sigma_w=z3.copy(), gm_wmax=z3.copy(),
-            gm_b=z3.copy(), gm_w=z3.copy(),
+            gm_b=z3.copy(), gm_w=z3.copy(), gm_hold=np.ones(n), gm_elapsed=np.zeros(n),
         )  # fmt: skip
 
     @property
@@ -72,13 +74,20 @@ class DisturbanceState:
         """(N,) bool: which vehicles have a Gauss-Markov component (and so draw numbers)."""
         return np.any(self.gm_sigma_w > 0, axis=1)
 
+    def draws_due(self, h: np.ndarray | float) -> np.ndarray:
+        """(N,) bool: the vehicles that draw a new forcing at the end of a period of length ``h``."""
+        return self.gm_active & (self.gm_elapsed + h >= self.gm_hold - 1e-9)
+
     def advance(self, h: float, rngs: list[np.random.Generator]) -> None:
-        """Move the Gauss-Markov state over one period and draw the next held forcing."""
+        """Move the Gauss-Markov state over one period and, when its hold time is up, draw the
+        next held forcing."""
         draws = np.zeros((len(rngs), 3))
-        for i in np.flatnonzero(self.gm_active):
+        due = self.draws_due(h)
+        for i in np.flatnonzero(due):
             draws[i] = rngs[i].normal(0.0, 1.0, 3)
         for i in range(len(rngs)):
-            gm_advance(i, h, self.gm_T, self.gm_sigma_w, self.gm_wmax, self.gm_b, self.gm_w, draws[i])
+            gm_advance(i, h, self.gm_T, self.gm_sigma_w, self.gm_wmax, self.gm_b, self.gm_w,
+                       self.gm_hold, self.gm_elapsed, draws[i])  # fmt: skip
 
     def force(self, t: np.ndarray, t_k: np.ndarray) -> np.ndarray:
         """``τ_w`` at times ``t`` (N,) for periods starting at ``t_k`` (N,), shape (N, 3)."""
@@ -121,15 +130,20 @@ disturbance_force = _force_into
 
 
 @numba.njit(cache=True)
-def gm_advance(i, h, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, draw):
-    """Gauss-Markov state of vehicle ``i`` over one period ``h``: exact for the held forcing,
-    then the next forcing ``clip(σ_w · draw, ±w_max)`` from standard normals ``draw`` (3,)."""
+def gm_advance(i, h, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed, draw):
+    """Gauss-Markov state of vehicle ``i`` over one period ``h`` (exact for the held forcing);
+    when the hold time is up, the next forcing is ``clip(σ_w · draw, ±w_max)`` from standard
+    normals ``draw`` (3,)."""
     for a in range(3):
         phi = math.exp(-h / gm_T[i, a])
         gm_b[i, a] = gm_b[i, a] * phi + gm_T[i, a] * gm_w[i, a] * (1.0 - phi)
-        if gm_sigma_w[i, a] > 0.0:
-            w = draw[a] * gm_sigma_w[i, a]
-            gm_w[i, a] = min(max(w, -gm_wmax[i, a]), gm_wmax[i, a])
+    gm_elapsed[i] += h
+    if gm_elapsed[i] >= gm_hold[i] - 1e-9:
+        gm_elapsed[i] = 0.0
+        for a in range(3):
+            if gm_sigma_w[i, a] > 0.0:
+                w = draw[a] * gm_sigma_w[i, a]
+                gm_w[i, a] = min(max(w, -gm_wmax[i, a]), gm_wmax[i, a])
 
 
 @dataclass(frozen=True)
@@ -154,6 +168,8 @@ class Disturbance:
         st.gm_wmax[i] = 0.0
         st.gm_b[i] = 0.0
         st.gm_w[i] = 0.0
+        st.gm_hold[i] = 1.0
+        st.gm_elapsed[i] = 0.0
 
 
 @dataclass(frozen=True)
@@ -199,14 +215,18 @@ class ConstantDisturbance(Disturbance):
 class GaussMarkovDisturbance(Disturbance):
     """A current-like first-order Gauss-Markov load, ``ḃ = -b/T + w``, plus a mean.
 
-    ``std`` is the stationary standard deviation of ``b``; ``max_rate`` bounds ``|ḃ|``
-    (the held forcing is clipped to ``max_rate / 2`` and the state to ``T max_rate / 2``).
+    The forcing ``w`` is a Gaussian draw held for ``hold`` seconds (rounded up to whole control
+    periods), so the load is continuous with a bounded rate: ``|w| ≤ max_rate/2`` and
+    ``|b| ≤ T max_rate/2`` give ``|ḃ| ≤ max_rate``.  ``std`` is the stationary standard deviation
+    of ``b`` (the forcing's std is set from it, ``T`` and ``hold``); ``max_rate`` must leave the
+    forcing at least 2.5 of its standard deviations before it clips, or construction fails.
     """
 
     mean: tuple[float, float, float] = (0.0, 0.0, 0.0)  # N, N, N·m
     std: tuple[float, float, float] = (0.3, 0.3, 0.1)  # N, N, N·m
     time_constant: tuple[float, float, float] = (20.0, 20.0, 20.0)  # s
-    max_rate: tuple[float, float, float] = (0.2, 0.2, 0.07)  # N/s, N/s, N·m/s
+    max_rate: tuple[float, float, float] = (0.4, 0.4, 0.14)  # N/s, N/s, N·m/s
+    hold: float = 2.0  # s
     name: ClassVar[str] = "gauss-markov"
 
     def __post_init__(self) -> None:
@@ -218,18 +238,34 @@ class GaussMarkovDisturbance(Disturbance):
             self, "time_constant", _v.vector(o, "time_constant", self.time_constant, 3, positive_only=True)
         )
         object.__setattr__(self, "max_rate", _v.vector(o, "max_rate", self.max_rate, 3, positive_only=True))
+        _v.positive(o, "hold", self.hold)
+        need = 2.0 * 2.5 * self.forcing_std(self.hold)
+        if np.any(np.asarray(self.max_rate) < need):
+            raise ValueError(
+                f"{o}.max_rate {self.max_rate!r} is too small for std {self.std!r} with time_constant "
+                f"{self.time_constant!r} and hold {self.hold!r}: the held forcing would clip and the "
+                f"load would not reach its std; use max_rate >= {tuple(round(float(x), 4) for x in need)}"
+            )
+
+    def forcing_std(self, hold: float) -> np.ndarray:
+        """Std of the held forcing that makes ``std`` the stationary std of ``b`` (exact for a
+        piecewise-constant forcing: ``var b = T² σ_w² (1 - φ)/(1 + φ)``, ``φ = e^{-hold/T}``)."""
+        T = np.asarray(self.time_constant)
+        phi = np.exp(-hold / T)
+        return np.asarray(self.std) / (T * np.sqrt((1.0 - phi) / (1.0 + phi)))
 
     def fill(self, st, i, rng, vessel, *, period: float = 0.02):
         super().fill(st, i, rng, vessel)
         T = np.asarray(self.time_constant)
         std = np.asarray(self.std)
-        phi = np.exp(-period / T)
+        hold = period * max(1, math.ceil(self.hold / period - 1e-9))
         st.G[i] = self.scale * np.eye(3)
         st.c[i] = self.mean
         st.gm_T[i] = T
-        # Discrete forcing std that makes std the stationary std of b at this period.
-        st.gm_sigma_w[i] = std * np.sqrt(1.0 - phi**2) / (T * (1.0 - phi))
+        st.gm_sigma_w[i] = self.forcing_std(hold)
         st.gm_wmax[i] = 0.5 * np.asarray(self.max_rate)
+        st.gm_hold[i] = hold
+        st.gm_elapsed[i] = 0.0
         st.gm_b[i] = np.clip(rng.normal(0.0, 1.0, 3) * std, -T * st.gm_wmax[i], T * st.gm_wmax[i])
         st.gm_w[i] = np.clip(rng.normal(0.0, 1.0, 3) * st.gm_sigma_w[i], -st.gm_wmax[i], st.gm_wmax[i])
 

@@ -98,8 +98,9 @@ def vessel_acceleration(nu: np.ndarray, tau: np.ndarray, tau_w: np.ndarray, p: V
 
 
 def kinetic_energy(nu: np.ndarray, p: VesselParams) -> np.ndarray:
-    """``½ νᵀ M ν`` (J), shape ``(N,)``: it decays without input or disturbance (D's symmetric
-    part is positive definite for the paper's Table 1) because ``νᵀ C(ν) ν = 0``."""
+    """``½ νᵀ M ν`` (J), shape ``(N,)``.  Since ``νᵀ C(ν) ν = 0``, ``d/dt ½ νᵀMν = -νᵀD(ν)ν``
+    without input or disturbance: it decays wherever D's symmetric part is positive definite,
+    which for the paper's Table 1 holds for |u|, |v|, |r| up to about 1.5 (not for every ν)."""
     return 0.5 * np.einsum("ni,ij,nj->n", nu, p.mass_matrix(), nu)
 
 

@@ -45,10 +45,10 @@ def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
 
 def validate_action(action: Any, shape: tuple[int, ...] = (2,)) -> np.ndarray:
     """The action as float64 of ``shape``, clipped to [-1, 1]; NaN/inf or a wrong shape raise."""
-    try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"action must be numeric with shape {shape}, got {action!r}") from exc
+    raw = np.asarray(action)
+    if raw.dtype.kind not in "fiu":  # bools, complex numbers, strings and objects are refused
+        raise ValueError(f"action must be real numbers with shape {shape}, got dtype {raw.dtype}: {action!r}")
+    a = raw.astype(np.float64, copy=False)
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {action!r}")
     if not np.isfinite(a).all():

@@ -186,7 +186,7 @@ def _lab() -> Scenario:
             mean=(0.2, 0.1, 0.0),
             std=(0.2, 0.2, 0.05),
             time_constant=(30.0, 30.0, 30.0),
-            max_rate=(0.1, 0.1, 0.03),
+            max_rate=(0.25, 0.25, 0.06),
         ),  # fmt: skip
         actuator=Actuator(scale=(2.0, 1.5), limit=(2.0, 1.5)),
         eta0=(0.0, 0.3, -0.5),

@@ -1,0 +1,256 @@
+"""Disturbance models τ_w(t) of eq. (1): the §5 load, Gauss-Markov current, waves, constants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usv_gym.disturbances import (
+    DISTURBANCES,
+    ConstantDisturbance,
+    DisturbanceState,
+    GaussMarkovDisturbance,
+    NoDisturbance,
+    PaperDisturbance,
+    WaveDisturbance,
+    fill_state,
+)
+from usv_gym.params import PAPER_TABLE1, SKJETNE_2004
+
+H = 0.02  # control period (s)
+
+
+def _state(dist, seed=0, n=1, vessel=PAPER_TABLE1, period=H):
+    st = DisturbanceState.zeros(n)
+    rngs = [np.random.default_rng([seed, i]) for i in range(n)]
+    for i in range(n):
+        fill_state(dist, st, i, rngs[i], vessel, period)
+    return st, rngs
+
+
+def _arrays(st: DisturbanceState) -> dict[str, np.ndarray]:
+    return {f: getattr(st, f).copy() for f in st.__dataclass_fields__}
+
+
+def _at_times(st: DisturbanceState, t: np.ndarray, t_k: np.ndarray | float) -> np.ndarray:
+    """Vehicle 0's τ_w at many times ``t`` (periods starting at ``t_k``), shape (len(t), 3)."""
+    big = DisturbanceState(*(np.repeat(getattr(st, f)[:1], t.size, 0) for f in st.__dataclass_fields__))
+    return big.force(t, np.broadcast_to(np.asarray(t_k, dtype=float), t.shape).copy())
+
+
+def test_force_rejects_times_of_the_wrong_length():
+    """DisturbanceState.force takes one time per vehicle; other shapes raise instead of reading past the arrays."""
+    st, _ = _state(PaperDisturbance(), n=2)
+    with pytest.raises(ValueError, match="shape"):
+        st.force(np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="shape"):
+        st.force(np.zeros(2), np.zeros(1))
+
+
+def test_paper_disturbance_formula():
+    """PaperDisturbance is τ_w = 0.5 M [1.5 + sin t, 1.5 + cos t, 1.5 + sin t]ᵀ of §5, for any vessel."""
+    t = np.linspace(0.0, 40.0, 301)
+    for vessel in (PAPER_TABLE1, SKJETNE_2004):
+        st, _ = _state(PaperDisturbance(), vessel=vessel, n=t.size)
+        # The §5 load is a pure function of t: the period start t_k does not matter.
+        f = st.force(t, t - 0.013)
+        expected = 0.5 * (vessel.mass_matrix() @ np.stack([1.5 + np.sin(t), 1.5 + np.cos(t), 1.5 + np.sin(t)])).T
+        np.testing.assert_allclose(f, expected, rtol=1e-13, atol=1e-12)
+    # The magnitude is 6 to 43 N as ERRATA states.
+    f = st.force(t, t)[:, :2]
+    assert 6.0 < np.abs(f).min() and np.abs(f).max() < 44.0
+
+
+def test_no_disturbance_is_zero_and_constant_is_constant():
+    """NoDisturbance gives τ_w ≡ 0; ConstantDisturbance gives scale·force at every time."""
+    t = np.linspace(0, 100, 7)
+    st, _ = _state(NoDisturbance(), n=t.size)
+    np.testing.assert_array_equal(st.force(t, t), 0.0)
+    st, _ = _state(ConstantDisturbance(scale=2.0, force=(1.0, -0.5, 0.25)), n=t.size)
+    np.testing.assert_allclose(st.force(t, t), np.tile([2.0, -1.0, 0.5], (t.size, 1)), atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    "cls", [PaperDisturbance, ConstantDisturbance, GaussMarkovDisturbance, WaveDisturbance], ids=lambda c: c.name
+)
+def test_scale_multiplies_force_linearly(cls):
+    """τ_w(scale = s) = s · τ_w(scale = 1) for every model (same seed), including s = 0."""
+    t = np.linspace(0.0, 30.0, 50)
+    st1, _ = _state(cls(scale=1.0), seed=3, n=t.size)
+    base = st1.force(t, t - 0.01)
+    assert np.abs(base).max() > 0.01
+    for s in (0.0, 0.37, 2.5):
+        sts, _ = _state(cls(scale=s), seed=3, n=t.size)
+        np.testing.assert_allclose(sts.force(t, t - 0.01), s * base, rtol=1e-12, atol=1e-14)
+
+
+def test_registry_names():
+    """Every disturbance model is registered under its name."""
+    assert set(DISTURBANCES) == {"none", "paper", "constant", "gauss-markov", "wave"}
+    for name, cls in DISTURBANCES.items():
+        assert cls.name == name
+
+
+# -- Gauss-Markov ----------------------------------------------------------------------------------
+
+
+def _tight(std, time_constant, hold):
+    """A Gauss-Markov load whose max_rate is exactly the smallest one construction accepts."""
+    probe = GaussMarkovDisturbance(std=std, time_constant=time_constant, hold=hold, max_rate=(1e9,) * 3)
+    return GaussMarkovDisturbance(
+        std=std, time_constant=time_constant, hold=hold, max_rate=tuple(5.0 * probe.forcing_std(hold) + 1e-12)
+    )
+
+
+CLIPPED = _tight((0.5, 0.5, 0.2), (2.0, 5.0, 1.0), H)
+
+
+def test_gauss_markov_refuses_a_rate_bound_that_cannot_carry_its_std():
+    """A max_rate too small for the std (the forcing would clip most of the time) fails at construction."""
+    with pytest.raises(ValueError, match=r"GaussMarkovDisturbance\.max_rate .* too small"):
+        GaussMarkovDisturbance(std=(5.0, 5.0, 2.0), time_constant=(2.0, 5.0, 1.0), max_rate=(0.5, 0.2, 0.1))
+
+
+def _gm_path(dist, periods, seed=0, samples=10):
+    """Force sampled ``samples`` times inside each period (both ends included), over ``periods`` periods."""
+    st, rngs = _state(dist, seed=seed)
+    s = np.linspace(0.0, H, samples + 1)
+    rows = []
+    for k in range(periods):
+        tk = k * H
+        rows.append(_at_times(st, tk + s, tk))
+        st.advance(H, rngs)
+    return np.array(rows), s  # (periods, samples + 1, 3)
+
+
+def test_gauss_markov_continuous_across_periods():
+    """The held-forcing Gauss-Markov load is continuous: its value at the end of period k equals the start of k+1."""
+    f, _ = _gm_path(GaussMarkovDisturbance(), 300)
+    np.testing.assert_allclose(f[:-1, -1], f[1:, 0], rtol=0, atol=1e-12)
+    # and it does move (the test is not vacuous)
+    assert np.ptp(f[:, 0, 0]) > 1e-3
+
+
+@pytest.mark.parametrize(
+    "dist",
+    [
+        GaussMarkovDisturbance(),
+        # The tightest rate bound construction accepts (2.5 forcing stds), so clipping does happen.
+        CLIPPED,
+        GaussMarkovDisturbance(scale=3.0, mean=(1.0, -1.0, 0.2)),
+    ],
+    ids=["default", "clipped", "scaled"],
+)
+def test_gauss_markov_rate_bounded(dist):
+    """|dτ_w/dt| ≤ scale·max_rate within and across periods (ḃ = -b/T + w with |b| ≤ T w_max, |w| ≤ w_max)."""
+    f, s = _gm_path(dist, 500, samples=8)
+    flat = np.concatenate([f[:, :-1].reshape(-1, 3), f[-1:, -1]])  # one time grid of step H/8
+    rate = np.abs(np.diff(flat, axis=0)) / (s[1] - s[0])
+    bound = dist.scale * np.asarray(dist.max_rate)
+    assert np.all(rate <= bound * (1 + 1e-9))
+    if dist is CLIPPED:  # at the tightest accepted bound it is approached, so it is the one tested
+        assert np.all(rate.max(axis=0) > 0.3 * bound)
+
+
+def test_gauss_markov_state_stays_inside_clip():
+    """The Gauss-Markov state never leaves |b| ≤ T·max_rate/2, which the rate bound relies on."""
+    dist = CLIPPED
+    st, rngs = _state(dist)
+    lim = np.asarray(dist.time_constant) * np.asarray(dist.max_rate) / 2
+    for _ in range(2000):
+        st.advance(H, rngs)
+        assert np.all(np.abs(st.gm_b[0]) <= lim * (1 + 1e-12))
+        assert np.all(np.abs(st.gm_w[0]) <= np.asarray(dist.max_rate) / 2)
+
+
+def _empirical_std(dist, n=8, steps=20000):
+    st, rngs = _state(dist, n=n, seed=11)
+    b = np.empty((steps, n, 3))
+    for k in range(steps):
+        st.advance(H, rngs)
+        b[k] = st.gm_b
+    return b.reshape(-1, 3).std(axis=0), b.reshape(-1, 3).mean(axis=0)
+
+
+def test_gauss_markov_stationary_std():
+    """With a non-binding rate bound the stationary std of b equals ``std`` (discretised first-order GM)."""
+    dist = GaussMarkovDisturbance(std=(0.3, 0.6, 0.1), time_constant=(1.0, 1.0, 0.5), max_rate=(1e3, 1e3, 1e3), hold=H)
+    std, mean = _empirical_std(dist)
+    np.testing.assert_allclose(std, dist.std, rtol=0.1)
+    assert np.all(np.abs(mean) < 0.3 * np.asarray(dist.std))
+
+
+def test_gauss_markov_default_parameters_reach_documented_std():
+    """With its default parameters (forcing held 2 s) the load has the documented stationary std."""
+    dist = GaussMarkovDisturbance()
+    std, _ = _empirical_std(dist, n=16, steps=40000)
+    np.testing.assert_allclose(std, dist.std, rtol=0.25)
+
+
+def test_gauss_markov_adds_mean():
+    """The Gauss-Markov load is G(mean + b): its long-run average is scale·mean."""
+    dist = GaussMarkovDisturbance(scale=2.0, mean=(1.0, -0.5, 0.2), std=(0.1, 0.1, 0.05), time_constant=(0.5,) * 3,
+                                  max_rate=(1e3,) * 3)  # fmt: skip
+    st, rngs = _state(dist)
+    acc = np.zeros(3)
+    for k in range(5000):
+        acc += st.force(np.array([k * H]), np.array([k * H]))[0]
+        st.advance(H, rngs)
+    np.testing.assert_allclose(acc / 5000, [2.0, -1.0, 0.4], atol=0.05)
+
+
+# -- waves -----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_wave_rms(seed):
+    """The wave load has per-axis RMS ``rms`` about its mean (K sinusoids of amplitude rms·sqrt(2/K))."""
+    dist = WaveDisturbance(rms=(0.5, 0.8, 0.2), mean=(0.1, 0.0, -0.05), n_components=6)
+    t = np.arange(0.0, 4000.0, 0.25)
+    st = DisturbanceState.zeros(1)
+    fill_state(dist, st, 0, np.random.default_rng(seed), PAPER_TABLE1, H)
+    f = _at_times(st, t, t)
+    np.testing.assert_allclose(f.mean(axis=0), dist.mean, atol=0.05)
+    np.testing.assert_allclose(np.sqrt(((f - np.asarray(dist.mean)) ** 2).mean(axis=0)), dist.rms, rtol=0.12)
+    # Frequencies stay inside omega_range.
+    k = dist.n_components
+    assert np.all((st.omega[0, :k] >= 0.5) & (st.omega[0, :k] <= 1.5))
+    np.testing.assert_array_equal(st.amp[0, k:], 0.0)
+
+
+# -- seeding ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dist", [GaussMarkovDisturbance(), WaveDisturbance()], ids=["gm", "wave"])
+def test_same_seed_identical_arrays(dist):
+    """Random parts come only from the generator passed in: equal seeds give identical arrays, others differ."""
+    a, ra = _state(dist, seed=5)
+    b, rb = _state(dist, seed=5)
+    c, rc = _state(dist, seed=6)
+    for _ in range(50):
+        for st, r in ((a, ra), (b, rb), (c, rc)):
+            st.advance(H, r)
+    arr_a, arr_b, arr_c = _arrays(a), _arrays(b), _arrays(c)
+    for k in arr_a:
+        np.testing.assert_array_equal(arr_a[k], arr_b[k])
+    random_fields = ("gm_b", "gm_w") if isinstance(dist, GaussMarkovDisturbance) else ("omega", "phase")
+    assert any(not np.array_equal(arr_a[k], arr_c[k]) for k in random_fields)
+
+
+def test_fill_resets_previous_contents():
+    """Filling a vehicle overwrites every array, so no state of a previous model survives a reset."""
+    st, rngs = _state(WaveDisturbance())
+    fill_state(GaussMarkovDisturbance(), st, 0, rngs[0], PAPER_TABLE1, H)
+    fill_state(NoDisturbance(), st, 0, rngs[0], PAPER_TABLE1, H)
+    fresh = DisturbanceState.zeros(1)
+    for k, v in _arrays(fresh).items():
+        np.testing.assert_array_equal(getattr(st, k), v, err_msg=k)
+
+
+def test_fill_leaves_other_vehicles_alone():
+    """Filling vehicle i of a batch does not touch vehicle j's arrays."""
+    st, _ = _state(WaveDisturbance(), n=2)
+    before = {k: v[1].copy() for k, v in _arrays(st).items()}
+    fill_state(PaperDisturbance(), st, 0, np.random.default_rng(0), PAPER_TABLE1, H)
+    for k, v in before.items():
+        np.testing.assert_array_equal(getattr(st, k)[1], v, err_msg=k)

@@ -1,0 +1,181 @@
+"""A native vector env: ``N`` vehicles stepped by one compiled call of the shared engine.
+
+``gym.make_vec("UnderactuatedUSV-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+returns :class:`UnderactuatedUSVVectorEnv`.  It follows Gymnasium's next-step autoreset: the
+step after an env ends resets it (its action is ignored; reward 0, not terminated).  Env ``i``
+seeded with ``s`` produces the same trajectory as a single env reset with ``seed=s`` (with
+``reset(seed=s)``, env ``i`` gets ``s + i``, as Gymnasium's own vector envs do).  ``info`` holds
+arrays with a leading axis ``N`` (and Gymnasium's ``_key`` masks).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from usv_gym.core import (
+    FAULTS,
+    OBS_DIM,
+    R_COST,
+    R_E,
+    R_EFFORT,
+    R_FAULT,
+    R_LOW,
+    R_MARGIN,
+    R_REF,
+    R_REWARD,
+    R_TRACK,
+    R_UP,
+    R_VIOL,
+    R_VIOLPEN,
+    R_Z,
+    ControllerInput,
+    Engine,
+    RewardWeights,
+)
+from usv_gym.env import observation_bounds
+from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
+
+__all__ = ["UnderactuatedUSVVectorEnv"]
+
+
+class UnderactuatedUSVVectorEnv(VectorEnv):
+    """``num_envs`` copies of ``UnderactuatedUSV-v0`` in one engine (same arguments as the env,
+    plus ``max_episode_steps``, which the registration passes)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | Scenario = "paper",
+        *,
+        sampler: ScenarioSampler | bool | None = None,
+        terminate_on_violation: bool = True,
+        reward_weights: RewardWeights | None = None,
+        max_speed: float = 100.0,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; use the single env with render_mode='rgb_array'")
+        if max_episode_steps is not None and (not isinstance(max_episode_steps, int) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}")
+        if not isinstance(terminate_on_violation, bool):
+            raise ValueError(f"terminate_on_violation must be a bool, got {terminate_on_violation!r}")
+        self.base_scenario = get_scenario(scenario, **overrides)
+        self.sampler = ScenarioSampler() if sampler is True else (sampler or None)
+        if self.sampler is not None and not isinstance(self.sampler, ScenarioSampler):
+            raise ValueError(f"sampler must be a ScenarioSampler, True or None, got {sampler!r}")
+        reward_weights = RewardWeights() if reward_weights is None else reward_weights
+        self.num_envs = num_envs
+        self.terminate_on_violation = terminate_on_violation
+        self.max_episode_steps = max_episode_steps
+        self.render_mode = None
+        self.engine = Engine([self.base_scenario] * num_envs, reward=reward_weights, max_speed=max_speed)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        low, high = observation_bounds()
+        self.single_observation_space = spaces.Box(low, high, (OBS_DIM,), np.float32)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self._rngs: list[np.random.Generator] | None = None
+        self._done = np.zeros(num_envs, dtype=bool)
+
+    # -- the documented path for controllers -------------------------------------------------------
+    @property
+    def scenarios(self) -> list[Scenario]:
+        return self.engine.scenarios
+
+    def controller_input(self) -> ControllerInput:
+        return self.engine.controller_input()
+
+    # -- Gymnasium API ---------------------------------------------------------------------------
+    def _reset_one(self, i: int, options: dict | None) -> None:
+        scen = self.base_scenario
+        if options and "scenario" in options:
+            scen = get_scenario(options["scenario"])
+        elif self.sampler is not None:
+            scen = self.sampler.sample(self._rngs[i])
+        self.engine.reset_vehicle(i, scen, self._rngs[i])
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"reset(seed=...) needs {n} seeds, got {len(seeds)}")
+        if self._rngs is None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        else:
+            for i, s in enumerate(seeds):
+                if s is not None:
+                    self._rngs[i] = seeding.np_random(s)[0]
+        for i in range(n):
+            self._reset_one(i, options)
+        self._done[:] = False
+        obs, rep = self.engine.report()
+        return obs.copy(), self._infos(rep, np.zeros(n, dtype=np.int64))
+
+    def step(self, actions):
+        if self._rngs is None:
+            raise ResetNeeded("call reset() before step()")
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape {(self.num_envs, 2)}, got {a.shape}")
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()
+            raise ValueError(f"actions must be finite; envs {bad} got {a[bad].tolist()}")
+        # Next-step autoreset: the envs that ended last step restart now instead of stepping.
+        restarted = self._done.copy()
+        for i in np.flatnonzero(restarted):
+            self._reset_one(int(i), None)
+        obs, rep = self.engine.step(a, self._rngs, active=~restarted)
+        faults = np.where(restarted, 0, rep[:, R_FAULT].astype(np.int64))
+        terminated = ~restarted & ((faults != 0) | ((rep[:, R_VIOL] > 0) & self.terminate_on_violation))
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = ~restarted & (self.engine.k >= self.max_episode_steps) & ~terminated
+        reward = np.where(restarted, 0.0, rep[:, R_REWARD])
+        self._done = terminated | truncated
+        return obs, reward, terminated, truncated, self._infos(rep, faults)
+
+    def _infos(self, rep: np.ndarray, faults: np.ndarray) -> dict[str, Any]:
+        e = self.engine
+        info: dict[str, Any] = {
+            "t": e.t.copy(),
+            "state": {"eta": e.eta.copy(), "nu": e.nu.copy()},
+            "measurement": {"eta": e.eta_m.copy(), "nu": e.nu_m.copy()},
+            "reference": {
+                "eta_d": rep[:, R_REF : R_REF + 3].copy(),
+                "deta_d": rep[:, R_REF + 3 : R_REF + 6].copy(),
+                "ddeta_d": rep[:, R_REF + 6 : R_REF + 9].copy(),
+            },
+            "bounds": {"low": rep[:, R_LOW : R_LOW + 3].copy(), "up": rep[:, R_UP : R_UP + 3].copy()},
+            "error": rep[:, R_E : R_E + 3].copy(),
+            "margin": rep[:, R_MARGIN : R_MARGIN + 3].copy(),
+            "z": rep[:, R_Z : R_Z + 3].copy(),
+            "violation": rep[:, R_VIOL] > 0,
+            "cost": rep[:, R_COST].copy(),
+            "fault": np.array([FAULTS[int(f)] for f in faults], dtype=object),
+            "tau": e.tau.copy(),
+            "reward_tracking": rep[:, R_TRACK].copy(),
+            "reward_effort": rep[:, R_EFFORT].copy(),
+            "reward_violation": rep[:, R_VIOLPEN].copy(),
+        }
+        mask = np.ones(self.num_envs, dtype=bool)
+        for k in list(info):
+            info[f"_{k}"] = mask
+        return info
