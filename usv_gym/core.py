@@ -109,7 +109,9 @@ def time_functions(
 # -- report layout (one row per vehicle) ---------------------------------------------------------
 R_E, R_MARGIN, R_Z, R_NE, R_LOW, R_UP, R_REF = 0, 3, 6, 9, 12, 15, 18  # R_REF: η_d, η̇_d, η̈_d (9)
 R_VIOL, R_COST, R_TRACK, R_EFFORT, R_VIOLPEN, R_REWARD, R_FAULT = 27, 28, 29, 30, 31, 32, 33
-N_REPORT = 34
+# A copy of the state in the same fresh row, so an env's info can be views of it, never copies.
+R_ETA, R_NU, R_ETAM, R_NUM, R_TAU, R_T = 34, 37, 40, 43, 46, 48
+N_REPORT = 49
 
 FAULTS = {0: None, 1: "non-finite state", 2: "diverged: a body velocity exceeded max_speed"}
 
@@ -179,6 +181,11 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
         rep[R_UP + a] = up
     rep[R_VIOL] = viol
     rep[R_COST] = viol
+    for a in range(3):
+        rep[R_ETA + a] = eta[i, a]
+        rep[R_ETAM + a] = eta_m_row[a]
+        rep[R_NUM + a] = nu_m_row[a]
+    rep[R_T] = t
     _observe_into(obs, eta_m_row, nu_m_row, ref, bvals[0], bvals[1])
 
 
@@ -231,6 +238,10 @@ def engine_step(  # noqa: PLR0913
             nu_m[i, j] = nu[i, j] + noise_draw[i, 3 + j] * noise_std[i, 3 + j]
         r = rep[i]
         _report_into(r, obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd, bvals)
+        for a in range(3):
+            r[R_NU + a] = nu[i, a]
+        r[R_TAU] = tu
+        r[R_TAU + 1] = tr
         ne = 0.0
         for a in range(3):
             ne += min(r[R_NE + a], 10.0) ** 2
@@ -242,13 +253,17 @@ def engine_step(  # noqa: PLR0913
 
 
 @numba.njit(cache=True)
-def engine_report(t, eta, eta_m, nu_m, ref_kind, ref_par, ref_ext, bnd, idx, obs, rep):
+def engine_report(t, eta, nu, eta_m, nu_m, ref_kind, ref_par, ref_ext, bnd, idx, obs, rep):
     """Report and observation of the vehicles ``idx`` at their current time (after a reset)."""
     bvals = np.empty((6, 3))
     for i in idx:
         _report_into(rep[i], obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd, bvals)
-        for j in range(R_TRACK, N_REPORT):
+        for j in range(R_TRACK, R_FAULT + 1):
             rep[i, j] = 0.0
+        for a in range(3):
+            rep[i, R_NU + a] = nu[i, a]
+        rep[i, R_TAU] = 0.0
+        rep[i, R_TAU + 1] = 0.0
 
 
 class Engine:
@@ -286,6 +301,10 @@ class Engine:
         self.bnd = np.zeros((n, 6, 3))
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self.rep = np.zeros((n, N_REPORT))
+        self._all_active = np.ones(n, dtype=np.bool_)
+        self._zero3 = np.zeros((n, 3))  # read-only draws when nothing is random
+        self._zero6 = np.zeros((n, 6))
+        self._gm_flag = False
         for i, s in enumerate(scenarios):
             self._pack(i, s)
 
@@ -301,10 +320,27 @@ class Engine:
         self.ref_kind[i] = s.reference.kind
         self.ref_par[i] = s.reference.params() if s.reference.kind >= 0 else 0.0
         self.bnd[i] = s.bounds.params()
+        self._any_noise = bool(self.noise_on.any())
+        self._any_user = bool((self.ref_kind < 0).any())
+
+    @property
+    def _any_gm(self) -> bool:
+        return self._gm_flag
+
+    def _refresh_flags(self) -> None:
+        self._gm_flag = bool(self.dist.gm_active.any())
 
     # -- reset --------------------------------------------------------------------------------
-    def reset_vehicle(self, i: int, scenario: Scenario, rng: np.random.Generator) -> None:
-        """Put vehicle ``i`` at the start of ``scenario`` and take its first measurement."""
+    def reset_vehicle(self, i: int, scenario: Scenario, rng: np.random.Generator, *, fresh: bool = True) -> None:
+        """Put vehicle ``i`` at the start of ``scenario`` and take its first measurement.
+
+        With ``fresh`` (the default) the report arrays are replaced, not written into, so views
+        handed out earlier (an env's last ``info``) keep their values; a caller resetting many
+        vehicles at once copies once itself and passes ``fresh=False``.
+        """
+        if fresh:
+            self.obs = self.obs.copy()
+            self.rep = self.rep.copy()
         self._pack(i, scenario)
         self.t[i] = 0.0
         self.k[i] = 0
@@ -312,6 +348,7 @@ class Engine:
         self.nu[i] = scenario.nu0
         self.tau[i] = 0.0
         fill_state(scenario.disturbance, self.dist, i, rng, scenario.vessel, scenario.dt)
+        self._refresh_flags()
         self.eta_m[i] = self.eta[i]
         self.nu_m[i] = self.nu[i]
         if scenario.noise.enabled:
@@ -319,7 +356,7 @@ class Engine:
             self.eta_m[i] += draw[:3]
             self.nu_m[i] += draw[3:]
         self._user_references(np.array([i]), self.t)
-        engine_report(self.t, self.eta, self.eta_m, self.nu_m, self.ref_kind, self.ref_par, self.ref_ext,
+        engine_report(self.t, self.eta, self.nu, self.eta_m, self.nu_m, self.ref_kind, self.ref_par, self.ref_ext,
                       self.bnd, np.array([i], dtype=np.int64), self.obs, self.rep)  # fmt: skip
 
     def _user_references(self, idx: np.ndarray, t: np.ndarray) -> None:
@@ -348,18 +385,24 @@ class Engine:
         ``R_*``); both are fresh arrays (inactive rows keep their last values).
         """
         n = self.n
-        act = np.ones(n, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
+        act = self._all_active if active is None else np.asarray(active, dtype=np.bool_)
         d = self.dist
-        gm_draw = np.zeros((n, 3))
-        noise_draw = np.zeros((n, 6))
         # Random numbers in a fixed order per vehicle: the Gauss-Markov forcing (when due), then
-        # the measurement noise, each from that vehicle's generator.
-        for i in np.flatnonzero(act & d.draws_due(self.dt)):
-            gm_draw[i] = rngs[i].normal(0.0, 1.0, 3)
-        for i in np.flatnonzero(act & self.noise_on):
-            noise_draw[i] = rngs[i].normal(0.0, 1.0, 6)
-        for i in np.flatnonzero(act & (self.ref_kind < 0)):
-            self._user_references(np.array([i]), (self.k + 1) * self.dt)
+        # the measurement noise, each from that vehicle's generator.  The flags skip the
+        # bookkeeping entirely when no vehicle needs it (the common, fast case).
+        gm_draw = self._zero3
+        if self._any_gm:
+            gm_draw = np.zeros((n, 3))
+            for i in np.flatnonzero(act & d.draws_due(self.dt)):
+                gm_draw[i] = rngs[i].normal(0.0, 1.0, 3)
+        noise_draw = self._zero6
+        if self._any_noise:
+            noise_draw = np.zeros((n, 6))
+            for i in np.flatnonzero(act & self.noise_on):
+                noise_draw[i] = rngs[i].normal(0.0, 1.0, 6)
+        if self._any_user:
+            for i in np.flatnonzero(act & (self.ref_kind < 0)):
+                self._user_references(np.array([i]), (self.k + 1) * self.dt)
         obs = self.obs.copy()
         rep = self.rep.copy()
         engine_step(

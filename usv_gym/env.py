@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -17,11 +18,17 @@ from usv_gym.core import (
     R_COST,
     R_E,
     R_EFFORT,
+    R_ETA,
+    R_ETAM,
     R_FAULT,
     R_LOW,
     R_MARGIN,
+    R_NU,
+    R_NUM,
     R_REF,
     R_REWARD,
+    R_T,
+    R_TAU,
     R_TRACK,
     R_UP,
     R_VIOL,
@@ -48,34 +55,40 @@ def validate_action(action: Any, shape: tuple[int, ...] = (2,)) -> np.ndarray:
     raw = np.asarray(action)
     if raw.dtype.kind not in "fiu":  # bools, complex numbers, strings and objects are refused
         raise ValueError(f"action must be real numbers with shape {shape}, got dtype {raw.dtype}: {action!r}")
-    a = raw.astype(np.float64, copy=False)
-    if a.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {action!r}")
+    if raw.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got shape {raw.shape}: {action!r}")
+    if shape == (2,):  # the env's own case, on two Python floats (no array temporaries)
+        a0, a1 = float(raw[0]), float(raw[1])
+        if not (math.isfinite(a0) and math.isfinite(a1)):
+            raise ValueError(f"action must be finite, got {action!r}")
+        return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)])
+    a = raw.astype(np.float64)
     if not np.isfinite(a).all():
         raise ValueError(f"action must be finite, got {action!r}")
     return np.clip(a, -1.0, 1.0)
 
 
-def row_info(rep: np.ndarray, eng: Engine, i: int, fault: str | None) -> dict[str, Any]:
-    """The documented ``info`` of vehicle ``i`` from its report row (arrays are fresh copies)."""
+def row_info(rep: np.ndarray, i: int, fault: str | None) -> dict[str, Any]:
+    """The documented ``info`` of vehicle ``i`` from its report row.
+
+    Every array is a view of ``rep[i]``; the engine allocates a fresh ``rep`` every step, so
+    nothing here is overwritten later.
+    """
     r = rep[i]
     return {
-        "t": float(eng.t[i]),
-        "state": {"eta": eng.eta[i].copy(), "nu": eng.nu[i].copy()},
-        "measurement": {"eta": eng.eta_m[i].copy(), "nu": eng.nu_m[i].copy()},
-        "reference": {
-            "eta_d": r[R_REF : R_REF + 3].copy(),
-            "deta_d": r[R_REF + 3 : R_REF + 6].copy(),
-            "ddeta_d": r[R_REF + 6 : R_REF + 9].copy(),
-        },  # fmt: skip
-        "bounds": {"low": r[R_LOW : R_LOW + 3].copy(), "up": r[R_UP : R_UP + 3].copy()},
-        "error": r[R_E : R_E + 3].copy(),
-        "margin": r[R_MARGIN : R_MARGIN + 3].copy(),
-        "z": r[R_Z : R_Z + 3].copy(),
+        "t": float(r[R_T]),
+        "state": {"eta": r[R_ETA : R_ETA + 3], "nu": r[R_NU : R_NU + 3]},
+        "measurement": {"eta": r[R_ETAM : R_ETAM + 3], "nu": r[R_NUM : R_NUM + 3]},
+        "reference": {"eta_d": r[R_REF : R_REF + 3], "deta_d": r[R_REF + 3 : R_REF + 6],
+                      "ddeta_d": r[R_REF + 6 : R_REF + 9]},  # fmt: skip
+        "bounds": {"low": r[R_LOW : R_LOW + 3], "up": r[R_UP : R_UP + 3]},
+        "error": r[R_E : R_E + 3],
+        "margin": r[R_MARGIN : R_MARGIN + 3],
+        "z": r[R_Z : R_Z + 3],
         "violation": bool(r[R_VIOL]),
         "cost": float(r[R_COST]),
         "fault": fault,
-        "tau": eng.tau[i].copy(),
+        "tau": r[R_TAU : R_TAU + 2],
         "reward_tracking": float(r[R_TRACK]),
         "reward_effort": float(r[R_EFFORT]),
         "reward_violation": float(r[R_VIOLPEN]),
@@ -211,7 +224,7 @@ class UnderactuatedUSVEnv(gym.Env):
         self.engine.reset_vehicle(0, scenario, self.np_random)
         self._needs_reset = False
         obs, rep = self.engine.report()
-        info = row_info(rep, self.engine, 0, None)
+        info = row_info(rep, 0, None)
         self._history = [info] if self.render_mode else []
         if self.render_mode == "human":
             self.render()
@@ -226,7 +239,7 @@ class UnderactuatedUSVEnv(gym.Env):
         violation = bool(rep[0, R_VIOL])
         terminated = fault is not None or (violation and self.terminate_on_violation)
         self._needs_reset = terminated
-        info = row_info(rep, self.engine, 0, fault)
+        info = row_info(rep, 0, fault)
         if self.render_mode:
             self._history.append(info)
             if self.render_mode == "human":

@@ -105,7 +105,7 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
             scen = get_scenario(options["scenario"])
         elif self.sampler is not None:
             scen = self.sampler.sample(self._rngs[i])
-        self.engine.reset_vehicle(i, scen, self._rngs[i])
+        self.engine.reset_vehicle(i, scen, self._rngs[i], fresh=False)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         n = self.num_envs
@@ -123,6 +123,8 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
             for i, s in enumerate(seeds):
                 if s is not None:
                     self._rngs[i] = seeding.np_random(s)[0]
+        self.engine.obs = self.engine.obs.copy()
+        self.engine.rep = self.engine.rep.copy()
         for i in range(n):
             self._reset_one(i, options)
         self._done[:] = False
