@@ -45,7 +45,15 @@ def make(scenario: str | Scenario = "paper", **kwargs):
     return gym.make(ENV_ID, scenario=scenario, **kwargs)
 
 
+def make_sb3_vec(num_envs: int, *, seed: int | None = None, **kwargs):
+    """The native vector env as a Stable-Baselines3 ``VecEnv`` (see :mod:`usv_gym.sb3_vec`)."""
+    from usv_gym.sb3_vec import make_sb3_vec as _make
+
+    return _make(num_envs, seed=seed, **kwargs)
+
+
 __all__ = [
+    "make_sb3_vec",
     "ENV_ID", "MAX_EPISODE_STEPS", "make", "VesselParams", "PAPER_TABLE1", "SKJETNE_2004",
     "PerformanceBounds", "PAPER_BOUNDS", "Scenario", "ScenarioSampler", "SensorNoise", "Actuator",
     "get_scenario", "SCENARIOS", "RewardWeights", "ControllerInput", "OBS_LAYOUT",

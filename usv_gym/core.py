@@ -18,7 +18,7 @@ import numpy as np
 from usv_gym import _validate as _v
 from usv_gym import kernels as K
 from usv_gym.bounds import Z_CLIP, BoundValues
-from usv_gym.disturbances import DisturbanceState, fill_state, gm_advance
+from usv_gym.disturbances import MAX_SINES, DisturbanceState, fill_state, gm_advance
 from usv_gym.dynamics import rk4_vehicle
 from usv_gym.references import ReferenceValues
 from usv_gym.scenarios import Scenario
@@ -252,6 +252,21 @@ def engine_step(  # noqa: PLR0913
         r[R_FAULT] = fault
 
 
+_S_COLS = 22  # t, eta, nu, eta_m, nu_m, tau, gm_b, gm_w, gm_elapsed
+_F_COLS = 51  # dt, P(19), act_scale, act_limit, noise_std(6), ref_par(8), c, gm_T, gm_sigma_w, gm_wmax, gm_hold
+
+
+@numba.njit(cache=True)
+def engine_step_packed(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):  # noqa: E741
+    """:func:`engine_step` on the engine's packed arrays (the layout is in ``Engine.__init__``)."""
+    engine_step(
+        action, S[:, 0], I[:, 0], S[:, 1:4], S[:, 4:7], S[:, 7:10], S[:, 10:13], S[:, 13:15], F[:, 0], I[:, 1],
+        F[:, 1:20], F[:, 20:22], F[:, 22:24], F[:, 24:30], G, F[:, 38:41], W[:, :, 0:3], W[:, :, 3:6], W[:, :, 6:9],
+        F[:, 41:44], F[:, 44:47], F[:, 47:50], S[:, 15:18], S[:, 18:21], F[:, 50], S[:, 21],
+        I[:, 2], F[:, 30:38], X[:, 0:9], bnd, X[:, 9:15], X[:, 15:18], misc[0:3], misc[3], active, obs, rep,
+    )  # fmt: skip
+
+
 @numba.njit(cache=True)
 def engine_report(t, eta, nu, eta_m, nu_m, ref_kind, ref_par, ref_ext, bnd, idx, obs, rep):
     """Report and observation of the vehicles ``idx`` at their current time (after a reset)."""
@@ -279,34 +294,56 @@ class Engine:
         self.scenarios = list(scenarios)
         self.reward_weights = reward
         self.max_speed = _v.positive("Engine", "max_speed", max_speed)
-        self.weights = np.array([reward.tracking, reward.effort, reward.violation])
-        self.t = np.zeros(n)
-        self.k = np.zeros(n, dtype=np.int64)  # steps since reset; t = k dt without drift
-        self.eta = np.zeros((n, 3))
-        self.nu = np.zeros((n, 3))
-        self.eta_m = np.zeros((n, 3))
-        self.nu_m = np.zeros((n, 3))
-        self.tau = np.zeros((n, 2))
-        self.dist = DisturbanceState.zeros(n)
-        self.dt = np.zeros(n)
-        self.substeps = np.ones(n, dtype=np.int64)
-        self.P = np.zeros((n, 19))
-        self.act_scale = np.ones((n, 2))
-        self.act_limit = np.full((n, 2), np.inf)
-        self.noise_std = np.zeros((n, 6))
-        self.noise_on = np.zeros(n, dtype=bool)
-        self.ref_kind = np.zeros(n, dtype=np.int64)
-        self.ref_par = np.zeros((n, K.N_REF_PARAMS))
-        self.ref_ext = np.zeros((n, 9))
+        # Packed per-vehicle arrays, so one compiled call takes a handful of arguments (numba's
+        # dispatch costs ~0.1 µs per argument); the named attributes below are views of them.
+        self.S = np.zeros((n, _S_COLS))  # dynamic state
+        self.F = np.zeros((n, _F_COLS))  # static per-vehicle parameters
+        self.I = np.zeros((n, 3), dtype=np.int64)  # k, substeps, reference kind
+        self.W = np.zeros((n, MAX_SINES, 9))  # amp, omega, phase of the sinusoids
+        self.G = np.zeros((n, 3, 3))
         self.bnd = np.zeros((n, 6, 3))
+        self.X = np.zeros((n, 18))  # per-step inputs: user reference (9), noise (6), GM draws (3)
+        self._bind_views()
+        self.dist.gm_T[:] = 1.0
+        self.dist.gm_hold[:] = 1.0
+        self.substeps[:] = 1
+        self.act_limit[:] = np.inf
+        self.act_scale[:] = 1.0
+        self.noise_on = np.zeros(n, dtype=bool)
+        self.misc = np.array([reward.tracking, reward.effort, reward.violation, self.max_speed])
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self.rep = np.zeros((n, N_REPORT))
         self._all_active = np.ones(n, dtype=np.bool_)
-        self._zero3 = np.zeros((n, 3))  # read-only draws when nothing is random
-        self._zero6 = np.zeros((n, 6))
         self._gm_flag = False
         for i, s in enumerate(scenarios):
             self._pack(i, s)
+
+    _VIEWS = ("t", "eta", "nu", "eta_m", "nu_m", "tau", "k", "substeps", "ref_kind", "dt", "P", "act_scale",
+              "act_limit", "noise_std", "ref_par", "ref_ext", "dist")  # fmt: skip
+
+    def _bind_views(self) -> None:
+        S, F = self.S, self.F
+        self.t = S[:, 0]
+        self.eta, self.nu, self.eta_m, self.nu_m = S[:, 1:4], S[:, 4:7], S[:, 7:10], S[:, 10:13]
+        self.tau = S[:, 13:15]
+        self.k, self.substeps, self.ref_kind = self.I[:, 0], self.I[:, 1], self.I[:, 2]
+        self.dt, self.P = F[:, 0], F[:, 1:20]
+        self.act_scale, self.act_limit, self.noise_std = F[:, 20:22], F[:, 22:24], F[:, 24:30]
+        self.ref_par = F[:, 30:38]
+        self.ref_ext = self.X[:, 0:9]
+        self.dist = DisturbanceState(
+            G=self.G, c=F[:, 38:41], amp=self.W[:, :, 0:3], omega=self.W[:, :, 3:6], phase=self.W[:, :, 6:9],
+            gm_T=F[:, 41:44], gm_sigma_w=F[:, 44:47], gm_wmax=F[:, 47:50], gm_b=S[:, 15:18], gm_w=S[:, 18:21],
+            gm_hold=F[:, 50], gm_elapsed=S[:, 21],
+        )  # fmt: skip
+
+    def __getstate__(self) -> dict:
+        # The named attributes are views of the packed arrays: pickle the arrays, rebuild the views.
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def _pack(self, i: int, s: Scenario) -> None:
         self.scenarios[i] = s
@@ -347,6 +384,7 @@ class Engine:
         self.eta[i] = scenario.eta0
         self.nu[i] = scenario.nu0
         self.tau[i] = 0.0
+        self.X[i] = 0.0  # per-step scratch (draws) carries nothing across a reset
         fill_state(scenario.disturbance, self.dist, i, rng, scenario.vessel, scenario.dt)
         self._refresh_flags()
         self.eta_m[i] = self.eta[i]
@@ -384,34 +422,27 @@ class Engine:
         Returns ``(obs, rep)``: float32 observations (N, 21) and the report rows (N, 34) (see
         ``R_*``); both are fresh arrays (inactive rows keep their last values).
         """
-        n = self.n
         act = self._all_active if active is None else np.asarray(active, dtype=np.bool_)
         d = self.dist
         # Random numbers in a fixed order per vehicle: the Gauss-Markov forcing (when due), then
         # the measurement noise, each from that vehicle's generator.  The flags skip the
         # bookkeeping entirely when no vehicle needs it (the common, fast case).
-        gm_draw = self._zero3
+        X = self.X
         if self._any_gm:
-            gm_draw = np.zeros((n, 3))
+            X[:, 15:18] = 0.0
             for i in np.flatnonzero(act & d.draws_due(self.dt)):
-                gm_draw[i] = rngs[i].normal(0.0, 1.0, 3)
-        noise_draw = self._zero6
+                X[i, 15:18] = rngs[i].normal(0.0, 1.0, 3)
         if self._any_noise:
-            noise_draw = np.zeros((n, 6))
+            X[:, 9:15] = 0.0
             for i in np.flatnonzero(act & self.noise_on):
-                noise_draw[i] = rngs[i].normal(0.0, 1.0, 6)
+                X[i, 9:15] = rngs[i].normal(0.0, 1.0, 6)
         if self._any_user:
             for i in np.flatnonzero(act & (self.ref_kind < 0)):
                 self._user_references(np.array([i]), (self.k + 1) * self.dt)
         obs = self.obs.copy()
         rep = self.rep.copy()
-        engine_step(
-            np.ascontiguousarray(action, dtype=np.float64), self.t, self.k, self.eta, self.nu, self.eta_m,
-            self.nu_m, self.tau, self.dt, self.substeps, self.P, self.act_scale, self.act_limit, self.noise_std,
-            d.G, d.c, d.amp, d.omega, d.phase, d.gm_T, d.gm_sigma_w, d.gm_wmax, d.gm_b, d.gm_w, d.gm_hold,
-            d.gm_elapsed, self.ref_kind, self.ref_par, self.ref_ext, self.bnd, noise_draw, gm_draw, self.weights,
-            self.max_speed, act, obs, rep,
-        )  # fmt: skip
+        engine_step_packed(np.ascontiguousarray(action, dtype=np.float64), self.S, self.F, self.I, self.W, self.G,
+                           self.bnd, X, self.misc, act, obs, rep)  # fmt: skip
         self.obs, self.rep = obs, rep
         return obs, rep
 

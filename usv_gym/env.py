@@ -79,8 +79,11 @@ def row_info(rep: np.ndarray, i: int, fault: str | None) -> dict[str, Any]:
         "t": float(r[R_T]),
         "state": {"eta": r[R_ETA : R_ETA + 3], "nu": r[R_NU : R_NU + 3]},
         "measurement": {"eta": r[R_ETAM : R_ETAM + 3], "nu": r[R_NUM : R_NUM + 3]},
-        "reference": {"eta_d": r[R_REF : R_REF + 3], "deta_d": r[R_REF + 3 : R_REF + 6],
-                      "ddeta_d": r[R_REF + 6 : R_REF + 9]},  # fmt: skip
+        "reference": {
+            "eta_d": r[R_REF : R_REF + 3],
+            "deta_d": r[R_REF + 3 : R_REF + 6],
+            "ddeta_d": r[R_REF + 6 : R_REF + 9],
+        },  # fmt: skip
         "bounds": {"low": r[R_LOW : R_LOW + 3], "up": r[R_UP : R_UP + 3]},
         "error": r[R_E : R_E + 3],
         "margin": r[R_MARGIN : R_MARGIN + 3],

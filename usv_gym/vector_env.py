@@ -154,6 +154,18 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         self._done = terminated | truncated
         return obs, reward, terminated, truncated, self._infos(rep, faults)
 
+    def reset_done(self) -> tuple[np.ndarray, np.ndarray]:
+        """Reset, now, the envs that ended on the last step (same-step autoreset, which SB3's
+        ``VecEnv`` contract wants); returns ``(indices, their new observations)``."""
+        idx = np.flatnonzero(self._done)
+        if idx.size:
+            self.engine.obs = self.engine.obs.copy()
+            self.engine.rep = self.engine.rep.copy()
+            for i in idx:
+                self._reset_one(int(i), None)
+            self._done[idx] = False
+        return idx, self.engine.obs[idx].copy()
+
     def _infos(self, rep: np.ndarray, faults: np.ndarray) -> dict[str, Any]:
         e = self.engine
         info: dict[str, Any] = {
