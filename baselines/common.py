@@ -61,7 +61,7 @@ def virtual_control(
     k1 = np.ascontiguousarray(k1, dtype=float)
     T = np.zeros((n, BK.N_TERMS))
     for i in range(n):
-        BK.virtual_control1(eta[i], nu[i], refv[i], bv[i], k1, float(edge), T[i])
+        BK.virtual_control1(eta[i], nu[i], refv[i], bv[i], k1, float(edge), T[i], np.empty(16))
     e = np.clip(eta - ref.eta, -(1.0 - edge) * b.low, (1.0 - edge) * b.up)
     bp = barrier_partials(e, b)
     return VirtualControl(

@@ -56,10 +56,10 @@ def q_inverse1(beta, h0, m22, m23, mb33, eps1, eps2, out):
 
 
 @numba.njit(cache=True)
-def virtual_control1(eta, nu, ref, bv, k1, edge, T):
+def virtual_control1(eta, nu, ref, bv, k1, edge, T, scratch):
     """Step 1 of the design for one vehicle: ``α``, ``α̇`` (closed form, ERRATA), ``z_1``, ``p``.
 
-    ``ref`` (9,) is ``η_d, η̇_d, η̈_d``; ``bv`` (6, 3) the bound values.  Writes ``T[3:13]`` and the
+    ``ref`` (9,) is ``η_d, η̇_d, η̈_d``; ``bv`` (6, 3) the bound values; ``scratch`` (16,).  Writes ``T[3:13]`` and the
     edge flags ``T[19:22]``; returns nothing.  Errors at or past ``(1 - edge)`` of a bound are
     saturated there (the barrier is undefined on the bound).
     """
@@ -72,10 +72,10 @@ def virtual_control1(eta, nu, ref, bv, k1, edge, T):
     edot0 = u * c - v * s - ref[3]
     edot1 = u * s + v * c - ref[4]
     edot2 = r - ref[5]
-    bp = np.empty(7)
-    Psi = np.empty(3)
-    dPsi = np.empty(3)
-    zp = np.empty(3)
+    bp = scratch[0:7]
+    Psi = scratch[7:10]
+    dPsi = scratch[10:13]
+    zp = scratch[13:16]
     for a in range(3):
         lo = -(1.0 - edge) * bv[0, a]
         hi = (1.0 - edge) * bv[1, a]
@@ -143,14 +143,13 @@ def expanded1(nu, M, T, with_damping):
 
 
 @numba.njit(cache=True)
-def mbc_laws(x, T, M, q, out):
+def mbc_laws(x, T, M, q, out, tr, Qi):
     """Control laws (37)-(39) with observers (33), (35) for state ``x = [β, ξ_1, ξ_2]``.
 
-    ``out`` (10,): ``τ_u, τ_r, β̇, z_22, z_23, τ̂_wu, τ̂_wv, τ̂_wr, ∂h_1/∂β, ∂h_2/∂β``.
+    ``out`` (10,): ``τ_u, τ_r, β̇, z_22, z_23, τ̂_wu, τ̂_wv, τ̂_wr, ∂h_1/∂β, ∂h_2/∂β``;
+    ``tr`` (5,) and ``Qi`` (2, 2) are scratch (no allocation in the RK4 loop).
     """
     m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
-    tr = np.empty(5)
-    Qi = np.empty((2, 2))
     beta = x[0]
     transverse1(beta, m22, m23, q[9], q[10], tr)
     z22 = T[T_V] - T[T_ALPHA + 1] - tr[1]
@@ -175,10 +174,10 @@ def mbc_laws(x, T, M, q, out):
 
 
 @numba.njit(cache=True)
-def mbc_deriv(x, T, M, q, tau_u, tau_r, dx, lw):
+def mbc_deriv(x, T, M, q, tau_u, tau_r, dx, lw, tr, Qi):
     """``ẋ`` of the MBC state with the applied ``τ`` held: (39), (33), (35)."""
     m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
-    mbc_laws(x, T, M, q, lw)
+    mbc_laws(x, T, M, q, lw, tr, Qi)
     beta_dot = lw[2]
     q_v = -m23 / mb33 * tau_r - lw[8] * beta_dot  # Q [τ_r, β̇] of (28)
     q_r = m22 / mb33 * tau_r - lw[9] * beta_dot
@@ -192,15 +191,13 @@ def mbc_deriv(x, T, M, q, tau_u, tau_r, dx, lw):
 
 
 @numba.njit(cache=True)
-def annc_laws(x, T, M, q, n1, n2, out):
+def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
     """Control laws (55)-(57) with observers (51), (53); ``x = [β, ξ_3, ξ_4, Ŵ_1, Ŵ_2, Ŵ_3]``.
 
     ``out`` (13,): ``τ_u, τ_r, β̇, z_22, z_23, d̂_wu, d̂_wv, d̂_wr, ∂h_1/∂β, ∂h_2/∂β, Ŵ_1ᵀS_1,
-    Ŵ_2ᵀS_2, Ŵ_3ᵀS_3``.
+    Ŵ_2ᵀS_2, Ŵ_3ᵀS_3``; ``tr`` and ``Qi`` are scratch.
     """
     m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
-    tr = np.empty(5)
-    Qi = np.empty((2, 2))
     beta = x[0]
     transverse1(beta, m22, m23, q[18], q[19], tr)
     z22 = T[T_V] - T[T_ALPHA + 1] - tr[1]
@@ -237,10 +234,10 @@ def annc_laws(x, T, M, q, n1, n2, out):
 
 
 @numba.njit(cache=True)
-def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw):
+def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw, tr, Qi):
     """``ẋ`` of the ANNC state with the applied ``τ`` held: (57), (51), (53), (58)."""
     m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
-    annc_laws(x, T, M, q, n1, n2, lw)
+    annc_laws(x, T, M, q, n1, n2, lw, tr, Qi)
     beta_dot = lw[2]
     z21 = T[T_Z21]
     z22 = lw[3]
@@ -276,24 +273,25 @@ def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
 
 
 @numba.njit(cache=True)
-def _deriv(kind, x, T, M, q, n1, n2, tu, tr, dx, lw):
+def _deriv(kind, x, T, M, q, n1, n2, tu, tr, dx, lw, sc, Qi):
     if kind == 0:
-        mbc_deriv(x, T, M, q, tu, tr, dx, lw)
+        mbc_deriv(x, T, M, q, tu, tr, dx, lw, sc, Qi)
     else:
-        annc_deriv(x, T, M, q, n1, n2, tu, tr, dx, lw)
+        annc_deriv(x, T, M, q, n1, n2, tu, tr, dx, lw, sc, Qi)
 
 
 @numba.njit(cache=True)
 def controller_step(  # noqa: PLR0913
     kind, t, eta, nu, tau_applied, ref_kind, ref_par, ref_ext, bnd, M, q, n1, n2, c1, c2,
-    state, x0, T, t_prev, start, substeps, tau_out, beta_dot_out, flags,
+    state, x0, T, t_prev, start, substeps, scale, tau_out, act_out, beta_dot_out, flags,
 ):  # fmt: skip
     """One sample of the reference controller ``kind`` (0 MBC, 1 ANNC) for ``N`` vehicles.
 
     For each vehicle: re-initialise the state on ``start``; otherwise advance it from ``t_prev``
     to ``t`` with the frozen sample ``T`` and the applied force held (``substeps`` RK4 steps);
     restart it if it is no longer finite (``flags[:, 0]``); form the new sample terms from the
-    measurement; compute ``τ`` (set to 0 and flagged in ``flags[:, 1]`` if not finite).
+    measurement; compute ``τ`` (set to 0 and flagged in ``flags[:, 1]`` if not finite) and the
+    normalised action ``clip(τ / scale, -1, 1)`` as float32 (``flags[:, 2]``: it was clipped).
     """
     nx = state.shape[1]
     k1 = np.empty(nx)
@@ -302,8 +300,11 @@ def controller_step(  # noqa: PLR0913
     k4 = np.empty(nx)
     xs = np.empty(nx)
     lw = np.empty(13)
+    sc = np.empty(5)
+    Qi = np.empty((2, 2))
     ref = np.empty(9)
     bv = np.empty((6, 3))
+    vcs = np.empty(16)
     for i in range(t.shape[0]):
         x = state[i]
         Ti = T[i]
@@ -317,16 +318,16 @@ def controller_step(  # noqa: PLR0913
             tr = tau_applied[i, 1]
             Mi = M[i]
             for _ in range(substeps):
-                _deriv(kind, x, Ti, Mi, q, n1, n2, tu, tr, k1, lw)
+                _deriv(kind, x, Ti, Mi, q, n1, n2, tu, tr, k1, lw, sc, Qi)
                 for j in range(nx):
                     xs[j] = x[j] + 0.5 * dt * k1[j]
-                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k2, lw)
+                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k2, lw, sc, Qi)
                 for j in range(nx):
                     xs[j] = x[j] + 0.5 * dt * k2[j]
-                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k3, lw)
+                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k3, lw, sc, Qi)
                 for j in range(nx):
                     xs[j] = x[j] + dt * k3[j]
-                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k4, lw)
+                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k4, lw, sc, Qi)
                 for j in range(nx):
                     x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         bad = False
@@ -346,15 +347,15 @@ def controller_step(  # noqa: PLR0913
         UK.bound_eval(bnd[i], t[i], bv)
         edge = q[11] if kind == 0 else q[20]
         k1g = q[0:3]
-        virtual_control1(eta[i], nu[i], ref, bv, k1g, edge, Ti)
+        virtual_control1(eta[i], nu[i], ref, bv, k1g, edge, Ti, vcs)
         expanded1(nu[i], M[i], Ti, kind == 0)
         if kind == 1:
             rbf_into(Ti, n1, n2, nu[i, 0], nu[i, 1], nu[i, 2], c1, c2, q[21], q[22], q[23])
         t_prev[i] = t[i]
         if kind == 0:
-            mbc_laws(x, Ti, M[i], q, lw)
+            mbc_laws(x, Ti, M[i], q, lw, sc, Qi)
         else:
-            annc_laws(x, Ti, M[i], q, n1, n2, lw)
+            annc_laws(x, Ti, M[i], q, n1, n2, lw, sc, Qi)
         if math.isfinite(lw[0]) and math.isfinite(lw[1]):
             tau_out[i, 0] = lw[0]
             tau_out[i, 1] = lw[1]
@@ -364,3 +365,10 @@ def controller_step(  # noqa: PLR0913
             tau_out[i, 1] = 0.0
             flags[i, 1] = True
         beta_dot_out[i] = lw[2]
+        clipped = False
+        for j in range(2):
+            a = tau_out[i, j] / scale[i, j]
+            if a > 1.0 or a < -1.0:
+                clipped = True
+            act_out[i, j] = min(max(a, -1.0), 1.0)
+        flags[i, 2] = clipped

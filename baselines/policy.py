@@ -17,6 +17,8 @@ vehicles (:func:`baselines.kernels.controller_step`).
 
 from __future__ import annotations
 
+import operator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -25,23 +27,41 @@ from baselines import kernels as BK
 from usv_gym.core import ControllerInput
 from usv_gym.scenarios import Scenario
 
-__all__ = ["read_env", "ReferenceController"]
+__all__ = ["read_env", "make_reader", "ReferenceController"]
+
+
+class _Reader:
+    """``read_env`` for one env, with the kind of env worked out once (picklable)."""
+
+    def __init__(self, env: Any) -> None:
+        if hasattr(env, "env_method") and hasattr(env, "get_attr"):  # SB3 VecEnv
+            self.mode, self.target = "sb3", env
+        else:
+            base = getattr(env, "unwrapped", env)
+            self.mode = "many" if hasattr(base, "scenarios") else "one"
+            self.target = base
+
+    def __call__(self) -> tuple[ControllerInput, list[Scenario]]:
+        env = self.target
+        if self.mode == "one":
+            return env.controller_input(), [env.scenario]
+        if self.mode == "many":
+            return env.controller_input(), env.scenarios
+        cis = env.env_method("controller_input")
+        fields = (np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)
+        return ControllerInput(*fields), env.get_attr("scenario")
+
+
+def make_reader(env: Any) -> Callable[[], tuple[ControllerInput, list[Scenario]]]:
+    """A callable returning :func:`read_env`'s answer for ``env`` (set up once, cheap per step)."""
+    return _Reader(env)
 
 
 def read_env(env: Any) -> tuple[ControllerInput, list[Scenario]]:
     """The measured state and scenarios of ``env``: a Gymnasium env (possibly wrapped), an SB3
-    ``VecEnv`` of them, or any object with ``controller_input()`` and ``scenarios``/``scenario``
-    (the native vector env)."""
-    if hasattr(env, "env_method") and hasattr(env, "get_attr"):  # SB3 VecEnv
-        cis = env.env_method("controller_input")
-        scenarios = env.get_attr("scenario")
-        return ControllerInput(
-            *(np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)
-        ), scenarios
-    base = getattr(env, "unwrapped", env)
-    ci = base.controller_input()
-    scenarios = list(getattr(base, "scenarios", None) or [base.scenario])
-    return ci, scenarios
+    ``VecEnv`` of them, or the native vector env (anything with ``controller_input()`` and
+    ``scenario`` or ``scenarios``).  This is the one path by which controllers see an env."""
+    return make_reader(env)()
 
 
 class ReferenceController:
@@ -59,12 +79,13 @@ class ReferenceController:
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps must be an int >= 1, got {substeps!r}")
         self.env = env
+        self._read = make_reader(env)
         self.substeps = substeps
         self.state: np.ndarray | None = None
         self.terms: np.ndarray | None = None  # the frozen sample terms T (see baselines.kernels)
         self.t_prev: np.ndarray | None = None
         self._scenarios: list[Scenario] | None = None
-        self.diagnostics: dict[str, np.ndarray] = {}
+        self._diag: tuple | None = None
         self.n1 = self.n2 = 0
         self.c1 = np.zeros((1, 1))
         self.c2 = np.zeros((1, 2))
@@ -78,12 +99,8 @@ class ReferenceController:
 
     # -- machinery -------------------------------------------------------------------------------
     def _pack(self, scenarios: list[Scenario]) -> None:
-        same = (
-            self._scenarios is not None
-            and len(scenarios) == len(self._scenarios)
-            and all(a is b for a, b in zip(scenarios, self._scenarios))
-        )
-        if same:
+        prev = self._scenarios
+        if prev is not None and len(prev) == len(scenarios) and all(map(operator.is_, prev, scenarios)):
             return
         self._scenarios = list(scenarios)
         n = len(scenarios)
@@ -102,6 +119,7 @@ class ReferenceController:
         self.ref_par = np.array([s.reference.params() if s.reference.kind >= 0 else np.zeros(8) for s in scenarios])
         self.bnd = np.array([s.bounds.params() for s in scenarios])
         self.ref_ext = np.zeros((n, 9))
+        self._any_user = bool((self.ref_kind < 0).any())
 
     def reset(self, mask: np.ndarray | None = None, n: int | None = None) -> None:
         """Re-initialise the state of the vehicles in ``mask`` (all when ``None``)."""
@@ -123,6 +141,9 @@ class ReferenceController:
         ``diagnostics["non_finite"]``; a measured error on or past its bound is saturated just
         inside the band and flagged in ``diagnostics["edge_saturated"]``.
         """
+        return self._step(ci, scenarios, episode_start)[0]
+
+    def _step(self, ci: ControllerInput, scenarios: list[Scenario], episode_start) -> tuple[np.ndarray, np.ndarray]:
         self._pack(scenarios)
         n = ci.t.shape[0]
         start = ci.t <= 0.0
@@ -131,34 +152,45 @@ class ReferenceController:
         if self.state is None or self.state.shape[0] != n:
             self.reset(n=n)
             start = np.ones(n, dtype=bool)
-        for i in np.flatnonzero(self.ref_kind < 0):  # user references are evaluated in Python
-            r = scenarios[i].reference.evaluate(ci.t[i : i + 1])
-            self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
+        if self._any_user:  # user references are evaluated in Python
+            for i in np.flatnonzero(self.ref_kind < 0):
+                r = scenarios[i].reference.evaluate(ci.t[i : i + 1])
+                self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
         tau = np.empty((n, 2))
+        action = np.empty((n, 2), dtype=np.float32)
         beta_dot = np.empty(n)
-        flags = np.zeros((n, 2), dtype=np.bool_)
-        with np.errstate(all="ignore"):
-            BK.controller_step(
-                self.kind, np.ascontiguousarray(ci.t, dtype=float), np.ascontiguousarray(ci.eta, dtype=float),
-                np.ascontiguousarray(ci.nu, dtype=float), np.ascontiguousarray(ci.tau, dtype=float),
-                self.ref_kind, self.ref_par, self.ref_ext, self.bnd, self.M, self.q, self.n1, self.n2,
-                self.c1, self.c2, self.state, self.x0, self.terms, self.t_prev, start, self.substeps,
-                tau, beta_dot, flags,
-            )  # fmt: skip
-        self.diagnostics = {
+        flags = np.zeros((n, 3), dtype=np.bool_)
+        # Compiled code raises no floating-point warnings; overflow shows up as the flags below.
+        BK.controller_step(
+            self.kind, np.ascontiguousarray(ci.t, dtype=float), np.ascontiguousarray(ci.eta, dtype=float),
+            np.ascontiguousarray(ci.nu, dtype=float), np.ascontiguousarray(ci.tau, dtype=float),
+            self.ref_kind, self.ref_par, self.ref_ext, self.bnd, self.M, self.q, self.n1, self.n2,
+            self.c1, self.c2, self.state, self.x0, self.terms, self.t_prev, start, self.substeps,
+            self.scale, tau, action, beta_dot, flags,
+        )  # fmt: skip
+        self._diag = (tau, self.state[:, 0].copy(), beta_dot, flags)
+        return tau, action
+
+    @property
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """Of the last step: ``tau`` (N, 2) as computed, ``beta``, ``beta_dot``, ``edge_saturated``
+        (N, 3), ``non_finite`` (state or output overflowed and was reset), ``clipped`` (the action
+        box cut ``τ``).  Built on access, so the hot path pays nothing for it."""
+        if self._diag is None:
+            return {}
+        tau, beta, beta_dot, flags = self._diag
+        return {
             "tau": tau,
-            "beta": self.state[:, 0].copy(),
+            "beta": beta,
             "beta_dot": beta_dot,
             "edge_saturated": self.terms[:, BK.T_SAT : BK.T_SAT + 3] > 0.5,
             "non_finite": flags[:, 0] | flags[:, 1],
+            "clipped": flags[:, 2],
         }
-        return tau
 
     def normalised(self, tau: np.ndarray) -> np.ndarray:
         """``τ / scale`` clipped to the action box, float32."""
-        a = tau / self.scale
-        self.diagnostics["clipped"] = np.any(np.abs(a) > 1.0, axis=1)
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+        return np.clip(tau / self.scale, -1.0, 1.0).astype(np.float32)
 
     def predict(
         self,
@@ -174,8 +206,8 @@ class ReferenceController:
         observation deliberately omits).
         """
         obs = np.asarray(observation)
-        ci, scenarios = read_env(self.env)
-        action = self.normalised(self.step(ci, scenarios, episode_start))
+        ci, scenarios = self._read()
+        action = self._step(ci, scenarios, episode_start)[1]
         if obs.ndim == 1:
             return action[0], state
         return action, state
