@@ -47,12 +47,6 @@ def _stats(values: list[float]) -> dict[str, float]:
     return {"min": min(values), "median": statistics.median(values), "max": max(values)}
 
 
-def repeat(fn: Callable[[], float], repeats: int) -> dict[str, float]:
-    """Run ``fn`` (returning a rate) ``repeats`` times after one warm-up call."""
-    fn()
-    return _stats([fn() for _ in range(repeats)])
-
-
 def single_env_rate(make: Callable[[], gym.Env], steps: int, policy_entry: str | None = None) -> Callable[[], float]:
     env = make()
     policy = load(policy_entry)(env) if policy_entry else None
@@ -132,43 +126,49 @@ def main(argv: list[str] | None = None) -> int:
     R = 1 if quick else args.repeats
     steps = 200 if quick else 20000
     sizes = (1, 16) if quick else (1, 16, 256, 4096)
-    res: dict[str, dict] = {}
     t_compile = time.perf_counter()
     single_env_rate(lambda: gym.make(usv_gym.ENV_ID), 2, MBC_ENTRY)()  # compile (or load the cache)
     compile_s = time.perf_counter() - t_compile
     print(f"compile/cache load of the kernels: {compile_s:.2f} s (kept out of every timing below)", flush=True)
 
-    def record(name: str, fn: Callable[[], float], unit: str) -> None:
-        res[name] = {**repeat(fn, R), "unit": unit}
-        r = res[name]
-        print(f"{name:34s} {r['min']:>12.4g} {r['median']:>12.4g} {r['max']:>12.4g}  {unit}", flush=True)
-
-    print(f"{'':34s} {'min':>12s} {'median':>12s} {'max':>12s}")
-    record("Pendulum-v1 gym.make", single_env_rate(lambda: gym.make("Pendulum-v1"), steps), "steps/s")
     mk = lambda: gym.make(usv_gym.ENV_ID, terminate_on_violation=False)  # noqa: E731
-    record("USV gym.make bare", single_env_rate(mk, steps), "steps/s")
-    record("USV gym.make + MBC", single_env_rate(mk, steps, MBC_ENTRY), "steps/s")
-    record("USV gym.make + ANNC", single_env_rate(mk, steps, ANNC_ENTRY), "steps/s")
+    cases: dict[str, tuple[Callable[[], float], str]] = {
+        "Pendulum-v1 gym.make": (single_env_rate(lambda: gym.make("Pendulum-v1"), steps), "steps/s"),
+        "USV gym.make bare": (single_env_rate(mk, steps), "steps/s"),
+        "USV gym.make + MBC": (single_env_rate(mk, steps, MBC_ENTRY), "steps/s"),
+        "USV gym.make + ANNC": (single_env_rate(mk, steps, ANNC_ENTRY), "steps/s"),
+    }
     for n in sizes:
         vs = max(20, steps // max(1, n // 4)) if not quick else 50
-        record(f"vector N={n} bare", vector_env_rate(n, vs), "vehicle-steps/s")
-        record(f"vector N={n} + MBC", vector_env_rate(n, vs, MBC_ENTRY), "vehicle-steps/s")
-        record(f"plant kernel N={n}", plant_rate(n, vs), "vehicle-steps/s")
+        cases[f"vector N={n} bare"] = (vector_env_rate(n, vs), "vehicle-steps/s")
+        cases[f"vector N={n} + MBC"] = (vector_env_rate(n, vs, MBC_ENTRY), "vehicle-steps/s")
+        cases[f"plant kernel N={n}"] = (plant_rate(n, vs), "vehicle-steps/s")
     if not quick:
-        record("paper reproduction MBC", reproduction_time(MBC_ENTRY), "s (80 s episode)")
-        record("paper reproduction ANNC", reproduction_time(ANNC_ENTRY), "s (80 s episode)")
-    pend = res["Pendulum-v1 gym.make"]["median"]
+        cases["paper reproduction MBC"] = (reproduction_time(MBC_ENTRY), "s (80 s episode)")
+        cases["paper reproduction ANNC"] = (reproduction_time(ANNC_ENTRY), "s (80 s episode)")
     nmax = sizes[-1]
-    plant = res[f"plant kernel N={nmax}"]["median"]
-    ratios = {
-        "bare / Pendulum": res["USV gym.make bare"]["median"] / pend,
-        "MBC / Pendulum": res["USV gym.make + MBC"]["median"] / pend,
-        f"vector N={nmax} bare / plant kernel": res[f"vector N={nmax} bare"]["median"] / plant,
-        f"vector N={nmax} MBC / plant kernel": res[f"vector N={nmax} + MBC"]["median"] / plant,
+    ratio_defs = {
+        "bare / Pendulum": ("USV gym.make bare", "Pendulum-v1 gym.make"),
+        "MBC / Pendulum": ("USV gym.make + MBC", "Pendulum-v1 gym.make"),
+        f"vector N={nmax} bare / plant kernel": (f"vector N={nmax} bare", f"plant kernel N={nmax}"),
+        f"vector N={nmax} MBC / plant kernel": (f"vector N={nmax} + MBC", f"plant kernel N={nmax}"),
     }
-    print("\nratios (medians, same run):")
+    # Rounds interleave every case, so a busy spell of the shared machine hits all of them alike;
+    # each ratio is taken within a round, then summarised over rounds.
+    for fn, _ in cases.values():
+        fn()  # warm-up
+    rounds: list[dict[str, float]] = []
+    for r in range(R):
+        rounds.append({name: fn() for name, (fn, _) in cases.items()})
+        print(f"round {r + 1}/{R} done", flush=True)
+    res = {name: {**_stats([rd[name] for rd in rounds]), "unit": unit} for name, (_, unit) in cases.items()}
+    ratios = {k: _stats([rd[a] / rd[b] for rd in rounds]) for k, (a, b) in ratio_defs.items()}
+    print(f"\n{'':34s} {'min':>12s} {'median':>12s} {'max':>12s}")
+    for name, r in res.items():
+        print(f"{name:34s} {r['min']:>12.4g} {r['median']:>12.4g} {r['max']:>12.4g}  {r['unit']}")
+    print("\nratios within a round (min / median / max over rounds):")
     for k, v in ratios.items():
-        print(f"  {k:40s} {v:8.3f}")
+        print(f"  {k:40s} {v['min']:8.3f} {v['median']:8.3f} {v['max']:8.3f}")
     out = {
         "results": res, "ratios": ratios, "compile_s": compile_s, "repeats": R, "quick": quick,
         "python": platform.python_version(), "machine": platform.machine(), "numpy": np.__version__,

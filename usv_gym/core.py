@@ -202,6 +202,9 @@ def engine_step(  # noqa: PLR0913
     (N, :data:`N_REPORT`) and updates the state arrays in place.  Vehicles with ``active[i]``
     false are left untouched (the vector env resets them instead of stepping them).
     """
+    for i in range(action.shape[0]):  # refuse a non-finite action before anything changes
+        if active[i] and not (math.isfinite(action[i, 0]) and math.isfinite(action[i, 1])):
+            return False
     x = np.empty(6)
     work = np.empty((6, 6))
     bvals = np.empty((6, 3))
@@ -250,6 +253,7 @@ def engine_step(  # noqa: PLR0913
         r[R_VIOLPEN] = -weights[2] * r[R_VIOL]
         r[R_REWARD] = r[R_TRACK] + r[R_EFFORT] + r[R_VIOLPEN]
         r[R_FAULT] = fault
+    return True
 
 
 _S_COLS = 22  # t, eta, nu, eta_m, nu_m, tau, gm_b, gm_w, gm_elapsed
@@ -259,7 +263,7 @@ _F_COLS = 51  # dt, P(19), act_scale, act_limit, noise_std(6), ref_par(8), c, gm
 @numba.njit(cache=True)
 def engine_step_packed(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):  # noqa: E741
     """:func:`engine_step` on the engine's packed arrays (the layout is in ``Engine.__init__``)."""
-    engine_step(
+    return engine_step(
         action, S[:, 0], I[:, 0], S[:, 1:4], S[:, 4:7], S[:, 7:10], S[:, 10:13], S[:, 13:15], F[:, 0], I[:, 1],
         F[:, 1:20], F[:, 20:22], F[:, 22:24], F[:, 24:30], G, F[:, 38:41], W[:, :, 0:3], W[:, :, 3:6], W[:, :, 6:9],
         F[:, 41:44], F[:, 44:47], F[:, 47:50], S[:, 15:18], S[:, 18:21], F[:, 50], S[:, 21],
@@ -417,7 +421,9 @@ class Engine:
     def step(
         self, action: np.ndarray, rngs: list[np.random.Generator], active: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Advance the vehicles (all, or those in ``active``) one period with actions ``(N, 2)``.
+        """Advance the vehicles (all, or those in ``active``) one period with actions ``(N, 2)``
+        (float64, C-contiguous; clipped to [-1, 1]; any non-finite action raises
+        ``ValueError`` and changes nothing).
 
         Returns ``(obs, rep)``: float32 observations (N, 21) and the report rows (N, 34) (see
         ``R_*``); both are fresh arrays (inactive rows keep their last values).
@@ -441,8 +447,9 @@ class Engine:
                 self._user_references(np.array([i]), (self.k + 1) * self.dt)
         obs = self.obs.copy()
         rep = self.rep.copy()
-        engine_step_packed(np.ascontiguousarray(action, dtype=np.float64), self.S, self.F, self.I, self.W, self.G,
-                           self.bnd, X, self.misc, act, obs, rep)  # fmt: skip
+        ok = engine_step_packed(action, self.S, self.F, self.I, self.W, self.G, self.bnd, X, self.misc, act, obs, rep)
+        if not ok:
+            raise ValueError(f"action must be finite, got {action!r}")
         self.obs, self.rep = obs, rep
         return obs, rep
 

@@ -236,8 +236,13 @@ class UnderactuatedUSVEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise ResetNeeded("call reset() before step() (and again after an episode ends)")
-        a = validate_action(action)
-        obs, rep = self.engine.step(a[None, :], [self.np_random])
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+            # The common case: the engine checks finiteness and clips. One dtype for the compiled
+            # kernel (numba dispatches its first signature fastest).
+            a = np.array(action, dtype=np.float64, ndmin=2)
+        else:
+            a = validate_action(action)[None, :]
+        obs, rep = self.engine.step(a, [self.np_random])
         fault = FAULTS[int(rep[0, R_FAULT])]
         violation = bool(rep[0, R_VIOL])
         terminated = fault is not None or (violation and self.terminate_on_violation)

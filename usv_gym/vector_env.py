@@ -134,7 +134,7 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
     def step(self, actions):
         if self._rngs is None:
             raise ResetNeeded("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
+        a = np.ascontiguousarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape {(self.num_envs, 2)}, got {a.shape}")
         if not np.isfinite(a).all():
