@@ -372,3 +372,33 @@ def controller_step(  # noqa: PLR0913
                 clipped = True
             act_out[i, j] = min(max(a, -1.0), 1.0)
         flags[i, 2] = clipped
+
+
+@numba.njit(cache=True)
+def controller_step_packed(  # noqa: PLR0913
+    kind, t, eta, nu, tau_applied, ref_kind, C, bnd, q, n1, n2, c1, c2, state, x0, T, t_prev, start_in,
+    substeps, O, act_out,
+):  # fmt: skip
+    """:func:`controller_step` with fewer arguments (numba's dispatch cost grows with them).
+
+    ``C`` (N, 43) packs ``ref_par`` (8), ``ref_ext`` (9), the model rows ``M`` (24) and the
+    actuator ``scale`` (2); a vehicle starts when ``start_in`` says so or its time is 0.  ``O``
+    (N, 6) receives ``τ`` (2), ``β̇`` and the three flags (as 0/1).
+    """
+    n = t.shape[0]
+    start = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        start[i] = start_in[i] or t[i] <= 0.0
+    tau_out = np.empty((n, 2))
+    beta_dot = np.empty(n)
+    flags = np.zeros((n, 3), dtype=np.bool_)
+    controller_step(
+        kind, t, eta, nu, tau_applied, ref_kind, C[:, 0:8], C[:, 8:17], bnd, C[:, 17:41], q, n1, n2, c1, c2,
+        state, x0, T, t_prev, start, substeps, C[:, 41:43], tau_out, act_out, beta_dot, flags,
+    )  # fmt: skip
+    for i in range(n):
+        O[i, 0] = tau_out[i, 0]
+        O[i, 1] = tau_out[i, 1]
+        O[i, 2] = beta_dot[i]
+        for j in range(3):
+            O[i, 3 + j] = 1.0 if flags[i, j] else 0.0

@@ -25,9 +25,18 @@ import numpy as np
 
 from baselines import kernels as BK
 from usv_gym.core import ControllerInput
+from usv_gym.env import UnderactuatedUSVEnv
 from usv_gym.scenarios import Scenario
+from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
 __all__ = ["read_env", "make_reader", "ReferenceController"]
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    """``a`` itself when it is already C-contiguous float64 (the common case), else a copy."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 class _Reader:
@@ -40,16 +49,22 @@ class _Reader:
             base = getattr(env, "unwrapped", env)
             self.mode = "many" if hasattr(base, "scenarios") else "one"
             self.target = base
+        # The project's own envs hand out fresh C-contiguous float64 copies; others are converted.
+        self.trusted = self.mode == "sb3" or isinstance(self.target, (UnderactuatedUSVEnv, UnderactuatedUSVVectorEnv))
 
     def __call__(self) -> tuple[ControllerInput, list[Scenario]]:
         env = self.target
         if self.mode == "one":
-            return env.controller_input(), [env.scenario]
-        if self.mode == "many":
-            return env.controller_input(), env.scenarios
-        cis = env.env_method("controller_input")
-        fields = (np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)
-        return ControllerInput(*fields), env.get_attr("scenario")
+            ci, scenarios = env.controller_input(), [env.scenario]
+        elif self.mode == "many":
+            ci, scenarios = env.controller_input(), env.scenarios
+        else:
+            cis = env.env_method("controller_input")
+            fields = (np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)
+            ci, scenarios = ControllerInput(*fields), env.get_attr("scenario")
+        if not self.trusted:  # another implementation of the protocol: make the arrays kernel-ready
+            ci = ControllerInput(*(_f64(a) for a in ci))
+        return ci, scenarios
 
 
 def make_reader(env: Any) -> Callable[[], tuple[ControllerInput, list[Scenario]]]:
@@ -114,12 +129,17 @@ class ReferenceController:
                 )
             self.M[i, :5] = (m.m11, m.m22, m.m23, m.m33, m.mbar33)
             self.M[i, 5:] = m.packed()
-        self.scale = np.array([s.actuator.scale for s in scenarios])
+        # Packed for the compiled step: reference parameters, user-reference values, model, scale.
+        self.C = np.zeros((n, 43))
+        self.ref_par, self.ref_ext, self.scale = self.C[:, 0:8], self.C[:, 8:17], self.C[:, 41:43]
+        self.C[:, 17:41] = self.M
+        self.M = self.C[:, 17:41]
+        self.scale[:] = [s.actuator.scale for s in scenarios]
         self.ref_kind = np.array([s.reference.kind for s in scenarios], dtype=np.int64)
-        self.ref_par = np.array([s.reference.params() if s.reference.kind >= 0 else np.zeros(8) for s in scenarios])
+        self.ref_par[:] = [s.reference.params() if s.reference.kind >= 0 else np.zeros(8) for s in scenarios]
         self.bnd = np.array([s.bounds.params() for s in scenarios])
-        self.ref_ext = np.zeros((n, 9))
         self._any_user = bool((self.ref_kind < 0).any())
+        self._no_start = np.zeros(n, dtype=np.bool_)
 
     def reset(self, mask: np.ndarray | None = None, n: int | None = None) -> None:
         """Re-initialise the state of the vehicles in ``mask`` (all when ``None``)."""
@@ -141,35 +161,34 @@ class ReferenceController:
         ``diagnostics["non_finite"]``; a measured error on or past its bound is saturated just
         inside the band and flagged in ``diagnostics["edge_saturated"]``.
         """
+        ci = ControllerInput(_f64(ci.t), _f64(ci.eta), _f64(ci.nu), _f64(ci.tau))
         return self._step(ci, scenarios, episode_start)[0]
 
     def _step(self, ci: ControllerInput, scenarios: list[Scenario], episode_start) -> tuple[np.ndarray, np.ndarray]:
+        # ``ci`` holds C-contiguous float64 arrays (the envs' controller_input() gives copies).
         self._pack(scenarios)
         n = ci.t.shape[0]
-        start = ci.t <= 0.0
-        if episode_start is not None:
-            start = start | np.asarray(episode_start, dtype=bool).reshape(n)
         if self.state is None or self.state.shape[0] != n:
             self.reset(n=n)
-            start = np.ones(n, dtype=bool)
+            start = np.ones(n, dtype=np.bool_)
+        elif episode_start is None:
+            start = self._no_start  # the kernel also restarts any vehicle whose time is 0
+        else:
+            start = np.asarray(episode_start, dtype=np.bool_).reshape(n)
         if self._any_user:  # user references are evaluated in Python
             for i in np.flatnonzero(self.ref_kind < 0):
                 r = scenarios[i].reference.evaluate(ci.t[i : i + 1])
                 self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
-        tau = np.empty((n, 2))
+        out = np.empty((n, 6))
         action = np.empty((n, 2), dtype=np.float32)
-        beta_dot = np.empty(n)
-        flags = np.zeros((n, 3), dtype=np.bool_)
-        # Compiled code raises no floating-point warnings; overflow shows up as the flags below.
-        BK.controller_step(
-            self.kind, np.ascontiguousarray(ci.t, dtype=float), np.ascontiguousarray(ci.eta, dtype=float),
-            np.ascontiguousarray(ci.nu, dtype=float), np.ascontiguousarray(ci.tau, dtype=float),
-            self.ref_kind, self.ref_par, self.ref_ext, self.bnd, self.M, self.q, self.n1, self.n2,
-            self.c1, self.c2, self.state, self.x0, self.terms, self.t_prev, start, self.substeps,
-            self.scale, tau, action, beta_dot, flags,
+        # Compiled code raises no floating-point warnings; overflow shows up as the flags in ``out``.
+        BK.controller_step_packed(
+            self.kind, ci.t, ci.eta, ci.nu, ci.tau, self.ref_kind, self.C, self.bnd,
+            self.q, self.n1, self.n2, self.c1, self.c2, self.state, self.x0, self.terms, self.t_prev, start,
+            self.substeps, out, action,
         )  # fmt: skip
-        self._diag = (tau, self.state[:, 0].copy(), beta_dot, flags)
-        return tau, action
+        self._diag = out
+        return out[:, 0:2], action
 
     @property
     def diagnostics(self) -> dict[str, np.ndarray]:
@@ -178,14 +197,14 @@ class ReferenceController:
         box cut ``τ``).  Built on access, so the hot path pays nothing for it."""
         if self._diag is None:
             return {}
-        tau, beta, beta_dot, flags = self._diag
+        out = self._diag
         return {
-            "tau": tau,
-            "beta": beta,
-            "beta_dot": beta_dot,
+            "tau": out[:, 0:2],
+            "beta": self.state[:, 0].copy(),
+            "beta_dot": out[:, 2],
             "edge_saturated": self.terms[:, BK.T_SAT : BK.T_SAT + 3] > 0.5,
-            "non_finite": flags[:, 0] | flags[:, 1],
-            "clipped": flags[:, 2],
+            "non_finite": (out[:, 3] > 0) | (out[:, 4] > 0),
+            "clipped": out[:, 5] > 0,
         }
 
     def normalised(self, tau: np.ndarray) -> np.ndarray:

@@ -47,13 +47,24 @@ class Renderer:
         up = np.array([h["bounds"]["up"] for h in history])
         ax = self.ax_path
         ax.clear()
-        full = scenario.reference.evaluate(np.linspace(0.0, scenario.horizon, 400)).eta
+        full = scenario.reference.evaluate(np.linspace(0.0, scenario.horizon, 2000)).eta
+        L = scenario.vessel.L
         ax.plot(full[:, 0], full[:, 1], "k--", lw=0.8, label="reference")
         ax.plot(eta[:, 0], eta[:, 1], "C0", lw=1.2, label="vessel")
-        L = scenario.vessel.L
-        ax.add_patch(Polygon(hull_outline(*eta[-1], L), closed=True, color="C0", alpha=0.8))
-        ax.add_patch(Polygon(hull_outline(*eta_d[-1], L), closed=True, fill=False, ec="k", lw=0.8))
         ax.set_aspect("equal", adjustable="datalim")
+        # The hull is drawn to scale, so a zoomed inset around the vessel shows it.
+        ins = ax.inset_axes([0.62, 0.04, 0.36, 0.36])
+        x, y = eta[-1, 0], eta[-1, 1]
+        w = 3.0 * L
+        ins.plot(full[:, 0], full[:, 1], "k--", lw=0.8)
+        ins.plot(eta[:, 0], eta[:, 1], "C0", lw=1.0)
+        ins.add_patch(Polygon(hull_outline(*eta[-1], L), closed=True, color="C0", alpha=0.8))
+        ins.add_patch(Polygon(hull_outline(*eta_d[-1], L), closed=True, fill=False, ec="k", lw=0.8))
+        ins.set_xlim(x - w, x + w)
+        ins.set_ylim(y - w, y + w)
+        ins.set_aspect("equal")
+        ins.set_xticks([])
+        ins.set_yticks([])
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.set_title(f"{scenario.name}   t = {t[-1]:.2f} s")
