@@ -213,13 +213,14 @@ def _station() -> Scenario:
 
 
 #: Stress variants of a base scenario, the degraded cases the residual agents are asked to improve.
-STRESS_KINDS = ("saturated", "noisy", "mismatch", "2x", "4x")
+STRESS_KINDS = ("saturated", "noisy", "mismatch", "2x", "4x", "calm")
 
 
 def stressed(base: Scenario, kind: str) -> Scenario:
     """``base`` under one stress: ``saturated`` (actuator limits the paper's controllers exceed),
     ``noisy`` (sensor noise), ``mismatch`` (the controllers believe half the true damping),
-    ``2x``/``4x`` (the disturbance scaled).  Noise and limits follow the scenario's length scale."""
+    ``2x``/``4x`` (the disturbance scaled), ``calm`` (no disturbance at all).  Noise and limits
+    follow the scenario's length scale."""
     if kind not in STRESS_KINDS:
         raise ValueError(f"unknown stress {kind!r}; choose one of {STRESS_KINDS}")
     # Length scale: 1 for the paper (3 m/s), 0.1 for the lab (0.3 m/s).
@@ -234,6 +235,8 @@ def stressed(base: Scenario, kind: str) -> Scenario:
         return base.replace(name=name, noise=noise)
     if kind == "mismatch":
         return base.replace(name=name, nominal=base.vessel.scaled_damping(0.5))
+    if kind == "calm":
+        return base.replace(name=name, disturbance=NoDisturbance())
     factor = 2.0 if kind == "2x" else 4.0
     return base.replace(
         name=name, disturbance=dataclasses.replace(base.disturbance, scale=base.disturbance.scale * factor)
