@@ -116,11 +116,48 @@ def reproduction_time(entry: str) -> Callable[[], float]:
     return run
 
 
+def memory_check(steps: int, policy_entry: str | None = MBC_ENTRY) -> dict[str, float]:
+    """Python-heap growth (tracemalloc) and peak RSS over a long single-env rollout."""
+    import resource
+    import tracemalloc
+
+    env = gym.make(usv_gym.ENV_ID, terminate_on_violation=False)
+    policy = load(policy_entry)(env) if policy_entry else None
+    obs, _ = env.reset(seed=0)
+    zero = np.zeros(2, dtype=np.float32)
+
+    def run(n: int) -> None:
+        nonlocal obs
+        for _ in range(n):
+            a = policy.predict(obs)[0] if policy is not None else zero
+            obs, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                obs, _ = env.reset()
+
+    run(10_000)  # warm up
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    tracemalloc.start()
+    base, _ = tracemalloc.get_traced_memory()
+    run(steps)
+    now, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {"steps": steps, "heap_growth_bytes": now - base, "heap_peak_bytes": peak - base,
+            "max_rss_growth_kib": rss1 - rss0}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m usv_gym.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a smoke run: tiny step counts, one repeat, N <= 16")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
+    ap.add_argument(
+        "--memory",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="also check memory over a rollout of STEPS single-env steps with MBC (e.g. 1000000)",
+    )
     args = ap.parse_args(argv)
     quick = args.quick
     R = 1 if quick else args.repeats
@@ -169,8 +206,15 @@ def main(argv: list[str] | None = None) -> int:
     print("\nratios within a round (min / median / max over rounds):")
     for k, v in ratios.items():
         print(f"  {k:40s} {v['min']:8.3f} {v['median']:8.3f} {v['max']:8.3f}")
+    memory = None
+    if args.memory:
+        memory = memory_check(args.memory)
+        print(
+            f"\nmemory over {args.memory} steps with MBC: Python heap growth {memory['heap_growth_bytes']} B, "
+            f"peak {memory['heap_peak_bytes']} B, max RSS growth {memory['max_rss_growth_kib']} KiB"
+        )
     out = {
-        "results": res, "ratios": ratios, "compile_s": compile_s, "repeats": R, "quick": quick,
+        "memory": memory, "results": res, "ratios": ratios, "compile_s": compile_s, "repeats": R, "quick": quick,
         "python": platform.python_version(), "machine": platform.machine(), "numpy": np.__version__,
     }  # fmt: skip
     if args.json:
