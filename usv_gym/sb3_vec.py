@@ -57,7 +57,16 @@ class SB3VectorAdapter(VecEnv):
     def step_wait(self):
         obs, reward, term, trunc, info = self.venv.step(self._actions)
         dones = term | trunc
-        infos: list[dict[str, Any]] = [{k: info[k][i] for k in _PER_ENV_INFO} for i in range(self.num_envs)]
+        meas_eta, meas_nu = info["measurement"]["eta"], info["measurement"]["nu"]
+        state_eta, state_nu = info["state"]["eta"], info["state"]["nu"]
+        infos: list[dict[str, Any]] = [
+            {
+                **{k: info[k][i] for k in _PER_ENV_INFO},
+                "measurement": {"eta": meas_eta[i], "nu": meas_nu[i]},
+                "state": {"eta": state_eta[i], "nu": state_nu[i]},
+            }
+            for i in range(self.num_envs)
+        ]
         if dones.any():
             idx, new_obs = self.venv.reset_done()
             for j, i in enumerate(idx):
