@@ -43,8 +43,11 @@ class _Reader:
     """``read_env`` for one env, with the kind of env worked out once (picklable)."""
 
     def __init__(self, env: Any) -> None:
-        if hasattr(env, "env_method") and hasattr(env, "get_attr"):  # SB3 VecEnv
+        direct = getattr(env, "controller_input", None)  # the native vector env and its SB3 adapter
+        if hasattr(env, "env_method") and hasattr(env, "get_attr") and direct is None:  # SB3 VecEnv
             self.mode, self.target = "sb3", env
+        elif direct is not None and hasattr(env, "scenarios"):
+            self.mode, self.target = "many", env
         else:
             base = getattr(env, "unwrapped", env)
             self.mode = "many" if hasattr(base, "scenarios") else "one"

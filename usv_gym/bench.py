@@ -146,6 +146,50 @@ def memory_check(steps: int, policy_entry: str | None = MBC_ENTRY) -> dict[str, 
             "max_rss_growth_kib": rss1 - rss0}  # fmt: skip
 
 
+RESIDUAL_ENTRY = "agents.residual:ResidualVecEnv"
+
+
+def ppo_env_share(n_envs: int, timesteps: int) -> dict[str, float]:
+    """Residual PPO (on MBC) trained on the native vector env through the SB3 adapter: the share
+    of the wall time spent inside the environment (vector env + MBC + residual composition)."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    torch.set_num_threads(1)
+
+    class Timed(VecEnvWrapper):
+        def __init__(self, venv):
+            super().__init__(venv)
+            self.spent = 0.0
+
+        def reset(self):
+            t0 = time.perf_counter()
+            out = self.venv.reset()
+            self.spent += time.perf_counter() - t0
+            return out
+
+        def step_async(self, actions):
+            t0 = time.perf_counter()
+            self.venv.step_async(actions)
+            self.spent += time.perf_counter() - t0
+
+        def step_wait(self):
+            t0 = time.perf_counter()
+            out = self.venv.step_wait()
+            self.spent += time.perf_counter() - t0
+            return out
+
+    venv = usv_gym.make_sb3_vec(n_envs, seed=0, terminate_on_violation=False)
+    env = Timed(load(RESIDUAL_ENTRY)(venv, "mbc"))
+    model = PPO("MlpPolicy", env, n_steps=256, batch_size=256, n_epochs=10, seed=0, verbose=0)
+    t0 = time.perf_counter()
+    model.learn(timesteps)
+    total = time.perf_counter() - t0
+    return {"n_envs": n_envs, "timesteps": timesteps, "wall_s": total, "env_s": env.spent,
+            "env_share": env.spent / total}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m usv_gym.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a smoke run: tiny step counts, one repeat, N <= 16")
@@ -213,7 +257,16 @@ def main(argv: list[str] | None = None) -> int:
             f"\nmemory over {args.memory} steps with MBC: Python heap growth {memory['heap_growth_bytes']} B, "
             f"peak {memory['heap_peak_bytes']} B, max RSS growth {memory['max_rss_growth_kib']} KiB"
         )
+    share = None
+    if args.ppo_share:
+        share = ppo_env_share(16, args.ppo_share)
+        print(
+            f"\nresidual PPO on {share['n_envs']} native envs, {share['timesteps']} steps: "
+            f"{share['wall_s']:.1f} s, of which the environment {share['env_s']:.1f} s "
+            f"= {100 * share['env_share']:.1f} %"
+        )
     out = {
+        "ppo_env_share": share,
         "memory": memory, "results": res, "ratios": ratios, "compile_s": compile_s, "repeats": R, "quick": quick,
         "python": platform.python_version(), "machine": platform.machine(), "numpy": np.__version__,
     }  # fmt: skip

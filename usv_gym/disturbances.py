@@ -116,12 +116,16 @@ def _force_into(out, i, t, s, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noq
             w1 += amp[i, k, 1] * math.sin(omega[i, k, 1] * t + phase[i, k, 1])
         if amp[i, k, 2] != 0.0:
             w2 += amp[i, k, 2] * math.sin(omega[i, k, 2] * t + phase[i, k, 2])
-    e0 = math.exp(-s / gm_T[i, 0])
-    e1 = math.exp(-s / gm_T[i, 1])
-    e2 = math.exp(-s / gm_T[i, 2])
-    w0 += gm_b[i, 0] * e0 + gm_T[i, 0] * gm_w[i, 0] * (1.0 - e0)
-    w1 += gm_b[i, 1] * e1 + gm_T[i, 1] * gm_w[i, 1] * (1.0 - e1)
-    w2 += gm_b[i, 2] * e2 + gm_T[i, 2] * gm_w[i, 2] * (1.0 - e2)
+    for a in range(3):  # the Gauss-Markov part, skipped (no exp) where it is identically zero
+        if gm_b[i, a] != 0.0 or gm_w[i, a] != 0.0:
+            ea = math.exp(-s / gm_T[i, a])
+            wa = gm_b[i, a] * ea + gm_T[i, a] * gm_w[i, a] * (1.0 - ea)
+            if a == 0:
+                w0 += wa
+            elif a == 1:
+                w1 += wa
+            else:
+                w2 += wa
     for a in range(3):
         out[a] = G[i, a, 0] * w0 + G[i, a, 1] * w1 + G[i, a, 2] * w2
 

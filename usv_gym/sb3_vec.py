@@ -42,6 +42,14 @@ class SB3VectorAdapter(VecEnv):
         self._seed = seed
         self._actions: np.ndarray | None = None
 
+    # The native protocol, so a controller reads the batch in one call (not env by env).
+    def controller_input(self) -> ControllerInput:
+        return self.venv.controller_input()
+
+    @property
+    def scenarios(self) -> list:
+        return self.venv.scenarios
+
     def reset(self) -> np.ndarray:
         obs, _ = self.venv.reset(seed=self._seed)
         self._seed = None  # later resets continue each env's generator
