@@ -1,0 +1,29 @@
+"""Residual RL around the paper's reference controllers, SB3 training and the benchmark.
+
+Importing the package registers the residual env ids (and ``UnderactuatedUSV-v0`` through
+``usv_gym``):
+
+* ``UnderactuatedUSV-ResidualMBC-v0``: :class:`agents.residual.ResidualWrapper` around MBC;
+* ``UnderactuatedUSV-ResidualANNC-v0``: the same around ANNC.
+
+Both take the keyword arguments of :func:`agents.residual.make_residual_env` (``scenario``,
+``scale``, ``saturation``, ``controller_kwargs`` and any env argument).
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+import usv_gym
+
+RESIDUAL_MBC_ID = "UnderactuatedUSV-ResidualMBC-v0"
+RESIDUAL_ANNC_ID = "UnderactuatedUSV-ResidualANNC-v0"
+#: Env id -> reference controller of its residual wrapper (None: the bare env).
+ENV_CONTROLLERS: dict[str, str | None] = {usv_gym.ENV_ID: None, RESIDUAL_MBC_ID: "mbc", RESIDUAL_ANNC_ID: "annc"}
+
+for _id, _ctrl in ((RESIDUAL_MBC_ID, "mbc"), (RESIDUAL_ANNC_ID, "annc")):
+    if _id not in registry:
+        # No max_episode_steps here: the inner env carries the scenario's own time limit.
+        register(id=_id, entry_point="agents.residual:make_residual_env", kwargs={"controller": _ctrl})
+
+__all__ = ["RESIDUAL_MBC_ID", "RESIDUAL_ANNC_ID", "ENV_CONTROLLERS"]

@@ -1,0 +1,424 @@
+"""The benchmark: the paper's controllers and the trained agents on a suite of scenarios.
+
+    python -m agents.benchmark --out DIR [--episodes K] [--suite default|tiny] [--agents DIR ...]
+                               [--max-steps N] [--t-steady S] [--ray [ADDRESS]]
+
+Every policy (MBC, ANNC, and each trained agent found in ``agents/trained/`` or given with
+``--agents``) runs ``K`` episodes per scenario with the evaluation seeds ``1e9 + k`` (never
+training seeds, asserted against each agent's ``meta.json``), with ``terminate_on_violation=False``
+so the cost counts every step outside the bounds.  Written to ``DIR``:
+
+* ``episodes.csv`` / ``episodes.json``: one row per episode (:data:`agents.evaluate.METRICS`);
+* ``summary.json``: per policy and scenario, mean / std / min / max over the seeds;
+* ``results.md``: the table, and the residual target (cost -20 % without a higher violation rate)
+  checked per degraded scenario;
+* ``cost_violation.png`` (bar charts) and ``learning_curves.png`` (the agents' monitor logs).
+
+Definitions: *episode cost* = Σ ``info["cost"]`` = number of steps outside the bounds;
+*violation rate* = fraction of episodes with at least one violation; *first violation* = time of
+the first report outside the bounds (over the episodes that violate); *RMS e_i* over ``t > 30 s``;
+*effort* = ∫(τ_u² + τ_r²)dt of the applied force; *min margin* = smallest per-axis margin (1 mid-band,
+0 on a bound, < 0 outside); *return* = Σ of the env's own reward.
+
+``--ray``: run each (policy, scenario) cell as a Ray task (``ray.init()`` locally, or at ADDRESS);
+needs ``pip install 'usv-gym[ray]'``.  The default is local and sequential.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents import seeds as seeding
+from agents.evaluate import METRICS, PolicySpec, baseline_policy, evaluate, trained_policy
+from agents.io import read_meta
+from usv_gym.scenarios import get_scenario
+
+__all__ = ["SUITES", "DEGRADED", "TRAINED_DIR", "find_agents", "run", "summarise", "target_check", "main"]
+
+TRAINED_DIR = Path(__file__).parent / "trained"
+SUITES: dict[str, tuple[str, ...]] = {
+    "default": (
+        "paper",
+        "paper-saturated",
+        "paper-noisy",
+        "paper-mismatch",
+        "paper-2x",
+        "paper-4x",
+        "cybership-lab",
+        "station-keeping",
+    ),  # fmt: skip
+    "tiny": ("paper", "paper-noisy"),
+}
+#: The degraded scenarios on which the residual target is checked.
+DEGRADED = ("paper-saturated", "paper-noisy", "paper-mismatch", "paper-2x", "paper-4x")
+#: Cost reduction a residual agent must reach on a degraded scenario (fraction of its base's cost).
+TARGET_REDUCTION = 0.20
+SUMMARY_METRICS = (
+    "episode_cost",
+    "first_violation_s",
+    "rms_e1",
+    "rms_e2",
+    "rms_e3",
+    "effort",
+    "min_margin",
+    "env_return",
+)
+
+
+def find_agents(root: Path = TRAINED_DIR) -> list[Path]:
+    """Agent directories (with ``meta.json``) directly under ``root``, sorted by name."""
+    if not root.exists():
+        return []
+    return sorted(p for p in root.iterdir() if (p / "meta.json").exists())
+
+
+def _check_seeds(agent_dirs: Sequence[Path], seeds: Sequence[int]) -> None:
+    for d in agent_dirs:
+        lo, hi = read_meta(d).get("train_seeds", [0, 0])
+        for s in seeds:
+            if lo <= s <= hi or s in seeding.TRAIN_SEEDS:
+                raise ValueError(f"evaluation seed {s} overlaps the training seeds of {d} ({lo}..{hi})")
+
+
+def _cell(spec: PolicySpec, scenario: str, seeds: list[int], max_steps: int | None, t_steady: float, bar=None):
+    return evaluate(spec, scenario, seeds, max_steps=max_steps, t_steady=t_steady, progress=bar)
+
+
+def _steps(scenario: str, max_steps: int | None) -> int:
+    h = get_scenario(scenario).horizon_steps
+    return h if max_steps is None else min(h, max_steps)
+
+
+def run(
+    specs: Sequence[PolicySpec],
+    scenarios: Sequence[str],
+    seeds: list[int],
+    *,
+    max_steps: int | None = None,
+    t_steady: float = 30.0,
+    ray_address: str | None = None,
+    use_ray: bool = False,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Every (policy, scenario) cell; rows of per-episode metrics."""
+    from tqdm.auto import tqdm
+
+    cells = [(spec, scen) for scen in scenarios for spec in specs]
+    rows: list[dict[str, Any]] = []
+    if use_ray:
+        try:
+            import ray
+        except ImportError:
+            raise SystemExit("--ray needs Ray: pip install 'usv-gym[ray]'") from None
+        ray.init(address=ray_address, ignore_reinit_error=True)
+        task = ray.remote(_cell)
+        pending = [task.remote(spec, scen, seeds, max_steps, t_steady) for spec, scen in cells]
+        with tqdm(total=len(pending), desc="cells", unit="cell", disable=not progress) as bar:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                rows.extend(ray.get(done[0]))
+                bar.update(1)
+        order = {(s.name, c): i for i, (s, c) in enumerate(cells)}
+        rows.sort(key=lambda r: (order[(r["policy"], r["scenario"])], r["seed"]))
+        return rows
+    total = sum(_steps(scen, max_steps) for _, scen in cells)
+    with tqdm(total=total, desc="benchmark", unit="step", disable=not progress) as bar:
+        for spec, scen in cells:
+            bar.set_postfix_str(f"{spec.name} on {scen}")
+            before = bar.n
+            rows.extend(_cell(spec, scen, seeds, max_steps, t_steady, bar))
+            bar.update(before + _steps(scen, max_steps) - bar.n)  # a faulted batch may end early
+    return rows
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    v = np.array([x for x in values if x is not None and not (isinstance(x, float) and math.isnan(x))], dtype=float)
+    if v.size == 0:
+        return {"mean": math.nan, "std": math.nan, "min": math.nan, "max": math.nan, "n": 0}
+    return {
+        "mean": float(v.mean()),
+        "std": float(v.std()),
+        "min": float(v.min()),
+        "max": float(v.max()),
+        "n": int(v.size),
+    }
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (policy, scenario): ``violation_rate`` and mean/std/min/max of :data:`SUMMARY_METRICS`."""
+    keys: list[tuple[str, str]] = []
+    for r in rows:
+        if (r["policy"], r["scenario"]) not in keys:
+            keys.append((r["policy"], r["scenario"]))
+    out = []
+    for pol, scen in keys:
+        rs = [r for r in rows if r["policy"] == pol and r["scenario"] == scen]
+        s: dict[str, Any] = {"policy": pol, "scenario": scen, "episodes": len(rs),
+                             "violation_rate": float(np.mean([r["violated"] for r in rs])),
+                             "faults": sum(1 for r in rs if r["fault"])}  # fmt: skip
+        for m in SUMMARY_METRICS:
+            s[m] = _stats([r[m] for r in rs])
+        out.append(s)
+    return out
+
+
+def target_check(summary: list[dict[str, Any]], bases: dict[str, str]) -> list[dict[str, Any]]:
+    """For each residual agent (name -> base policy name) and degraded scenario: the base's and
+    the agent's mean cost and violation rate, and whether the target holds: cost at least 20 %
+    lower (or still 0 where the base's is 0), violation rate not higher, and, where the base
+    violates, a lower cost."""
+    by = {(s["policy"], s["scenario"]): s for s in summary}
+    out = []
+    for agent, base in bases.items():
+        for scen in DEGRADED:
+            if (agent, scen) not in by or (base, scen) not in by:
+                continue
+            a, b = by[(agent, scen)], by[(base, scen)]
+            ca, cb = a["episode_cost"]["mean"], b["episode_cost"]["mean"]
+            va, vb = a["violation_rate"], b["violation_rate"]
+            if cb > 0:
+                reduction = (cb - ca) / cb
+                met = reduction >= TARGET_REDUCTION and va <= vb and ca < cb
+                verdict = "yes" if met else "NO"
+            else:  # nothing to reduce: the agent must not introduce violations
+                reduction = math.nan
+                met = ca == 0 and va <= vb
+                verdict = "kept 0" if met else "NO (violates where the base does not)"
+            out.append({"agent": agent, "base": base, "scenario": scen, "base_cost": cb, "agent_cost": ca,
+                        "reduction": reduction, "base_violation_rate": vb, "agent_violation_rate": va,
+                        "met": bool(met), "verdict": verdict})  # fmt: skip
+    return out
+
+
+def _fmt(s: dict[str, float], digits: int = 3, spread: bool = True) -> str:
+    if s["n"] == 0:
+        return "—"
+
+    def f(x):
+        return f"{x:.{digits}g}"
+
+    if not spread or s["n"] == 1:
+        return f(s["mean"])
+    return f"{f(s['mean'])} ± {f(s['std'])} [{f(s['min'])}, {f(s['max'])}]"
+
+
+def markdown(summary: list[dict[str, Any]], targets: list[dict[str, Any]], *, seeds: list[int], meta: dict) -> str:
+    lines = [
+        "# Benchmark: reference controllers vs residual RL",
+        "",
+        f"{len(seeds)} episode(s) per cell, evaluation seeds {seeds[0]}..{seeds[-1]} (training seeds are in "
+        f"[{seeding.TRAIN_SEEDS.start}, {seeding.TRAIN_SEEDS.stop})); `terminate_on_violation=False`; "
+        f"horizon {meta['horizon']}; steady state t > {meta['t_steady']} s. Cells: mean ± std [min, max] over seeds. "
+        "Cost = steps outside the bounds per episode; violation rate = share of episodes with any violation; "
+        "first violation over the violating episodes.",
+        "",
+        "| scenario | policy | violation rate | first violation (s) | episode cost | RMS e1 (m) | RMS e2 (m) | "
+        "RMS e3 (rad) | effort (N²s) | min margin | return |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summary:
+        lines.append(
+            f"| {s['scenario']} | {s['policy']} | {s['violation_rate']:.2f} | {_fmt(s['first_violation_s'])} | "
+            f"{_fmt(s['episode_cost'], 4)} | {_fmt(s['rms_e1'], 3, False)} | {_fmt(s['rms_e2'], 3, False)} | "
+            f"{_fmt(s['rms_e3'], 3, False)} | {_fmt(s['effort'], 3, False)} | {_fmt(s['min_margin'], 3)} | "
+            f"{_fmt(s['env_return'], 4, False)} |"
+        )
+    lines += ["", "RMS, effort and return columns show the mean only (the spread is in summary.json).", ""]
+    if targets:
+        lines += [
+            "## Residual target on the degraded scenarios",
+            "",
+            "Target: mean episode cost at least 20 % below the base controller's, violation rate not higher, and "
+            "a lower cost where the base violates (where the base's cost is 0: the agent's must stay 0).",
+            "",
+            "| agent | base | scenario | base cost | agent cost | reduction | base viol. rate | agent viol. rate "
+            "| met |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for t in targets:
+            red = "n/a (base 0)" if math.isnan(t["reduction"]) else f"{100 * t['reduction']:.1f} %"
+            lines.append(
+                f"| {t['agent']} | {t['base']} | {t['scenario']} | {t['base_cost']:.1f} | {t['agent_cost']:.1f} | "
+                f"{red} | {t['base_violation_rate']:.2f} | {t['agent_violation_rate']:.2f} | "
+                f"{t['verdict']} |"
+            )
+        base_viol = [t for t in targets if t["base_cost"] > 0]
+        met = sum(t["met"] for t in base_viol)
+        kept = [t for t in targets if t["base_cost"] == 0]
+        which = ", ".join(f"{t['agent']} on {t['scenario']}" for t in base_viol if t["met"])
+        lines += [
+            "",
+            f"**Where the base controller violates: target met in {met} of {len(base_viol)} (agent, scenario) pairs"
+            + (f" ({which})" if met else "")
+            + f". Where it does not ({len(kept)} pairs) there is no cost to reduce; the agent kept it at 0 in "
+            f"{sum(t['met'] for t in kept)}.**",
+            "",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def plot_costs(summary: list[dict[str, Any]], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenarios = list(dict.fromkeys(s["scenario"] for s in summary))
+    policies = list(dict.fromkeys(s["policy"] for s in summary))
+    by = {(s["policy"], s["scenario"]): s for s in summary}
+    x = np.arange(len(scenarios))
+    w = 0.8 / max(len(policies), 1)
+    fig, axes = plt.subplots(2, 1, figsize=(max(8, 1.4 * len(scenarios)), 7.5), sharex=True)
+    for k, pol in enumerate(policies):
+        cost = [by[(pol, s)]["episode_cost"]["mean"] if (pol, s) in by else np.nan for s in scenarios]
+        err = [by[(pol, s)]["episode_cost"]["std"] if (pol, s) in by else 0 for s in scenarios]
+        rate = [by[(pol, s)]["violation_rate"] if (pol, s) in by else np.nan for s in scenarios]
+        axes[0].bar(x + (k - (len(policies) - 1) / 2) * w, cost, w, yerr=err, label=pol, capsize=2)
+        axes[1].bar(x + (k - (len(policies) - 1) / 2) * w, rate, w, label=pol)
+    axes[0].set_ylabel("episode cost (steps outside bounds)")
+    axes[0].set_title("Mean episode cost per scenario (± std over seeds)")
+    axes[0].legend(fontsize=8, ncol=min(len(policies), 3))
+    axes[1].set_ylabel("violation rate (episodes)")
+    axes[1].set_ylim(0, 1.05)
+    axes[1].set_xticks(x, scenarios, rotation=25, ha="right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def read_monitor(agent_dir: Path) -> dict[str, np.ndarray] | None:
+    """Episodes of an agent's ``[monitor/]<rank>.monitor.csv`` files (appended across resumed
+    sessions, so in file order), on the training clock: an episode ending after ``s`` steps of its
+    env is placed at ``s * n_envs`` total timesteps (the envs step together)."""
+    # A training run keeps them in monitor/; a shipped agent beside its model (package data is flat).
+    files = sorted((agent_dir / "monitor").glob("*.monitor.csv")) or sorted(agent_dir.glob("*.monitor.csv"))
+    eps = []
+    for f in files:
+        with open(f, encoding="utf-8") as fh:
+            lines = [ln for ln in fh if not ln.startswith("#")]
+        steps = 0.0
+        for r in csv.DictReader(lines):
+            try:
+                length, ret = float(r["l"]), float(r["r"])
+                cost = float(r.get("episode_cost") or "nan")
+            except (KeyError, ValueError):
+                continue
+            steps += length
+            eps.append((steps * len(files), length, ret, cost))
+    if not eps:
+        return None
+    eps.sort()
+    a = np.array(eps)
+    return {"timesteps": a[:, 0], "return": a[:, 2], "cost": a[:, 3], "length": a[:, 1]}
+
+
+def plot_learning_curves(agent_dirs: Sequence[Path], path: Path) -> Path | None:
+    curves = {read_meta(d).get("name", d.name): read_monitor(d) for d in agent_dirs}
+    curves = {k: v for k, v in curves.items() if v is not None}
+    if not curves:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    for name, c in curves.items():
+        k = max(1, min(50, len(c["return"]) // 10))  # rolling mean over k episodes (random draws)
+        kernel = np.ones(k) / k
+        for ax, key in zip(axes, ("return", "cost")):
+            y = c[key] / c["length"]
+            if len(y) >= k:
+                ax.plot(c["timesteps"][k - 1 :], np.convolve(y, kernel, mode="valid"), label=f"{name} ({k} ep.)")
+    axes[0].set_title("training: env return per step (rolling mean over episodes)")
+    axes[1].set_title("training: share of steps outside the bounds (rolling mean)")
+    for ax in axes:
+        ax.set_xlabel("timesteps")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m agents.benchmark", description="Benchmark MBC, ANNC and trained agents."
+    )
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--episodes", type=int, default=5, help="episodes (evaluation seeds) per policy and scenario")
+    p.add_argument("--suite", choices=sorted(SUITES), default="default")
+    p.add_argument("--agents", type=Path, nargs="*", default=None,
+                   help="trained agent directories (default: every one in agents/trained/)")  # fmt: skip
+    p.add_argument("--no-baselines", action="store_true", help="skip MBC and ANNC")
+    p.add_argument("--max-steps", "--horizon", dest="max_steps", type=int, default=None,
+                   help="cap on the steps per episode (default: each scenario's horizon)")  # fmt: skip
+    p.add_argument("--t-steady", type=float, default=30.0, help="steady state starts here (s)")
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run the cells as Ray tasks (local ray.init(), or at ADDRESS)")  # fmt: skip
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.episodes < 1:
+        raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise SystemExit(f"--max-steps must be >= 1, got {args.max_steps}")
+    if args.ray is not None:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise SystemExit("--ray needs Ray, which is not installed: pip install 'usv-gym[ray]'") from None
+    agent_dirs = find_agents() if args.agents is None else [Path(a) for a in args.agents]
+    seeds = seeding.eval_seeds(args.episodes)
+    _check_seeds(agent_dirs, seeds)
+    specs = [] if args.no_baselines else [baseline_policy("mbc"), baseline_policy("annc")]
+    specs += [trained_policy(d) for d in agent_dirs]
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise SystemExit(f"policy names must be unique, got {names}")
+    scenarios = SUITES[args.suite]
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rows = run(specs, scenarios, seeds, max_steps=args.max_steps, t_steady=args.t_steady,
+               use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.no_progress)  # fmt: skip
+    wall = time.perf_counter() - t0
+    cols = ["policy", "scenario", "seed", *METRICS, "wall_time_s"]
+    with open(args.out / "episodes.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+    (args.out / "episodes.json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
+    summary = summarise(rows)
+    bases = {
+        s.name: {"mbc": "MBC", "annc": "ANNC"}[s.controller] for s in specs if s.kind == "trained" and s.controller
+    }
+    targets = target_check(summary, bases)
+    meta = {"horizon": "scenario's" if args.max_steps is None else f"{args.max_steps} steps", "t_steady": args.t_steady,
+            "seeds": seeds, "suite": args.suite, "scenarios": list(scenarios), "policies": names,
+            "agents": [str(d) for d in agent_dirs], "wall_time_s": wall, "argv": sys.argv}  # fmt: skip
+    (args.out / "summary.json").write_text(
+        json.dumps({"meta": meta, "summary": summary, "targets": targets}, indent=1, default=str) + "\n"
+    )
+    (args.out / "results.md").write_text(markdown(summary, targets, seeds=seeds, meta=meta))
+    plot_costs(summary, args.out / "cost_violation.png")
+    plot_learning_curves(agent_dirs, args.out / "learning_curves.png")
+    print(f"wrote {args.out}/results.md, episodes.csv, episodes.json, summary.json and plots in {wall:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,205 @@
+"""Episode metrics and batched evaluation of a policy on a scenario over several seeds.
+
+A policy is evaluated on a ``DummyVecEnv`` with one env per seed (``terminate_on_violation=False``:
+the cost counts every step outside the bounds), so the reference controller runs once per step
+for the whole batch.  Metrics of one episode (:func:`episode_metrics`) come only from the env's own
+``info``: ``cost``, ``violation``, ``margin``, ``error`` (true state), ``tau`` (applied), and the
+reward terms.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+import usv_gym
+from baselines import CONTROLLERS
+from usv_gym.scenarios import Scenario, get_scenario
+
+__all__ = [
+    "METRICS",
+    "EpisodeRecord",
+    "episode_metrics",
+    "PolicySpec",
+    "baseline_policy",
+    "trained_policy",
+    "evaluate",
+    "make_eval_venv",
+]
+
+#: Per-episode metrics, in CSV column order.
+METRICS = (
+    "steps", "duration_s", "episode_cost", "violated", "first_violation_s", "rms_e1", "rms_e2", "rms_e3",
+    "effort", "min_margin", "min_margin_1", "min_margin_2", "min_margin_3", "env_return", "fault",
+)  # fmt: skip
+
+
+@dataclass
+class EpisodeRecord:
+    """What one env reported over one episode (row ``k`` is the report after step ``k``)."""
+
+    t: list
+    error: list
+    margin: list
+    violation: list
+    cost: list
+    tau: list
+    reward: list
+    fault: str | None = None
+
+    @classmethod
+    def empty(cls) -> EpisodeRecord:
+        return cls([], [], [], [], [], [], [])
+
+    def add(self, info: dict) -> None:
+        self.t.append(info["t"])
+        self.error.append(info["error"])
+        self.margin.append(info["margin"])
+        self.violation.append(info["violation"])
+        self.cost.append(info["cost"])
+        self.tau.append(info["tau"])
+        self.reward.append(info["reward_tracking"] + info["reward_effort"] + info["reward_violation"])
+        if info.get("fault") is not None:
+            self.fault = info["fault"]
+
+
+def episode_metrics(rec: EpisodeRecord, *, dt: float, t_steady: float = 30.0) -> dict[str, Any]:
+    """Violation, first violation time, steady-state RMS error per axis (``t > t_steady``; NaN if
+    the episode never gets there), effort ``∫(τ_u² + τ_r²)dt``, minimum margin, cost, return."""
+    t = np.asarray(rec.t, dtype=float)
+    err = np.asarray(rec.error, dtype=float).reshape(-1, 3)
+    margin = np.asarray(rec.margin, dtype=float).reshape(-1, 3)
+    viol = np.asarray(rec.violation, dtype=bool)
+    tau = np.asarray(rec.tau, dtype=float).reshape(-1, 2)
+    steady = t > t_steady
+    rms = np.sqrt((err[steady] ** 2).mean(axis=0)) if steady.any() else np.full(3, np.nan)
+    idx = np.flatnonzero(viol)
+    mm = margin.min(axis=0) if len(margin) else np.full(3, np.nan)
+    return {
+        "steps": int(len(t)),
+        "duration_s": float(len(t) * dt),
+        "episode_cost": float(np.sum(rec.cost)),
+        "violated": bool(viol.any()),
+        "first_violation_s": float(t[idx[0]]) if idx.size else math.nan,
+        "rms_e1": float(rms[0]),
+        "rms_e2": float(rms[1]),
+        "rms_e3": float(rms[2]),
+        "effort": float(((tau**2).sum(axis=1) * dt).sum()),
+        "min_margin": float(mm.min()),
+        "min_margin_1": float(mm[0]),
+        "min_margin_2": float(mm[1]),
+        "min_margin_3": float(mm[2]),
+        "env_return": float(np.sum(rec.reward)),
+        "fault": rec.fault or "",
+    }
+
+
+def make_eval_venv(scenarios: Sequence[str | Scenario], *, max_steps: int | None = None) -> DummyVecEnv:
+    """One bare env per scenario, never terminating on a violation, for the scenario's horizon
+    (or ``max_steps``)."""
+
+    def factory(scen: Scenario):
+        steps = scen.horizon_steps if max_steps is None else min(int(max_steps), scen.horizon_steps)
+        return lambda: usv_gym.make(scen, terminate_on_violation=False, max_episode_steps=steps)
+
+    return DummyVecEnv([factory(get_scenario(s)) for s in scenarios])
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A named policy: ``kind`` ``"baseline"`` (``controller``) or ``"trained"`` (``path``)."""
+
+    name: str
+    kind: str
+    controller: str | None = None
+    path: str | None = None
+
+
+def baseline_policy(name: str) -> PolicySpec:
+    key = name.lower()
+    if key not in CONTROLLERS:
+        raise ValueError(f"unknown baseline {name!r}; choose one of {sorted(CONTROLLERS)}")
+    return PolicySpec(name=CONTROLLERS[key].name, kind="baseline", controller=key)
+
+
+def trained_policy(path: str | Path) -> PolicySpec:
+    path = Path(path)
+    meta = json.loads((path / "meta.json").read_text())
+    return PolicySpec(
+        name=meta.get("name", path.name), kind="trained", controller=meta.get("controller"), path=str(path)
+    )
+
+
+def _bind(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
+    """The env the policy steps and its ``predict(obs, episode_start) -> actions``."""
+    if spec.kind == "baseline":
+        ctrl = CONTROLLERS[spec.controller](venv)
+        return venv, lambda obs, start: ctrl.predict(obs, episode_start=start)[0]
+    from agents.io import load_agent
+
+    model, env = load_agent(spec.path, venv)
+
+    def predict(obs, start):
+        # Row by row: a batched matmul rounds a row differently depending on the batch (by ~1e-7),
+        # and near a failure the closed loop amplifies that; one row at a time, each episode is
+        # exactly what a single env would give, whatever else is in the batch.
+        return np.stack([model.predict(o, deterministic=True)[0] for o in obs])
+
+    return env, predict
+
+
+def evaluate(
+    spec: PolicySpec,
+    scenario: str | Scenario | Sequence[str | Scenario],
+    seeds: Sequence[int],
+    *,
+    max_steps: int | None = None,
+    t_steady: float = 30.0,
+    progress: Any = None,
+) -> list[dict[str, Any]]:
+    """One episode per seed of ``spec`` on ``scenario`` (or one scenario per seed), all as one
+    batch; a list of metric rows."""
+    seeds = [int(s) for s in seeds]
+    if isinstance(scenario, (str, Scenario)):
+        scens = [get_scenario(scenario)] * len(seeds)
+    else:
+        scens = [get_scenario(s) for s in scenario]
+    if len(scens) != len(seeds) or not seeds:
+        raise ValueError(f"need one scenario per seed, got {len(scens)} scenario(s) and {len(seeds)} seed(s)")
+    if seeds != list(range(seeds[0], seeds[0] + len(seeds))):
+        raise ValueError(f"evaluation seeds must be consecutive (env i gets seeds[0] + i), got {seeds}")
+    base = make_eval_venv(scens, max_steps=max_steps)
+    base.seed(seeds[0])  # env i: seeds[0] + i at its first reset
+    venv, predict = _bind(spec, base)
+    n = len(seeds)
+    recs = [EpisodeRecord.empty() for _ in range(n)]
+    finished = np.zeros(n, dtype=bool)
+    start = np.ones(n, dtype=bool)
+    obs = venv.reset()
+    t0 = time.perf_counter()
+    while not finished.all():
+        actions = predict(obs, start)
+        obs, _, dones, infos = venv.step(actions)
+        for i in np.flatnonzero(~finished):
+            recs[i].add(infos[i])
+        finished |= dones
+        start = dones
+        if progress is not None:
+            progress.update(1)
+    wall = time.perf_counter() - t0
+    venv.close()
+    rows = []
+    for i, rec in enumerate(recs):
+        row = {"policy": spec.name, "scenario": scens[i].name, "seed": seeds[i]}
+        row.update(episode_metrics(rec, dt=scens[i].dt, t_steady=t_steady))
+        row["wall_time_s"] = wall / n
+        rows.append(row)
+    return rows

@@ -1,0 +1,303 @@
+"""Train an SB3 agent on a bare or residual env from the YAML hyperparameters.
+
+    python -m agents.train --algo sac --env UnderactuatedUSV-ResidualMBC-v0 --timesteps N --seed S --out DIR
+    python -m agents.train --resume DIR [--timesteps TOTAL]
+
+``DIR`` receives ``model.zip``, ``vecnormalize.pkl``, ``meta.json`` (command lines, seed, algo, env
+id, timesteps, wall time, package versions, the resolved config), ``monitor/<rank>.monitor.csv``
+(the env's own return and episode cost, for learning curves), ``progress*.csv`` and ``tb/``
+(TensorBoard), and ``checkpoints/`` (model, ``VecNormalize`` statistics and, off-policy, the
+latest replay buffer).  ``--resume DIR`` continues from the last checkpoint with the saved run
+settings, keeping ``num_timesteps`` (``reset_num_timesteps=False``); ``--timesteps`` is then the
+new total.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import re
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents import seeds as seeding
+from agents.config import ALGOS, ENV_IDS, AgentConfig, load_config
+from agents.envs import VecShaping, make_vec
+from agents.io import ALGO_CLASSES, META_FILE, VECNORM_FILE, save_agent
+from agents.residual import ResidualVecEnv
+
+__all__ = ["build_env", "build_model", "train", "main", "versions", "latest_checkpoint"]
+
+RUN_FILE = "run.json"
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages a result depends on."""
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    import usv_gym
+
+    try:  # the source tree the run used (None outside a git checkout)
+        import subprocess
+
+        root = Path(__file__).resolve().parent.parent
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, timeout=5)
+        commit = head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "") if head.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {
+        "git_commit": commit,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "gymnasium": gymnasium.__version__,
+        "usv_gym": usv_gym.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def build_env(
+    cfg: AgentConfig, *, seed: int, out: Path | None = None, resume: bool = False, vecnormalize: Path | None = None
+):
+    """The training vec env of ``cfg``: bare envs (scenario draws, episode cost, Monitor) ->
+    ``ResidualVecEnv`` (residual ids) -> ``VecShaping`` (if configured) -> ``VecNormalize``."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    ek = cfg.env_kwargs
+    monitor_dir = None
+    if out is not None:
+        monitor_dir = str(out / "monitor")
+        Path(monitor_dir).mkdir(parents=True, exist_ok=True)
+    venv = make_vec(
+        cfg.n_envs, monitor_dir=monitor_dir, monitor_append=resume, scenario=ek.scenario, mix=ek.mix,
+        max_episode_steps=ek.max_episode_steps, terminate_on_violation=ek.terminate_on_violation,
+    )  # fmt: skip
+    venv.seed(seed)
+    if cfg.controller is not None:
+        venv = ResidualVecEnv(venv, cfg.controller, **ek.residual_kwargs())
+    if cfg.shaping is not None:
+        s = cfg.shaping
+        venv = VecShaping(venv, margin_threshold=s.margin_threshold, margin_weight=s.margin_weight,
+                          action_weight=s.action_weight, alive_bonus=s.alive_bonus)  # fmt: skip
+    if vecnormalize is not None:
+        venv = VecNormalize.load(str(vecnormalize), venv)
+        venv.training = True
+    elif cfg.normalize is not None:
+        n = cfg.normalize
+        gamma = dict(cfg.hyperparams).get("gamma", 0.99)
+        venv = VecNormalize(venv, norm_obs=n.norm_obs, norm_reward=n.norm_reward, clip_obs=n.clip_obs,
+                            clip_reward=n.clip_reward, gamma=gamma)  # fmt: skip
+    return venv
+
+
+def build_model(cfg: AgentConfig, venv, *, seed: int, tensorboard_log: str | None = None):
+    cls = ALGO_CLASSES[cfg.algo]
+    return cls(
+        cfg.policy, venv, seed=seed, device="cpu", verbose=0, policy_kwargs=cfg.policy_kwargs.to_sb3(),
+        tensorboard_log=tensorboard_log, **cfg.algo_kwargs(),
+    )  # fmt: skip
+
+
+_CKPT = re.compile(r"^model_(\d+)_steps\.zip$")
+
+
+def latest_checkpoint(out: Path) -> tuple[int, Path] | None:
+    """``(num_timesteps, path)`` of the newest ``checkpoints/model_<n>_steps.zip`` in ``out``."""
+    ck = out / "checkpoints"
+    found = [(int(m.group(1)), p) for p in ck.glob("model_*_steps.zip") if (m := _CKPT.match(p.name))]
+    return max(found) if found else None
+
+
+def _logger(out: Path, session: int):
+    from stable_baselines3.common.logger import CSVOutputFormat, Logger, TensorBoardOutputFormat
+
+    name = "progress.csv" if session == 0 else f"progress_resume{session}.csv"
+    (out / "tb").mkdir(parents=True, exist_ok=True)
+    return Logger(str(out), [CSVOutputFormat(str(out / name)), TensorBoardOutputFormat(str(out / "tb"))])
+
+
+def _checkpoint_callback(cfg: AgentConfig, out: Path):
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    class LatestBufferCheckpoint(CheckpointCallback):
+        """CheckpointCallback that keeps only the newest replay buffer (they are large)."""
+
+        def _on_step(self) -> bool:
+            ok = super()._on_step()
+            if self.save_replay_buffer and self.n_calls % self.save_freq == 0:
+                buffers = sorted(
+                    Path(self.save_path).glob("model_replay_buffer_*_steps.pkl"), key=lambda p: p.stat().st_mtime
+                )
+                for old in buffers[:-1]:
+                    old.unlink()
+            return ok
+
+    return LatestBufferCheckpoint(
+        save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1), save_path=str(out / "checkpoints"), name_prefix="model",
+        save_replay_buffer=cfg.algo in ("sac", "td3"), save_vecnormalize=cfg.normalize is not None,
+    )  # fmt: skip
+
+
+def train(
+    cfg: AgentConfig,
+    *,
+    seed: int,
+    out: str | Path,
+    resume: bool = False,
+    progress_bar: bool = True,
+    argv: list[str] | None = None,
+    name: str | None = None,
+    config_path: str | None = None,
+) -> Path:
+    """Train (or, with ``resume``, continue) ``cfg`` into ``out``; returns ``out``."""
+    import torch
+
+    torch.set_num_threads(1)
+    seeding.check_train_seed(seed, cfg.n_envs)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    run_path = out / RUN_FILE
+    sessions: list[dict[str, Any]] = []
+    cls = ALGO_CLASSES[cfg.algo]
+    if resume:
+        run = json.loads(run_path.read_text())
+        sessions = run["sessions"]
+        ck = latest_checkpoint(out)
+        if ck is None:
+            raise ValueError(f"{out}: --resume needs a checkpoint in {out / 'checkpoints'}, found none")
+        steps, ck_path = ck
+        vn = out / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
+        venv = build_env(cfg, seed=seed, out=out, resume=True, vecnormalize=vn if vn.exists() else None)
+        model = cls.load(ck_path, env=venv, device="cpu")
+        rb = out / "checkpoints" / f"model_replay_buffer_{steps}_steps.pkl"
+        if rb.exists() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(rb)
+    else:
+        venv = build_env(cfg, seed=seed, out=out)
+        model = build_model(cfg, venv, seed=seed)
+    start_steps = int(model.num_timesteps)
+    model.set_logger(_logger(out, len(sessions)))
+    remaining = cfg.n_timesteps - start_steps
+    session = {
+        "argv": list(argv or sys.argv),
+        "from_timesteps": start_steps,
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    sessions.append(session)
+    run_path.write_text(json.dumps({"algo": cfg.algo, "env_id": cfg.env_id, "seed": seed, "name": name,
+                                    "config_path": config_path, "config": cfg.to_dict(), "sessions": sessions},
+                                   indent=2, default=str))  # fmt: skip
+    t0 = time.perf_counter()
+    if remaining > 0:
+        import warnings
+
+        from tqdm import TqdmExperimentalWarning
+
+        warnings.filterwarnings("ignore", category=TqdmExperimentalWarning)  # SB3's bar is tqdm.rich
+        model.learn(
+            total_timesteps=remaining, callback=_checkpoint_callback(cfg, out), progress_bar=progress_bar,
+            reset_num_timesteps=not resume, tb_log_name=cfg.algo,
+        )  # fmt: skip
+    session["wall_time_s"] = time.perf_counter() - t0
+    session["to_timesteps"] = int(model.num_timesteps)
+    ek = cfg.env_kwargs
+    meta = {
+        "name": name or out.name,
+        "algo": cfg.algo,
+        "env_id": cfg.env_id,
+        "controller": cfg.controller,
+        "residual_kwargs": ek.residual_kwargs() if cfg.controller else {},
+        "seed": seed,
+        "train_seeds": [seed, seed + cfg.n_envs - 1],
+        "eval_seed_range": [seeding.EVAL_SEEDS.start, seeding.EVAL_SEEDS.stop],
+        "timesteps": cfg.n_timesteps,
+        "num_timesteps": int(model.num_timesteps),
+        "wall_time_s": sum(s.get("wall_time_s", 0.0) for s in sessions),
+        "command": [shlex.join(s["argv"]) for s in sessions],
+        "sessions": sessions,
+        "versions": versions(),
+        "config_path": config_path,
+        "config": cfg.to_dict(),
+        "training_distribution": ek.mix or ek.scenario,
+        "model_file": "model.zip",
+        "vecnormalize_file": VECNORM_FILE,
+        "torch_threads": 1,
+    }
+    save_agent(model, out, meta=meta)
+    run_path.write_text(json.dumps({**json.loads(run_path.read_text()), "sessions": sessions}, indent=2, default=str))
+    model.get_env().close()
+    return out
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0])
+    p.add_argument("--algo", choices=ALGOS, help="SB3 algorithm")
+    p.add_argument("--env", choices=ENV_IDS, help="env id (the key of the hyperparameter entry)")
+    p.add_argument("--timesteps", type=int, help="total timesteps (default: the entry's n_timesteps)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help=f"training seed in [{seeding.TRAIN_SEEDS.start}, {seeding.TRAIN_SEEDS.stop})",
+    )
+    p.add_argument("--out", type=Path, help="output directory")
+    p.add_argument("--config", type=Path, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
+    p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    p.add_argument("--name", help="agent name recorded in meta.json (default: the output directory's name)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    full_argv = ["python", "-m", "agents.train", *(sys.argv[1:] if argv is None else argv)]
+    if args.resume is not None:
+        run_file = args.resume / RUN_FILE
+        if not run_file.exists():
+            raise SystemExit(f"--resume {args.resume}: no {RUN_FILE} there (not a directory written by agents.train)")
+        run = json.loads(run_file.read_text())
+        algo, env_id, seed = run["algo"], run["env_id"], run["seed"]
+        for flag, given, saved in (("--algo", args.algo, algo), ("--env", args.env, env_id)):
+            if given is not None and given != saved:
+                raise SystemExit(f"--resume {args.resume}: {flag} {given} differs from the saved run's {saved}")
+        cfg = load_config(algo, env_id, run.get("config_path"))
+        target = args.timesteps or run["config"]["n_timesteps"]
+        cfg = _with_timesteps(cfg, target)
+        out = args.out or args.resume
+        if Path(out).resolve() != args.resume.resolve():
+            raise SystemExit("--resume continues in place; omit --out or give the same directory")
+        train(cfg, seed=seed, out=out, resume=True, progress_bar=not args.no_progress, argv=full_argv,
+              name=run.get("name"), config_path=run.get("config_path"))  # fmt: skip
+        return 0
+    if args.algo is None or args.env is None or args.out is None:
+        raise SystemExit("--algo, --env and --out are required (or --resume DIR)")
+    cfg = load_config(args.algo, args.env, args.config)
+    if args.timesteps is not None:
+        cfg = _with_timesteps(cfg, args.timesteps)
+    if (args.out / META_FILE).exists() or (args.out / RUN_FILE).exists():
+        raise SystemExit(f"{args.out} already holds a run; use --resume {args.out} or another --out")
+    train(cfg, seed=args.seed, out=args.out, progress_bar=not args.no_progress, argv=full_argv, name=args.name,
+          config_path=None if args.config is None else str(args.config))  # fmt: skip
+    return 0
+
+
+def _with_timesteps(cfg: AgentConfig, n: int) -> AgentConfig:
+    import dataclasses
+
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"--timesteps must be a positive integer, got {n!r}")
+    return dataclasses.replace(cfg, n_timesteps=n)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""Shared tiny configs and a tiny trained agent (seconds, not minutes: learning is a benchmark)."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+MBC_ID = "UnderactuatedUSV-ResidualMBC-v0"
+
+TINY_PPO = textwrap.dedent(f"""
+    {MBC_ID}:
+      n_timesteps: 256
+      n_envs: 2
+      checkpoint_freq: 128
+      env_kwargs: {{scenario: paper, mix: degraded, max_episode_steps: 100, terminate_on_violation: true}}
+      normalize: {{norm_obs: true, norm_reward: true}}
+      shaping: {{margin_threshold: 0.2, margin_weight: 0.5, action_weight: 0.05, alive_bonus: 1.0}}
+      policy_kwargs: {{net_arch: [16, 16], activation_fn: tanh, log_std_init: -2.0}}
+      n_steps: 64
+      batch_size: 64
+      n_epochs: 2
+""")
+
+TINY_SAC = textwrap.dedent(f"""
+    {MBC_ID}:
+      n_timesteps: 200
+      n_envs: 2
+      checkpoint_freq: 100
+      env_kwargs: {{scenario: paper-noisy, max_episode_steps: 40}}
+      normalize: true
+      policy_kwargs: {{net_arch: [16, 16], log_std_init: -3.0}}
+      buffer_size: 1000
+      learning_starts: 40
+      batch_size: 32
+      use_sde: true
+""")
+
+
+def write_config(tmp: Path, text: str, name: str) -> Path:
+    path = tmp / name
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="session")
+def tiny_agent(tmp_path_factory) -> Path:
+    """A residual-MBC PPO agent trained for 256 steps through the CLI (shared, read-only)."""
+    from agents.train import main
+
+    tmp = tmp_path_factory.mktemp("tiny_agent")
+    cfg = write_config(tmp, TINY_PPO, "ppo.yml")
+    out = tmp / "ppo-tiny"
+    assert main(["--algo", "ppo", "--env", MBC_ID, "--seed", "5", "--out", str(out), "--config", str(cfg),
+                 "--no-progress"]) == 0  # fmt: skip
+    return out

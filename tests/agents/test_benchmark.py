@@ -1,0 +1,102 @@
+"""Evaluation metrics and the benchmark CLI end to end on the tiny suite."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+
+import numpy as np
+import pytest
+
+from agents.benchmark import main, summarise, target_check
+from agents.evaluate import EpisodeRecord, baseline_policy, episode_metrics, evaluate
+from baselines import MBC
+from baselines.rollout import rollout
+
+
+def test_episode_metrics_match_the_rollout_recorder():
+    """Cost, first violation, steady RMS, effort and min margin agree with baselines.rollout on the same episode."""
+    steps = 1000  # 20 s of paper-mismatch: MBC violates at ~21.5 s, so use paper-saturated (0.56 s)
+    rows = evaluate(baseline_policy("mbc"), "paper-saturated", [1_000_000_000], max_steps=steps, t_steady=10.0)
+    tr = rollout(MBC, "paper-saturated", seed=1_000_000_000, max_steps=steps)
+    s = tr.summary(t_steady=10.0)
+    r = rows[0]
+    assert r["steps"] == steps and r["episode_cost"] == float(tr.violation.sum())
+    assert r["violated"] and r["first_violation_s"] == pytest.approx(s["first_violation_s"])
+    assert r["effort"] == pytest.approx(s["effort"], rel=1e-12)
+    assert r["min_margin"] == pytest.approx(min(s["min_margin"]))
+    # rollout's RMS is over states at t_k > 10, ours over reports at t_k+1 > 10: one sample apart
+    assert r["rms_e1"] == pytest.approx(s["steady_rms_error"][0], rel=2e-2)
+
+
+def test_metrics_of_a_hand_made_episode():
+    """episode_metrics on a 4-step record: cost sum, first violation time, effort, NaN RMS before steady state."""
+    rec = EpisodeRecord.empty()
+    for k, (viol, tau) in enumerate([(False, (1.0, 0.0)), (True, (0.0, 2.0)), (True, (1.0, 1.0)), (False, (0.0, 0.0))]):
+        rec.add({"t": 0.1 * (k + 1), "error": np.full(3, 0.1), "margin": np.array([0.5, -0.2 if viol else 0.3, 0.9]),
+                 "violation": viol, "cost": float(viol), "tau": np.array(tau), "reward_tracking": -1.0,
+                 "reward_effort": 0.0, "reward_violation": -10.0 * viol, "fault": None})  # fmt: skip
+    m = episode_metrics(rec, dt=0.1, t_steady=30.0)
+    assert m["episode_cost"] == 2 and m["violated"] and m["first_violation_s"] == pytest.approx(0.2)
+    assert m["effort"] == pytest.approx(0.1 * (1 + 4 + 2)) and m["min_margin"] == pytest.approx(-0.2)
+    assert math.isnan(m["rms_e1"]) and m["env_return"] == pytest.approx(-24.0)
+
+
+def test_target_check_reports_met_and_not_met():
+    """The target needs -20 % cost and no higher violation rate; a base at 0 cost needs the agent at 0."""
+    rows = []
+    for pol, scen, cost in (("MBC", "paper-noisy", 100), ("R", "paper-noisy", 70), ("MBC", "paper-2x", 0),
+                            ("R", "paper-2x", 5), ("MBC", "paper-4x", 100), ("R", "paper-4x", 90)):  # fmt: skip
+        rows.append({"policy": pol, "scenario": scen, "seed": 0, "violated": cost > 0, "fault": "",
+                     "episode_cost": cost, **{k: 0.0 for k in ("first_violation_s", "rms_e1", "rms_e2", "rms_e3",
+                                                               "effort", "min_margin", "env_return")}})  # fmt: skip
+    t = {x["scenario"]: x for x in target_check(summarise(rows), {"R": "MBC"})}
+    assert t["paper-noisy"]["met"] and t["paper-noisy"]["reduction"] == pytest.approx(0.3)
+    assert not t["paper-2x"]["met"] and not t["paper-4x"]["met"]
+
+
+def test_benchmark_cli_runs_end_to_end_on_the_tiny_suite(tmp_path, tiny_agent):
+    """MBC, ANNC and a trained agent on the tiny suite, 1 episode of 40 steps: CSV, JSON, Markdown and plots."""
+    out = tmp_path / "bench"
+    assert main(["--out", str(out), "--suite", "tiny", "--episodes", "1", "--max-steps", "40", "--t-steady", "0.4",
+                 "--agents", str(tiny_agent), "--no-progress"]) == 0  # fmt: skip
+    for f in (
+        "episodes.csv",
+        "episodes.json",
+        "summary.json",
+        "results.md",
+        "cost_violation.png",
+        "learning_curves.png",
+    ):
+        assert (out / f).exists() and (out / f).stat().st_size > 0, f
+    with open(out / "episodes.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {(r["policy"], r["scenario"]) for r in rows} == {
+        (p, s) for p in ("MBC", "ANNC", "ppo-tiny") for s in ("paper", "paper-noisy")
+    }
+    assert all(r["steps"] == "40" and int(r["seed"]) >= 1_000_000_000 for r in rows)
+    summary = json.loads((out / "summary.json").read_text())
+    assert {t["scenario"] for t in summary["targets"]} == {"paper-noisy"}
+    md = (out / "results.md").read_text()
+    assert "| paper | MBC |" in md and "Residual target" in md and "ppo-tiny" in md
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
+def test_ray_flag_without_ray_says_how_to_install_it(tmp_path):
+    """--ray without Ray installed exits with a message naming the extra to install."""
+    with pytest.raises(SystemExit, match=r"pip install 'usv-gym\[ray\]'"):
+        main(["--out", str(tmp_path), "--suite", "tiny", "--episodes", "1", "--max-steps", "5", "--ray",
+              "--agents", "--no-progress"])  # fmt: skip
+
+
+def test_an_episode_does_not_depend_on_the_rest_of_the_batch(tiny_agent):
+    """Seed k evaluated alone or inside a batch of seeds gives the same episode (trained agents infer row by row)."""
+    from agents.evaluate import trained_policy
+
+    spec = trained_policy(tiny_agent)
+    batch = evaluate(spec, "paper-noisy", [1_000_000_000, 1_000_000_001, 1_000_000_002], max_steps=60)
+    alone = evaluate(spec, "paper-noisy", [1_000_000_001], max_steps=60)
+    keys = ("episode_cost", "effort", "min_margin", "env_return")
+    assert {k: batch[1][k] for k in keys} == {k: alone[0][k] for k in keys}
