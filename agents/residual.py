@@ -28,6 +28,7 @@ Examples
 from __future__ import annotations
 
 import copy
+import operator
 from collections.abc import Sequence
 from typing import Any
 
@@ -38,7 +39,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import usv_gym
 from baselines import CONTROLLERS
-from baselines.policy import ReferenceController, read_env
+from baselines.policy import ReferenceController, make_reader
 from usv_gym.core import ControllerInput
 from usv_gym.env import validate_action
 from usv_gym.scenarios import Scenario
@@ -117,20 +118,32 @@ class ResidualCore:
             raise ValueError(f"scale_fraction must be a finite positive number, got {scale_fraction!r}")
         self.scale_fraction = float(f)
 
-    def residual_scale(self, scenarios: list[Scenario]) -> np.ndarray:
+    def _arrays(self, scenarios: list[Scenario]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(residual scale, caps, action scale)``, each (N, 2), recomputed only when the
+        scenarios change (they change at resets, the arrays are needed every step)."""
+        cached = getattr(self, "_cache", None)
+        if cached is not None and len(cached[0]) == len(scenarios) and all(map(operator.is_, cached[0], scenarios)):
+            return cached[1]
+        act = np.array([s.actuator.scale for s in scenarios])
         if self.scale is not None:
-            return np.tile(np.asarray(self.scale), (len(scenarios), 1))
-        return self.scale_fraction * np.array([s.actuator.scale for s in scenarios])
+            res = np.tile(np.asarray(self.scale), (len(scenarios), 1))
+        else:
+            res = self.scale_fraction * act
+        if self.saturation is not None:
+            caps = np.tile(np.asarray(self.saturation), (len(scenarios), 1))
+        else:  # what each actuator can produce: actuator.saturate of an infinite demand
+            caps = np.stack([s.actuator.saturate(np.full((1, 2), np.inf))[0] for s in scenarios])
+        self._cache = (list(scenarios), (res, caps, act))
+        return res, caps, act
+
+    def residual_scale(self, scenarios: list[Scenario]) -> np.ndarray:
+        return self._arrays(scenarios)[0]
 
     def caps(self, scenarios: list[Scenario]) -> np.ndarray:
-        if self.saturation is not None:
-            return np.tile(np.asarray(self.saturation), (len(scenarios), 1))
-        # What each actuator can produce: actuator.saturate of an infinite demand.
-        return np.stack([s.actuator.saturate(np.full((1, 2), np.inf))[0] for s in scenarios])
+        return self._arrays(scenarios)[1]
 
-    @staticmethod
-    def action_scale(scenarios: list[Scenario]) -> np.ndarray:
-        return np.array([s.actuator.scale for s in scenarios])
+    def action_scale(self, scenarios: list[Scenario]) -> np.ndarray:
+        return self._arrays(scenarios)[2]
 
     def base_action(self, tau_ref: np.ndarray, scenarios: list[Scenario]) -> np.ndarray:
         """The observed base action ``clip(τ_ref / actuator.scale, -1, 1)``, float32 (N, 2)."""
@@ -138,10 +151,10 @@ class ResidualCore:
 
     def compose(self, tau_ref: np.ndarray, action: np.ndarray, scenarios: list[Scenario]):
         """``(τ, residual, inner action)`` for ``τ_ref`` (N, 2) and agent actions (N, 2) in [-1, 1]."""
-        residual = self.residual_scale(scenarios) * action
-        cap = self.caps(scenarios)
+        res, cap, act = self._arrays(scenarios)
+        residual = res * action
         tau = np.clip(tau_ref + residual, -cap, cap)
-        inner = np.clip(tau / self.action_scale(scenarios), -1.0, 1.0).astype(np.float32)
+        inner = np.clip(tau / act, -1.0, 1.0).astype(np.float32)
         return tau, residual, inner
 
 
@@ -171,6 +184,7 @@ class ResidualWrapper(gym.Wrapper):
         super().__init__(env)
         self.core = ResidualCore(scale=scale, saturation=saturation, scale_fraction=scale_fraction)
         self.controller = _controller(controller, env, controller_kwargs)
+        self._read = make_reader(env)  # read_env's path, set up once
         self.observation_space = residual_observation_space(env.observation_space)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._tau_ref: np.ndarray | None = None
@@ -184,7 +198,7 @@ class ResidualWrapper(gym.Wrapper):
         return self._tau_ref[0].copy()
 
     def _observe(self, obs: np.ndarray) -> np.ndarray:
-        ci, self._scenarios = read_env(self.env)
+        ci, self._scenarios = self._read()
         self._tau_ref = self.controller.step(ci, self._scenarios)
         base = self.core.base_action(self._tau_ref, self._scenarios)[0]
         return np.concatenate([np.asarray(obs, dtype=np.float32), base])
@@ -236,6 +250,7 @@ class ResidualVecEnv(VecEnvWrapper):
         )
         self.core = ResidualCore(scale=scale, saturation=saturation, scale_fraction=scale_fraction)
         self.controller = _controller(controller, venv, controller_kwargs)
+        self._read = make_reader(venv)  # read_env's path, set up once
         self._tau_ref: np.ndarray | None = None
         self._scenarios: list[Scenario] | None = None
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
@@ -245,7 +260,7 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
-        ci, self._scenarios = read_env(self.venv)
+        ci, self._scenarios = self._read()
         self._tau_ref = self.controller.step(ci, self._scenarios, np.ones(self.num_envs, dtype=bool))
         self.reset_infos = [
             {**info, "tau_ref": self._tau_ref[i].copy(), "residual": np.zeros(2)}
@@ -259,7 +274,7 @@ class ResidualVecEnv(VecEnvWrapper):
         acts = np.asarray(actions)
         if acts.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {acts.shape}")
-        a = np.stack([validate_action(x) for x in acts])
+        a = validate_action(acts, (self.num_envs, 2))  # one vectorised check for the batch
         _, residual, inner = self.core.compose(self._tau_ref, a, self._scenarios)
         self._pending = (self._tau_ref, residual)
         self.venv.step_async(inner)
@@ -286,7 +301,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         tau_used, residual = self._pending
-        ci, scenarios = read_env(self.venv)
+        ci, scenarios = self._read()
         dones = np.asarray(dones, dtype=bool)
         terminal = self._terminal_tau_ref(ci, dones, infos) if np.any(dones) else None
         old_scenarios = self._scenarios

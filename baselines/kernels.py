@@ -31,7 +31,8 @@ ANNC_NP = 24
 
 @numba.njit(cache=True)
 def transverse1(beta, m22, m23, eps1, eps2, out):
-    """``h̄_0, h_1, h_2, ∂h_1/∂β, ∂h_2/∂β`` of (30)-(31) into ``out`` (5,)."""
+    """``h̄_0, h_1, h_2, ∂h_1/∂β, ∂h_2/∂β`` of (30)-(31) into ``out[:5]``; when ``out`` has 7
+    entries, also ``sin² h̄_0, cos² h̄_0`` (reused by ``Q⁻¹``, so they are computed once)."""
     h0 = eps2 * math.atan(beta)
     sn = math.sin(h0)
     cs = math.cos(h0)
@@ -41,18 +42,26 @@ def transverse1(beta, m22, m23, eps1, eps2, out):
     out[2] = eps1 / (2.0 * m23) * (h0 - sn * cs)
     out[3] = g * cs * cs / m22
     out[4] = g * sn * sn / m23
+    if out.shape[0] >= 7:
+        out[5] = sn * sn
+        out[6] = cs * cs
+
+
+@numba.njit(cache=True)
+def _q_inverse_sq(beta, s2, c2, m22, m23, mb33, eps1, eps2, out):
+    g = (1.0 + beta * beta) / (eps1 * eps2)
+    out[0, 0] = -mb33 * s2 / m23
+    out[0, 1] = mb33 * c2 / m22
+    out[1, 0] = -m22 * g
+    out[1, 1] = -m23 * g
 
 
 @numba.njit(cache=True)
 def q_inverse1(beta, h0, m22, m23, mb33, eps1, eps2, out):
     """``Q⁻¹`` of (32) into ``out`` (2, 2)."""
-    g = (1.0 + beta * beta) / (eps1 * eps2)
     sn = math.sin(h0)
     cs = math.cos(h0)
-    out[0, 0] = -mb33 * sn * sn / m23
-    out[0, 1] = mb33 * cs * cs / m22
-    out[1, 0] = -m22 * g
-    out[1, 1] = -m23 * g
+    _q_inverse_sq(beta, sn * sn, cs * cs, m22, m23, mb33, eps1, eps2, out)
 
 
 @numba.njit(cache=True)
@@ -147,7 +156,7 @@ def mbc_laws(x, T, M, q, out, tr, Qi):
     """Control laws (37)-(39) with observers (33), (35) for state ``x = [β, ξ_1, ξ_2]``.
 
     ``out`` (10,): ``τ_u, τ_r, β̇, z_22, z_23, τ̂_wu, τ̂_wv, τ̂_wr, ∂h_1/∂β, ∂h_2/∂β``;
-    ``tr`` (5,) and ``Qi`` (2, 2) are scratch (no allocation in the RK4 loop).
+    ``tr`` (7,) and ``Qi`` (2, 2) are scratch (no allocation in the RK4 loop).
     """
     m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
     beta = x[0]
@@ -160,7 +169,7 @@ def mbc_laws(x, T, M, q, out, tr, Qi):
     tau_u = m11 * (-q[5] * T[T_Z21] - T[T_PHI] + T[T_F] - tw_u + T[T_DALPHA] + T[T_CROSS])
     zb22 = -q[3] * z22 - T[T_PHI + 1] + T[T_F + 1] + T[T_DALPHA + 1] - tw_v + T[T_CROSS + 1]
     zb31 = -q[4] * z23 - T[T_PHI + 2] + T[T_F + 2] + T[T_DALPHA + 2] - tw_r + T[T_CROSS + 2]
-    q_inverse1(beta, tr[0], m22, m23, mb33, q[9], q[10], Qi)
+    _q_inverse_sq(beta, tr[5], tr[6], m22, m23, mb33, q[9], q[10], Qi)
     out[0] = tau_u
     out[1] = Qi[0, 0] * zb22 + Qi[0, 1] * zb31
     out[2] = Qi[1, 0] * zb22 + Qi[1, 1] * zb31
@@ -217,7 +226,7 @@ def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
     tau_u = m11 * (-q[3] * T[T_Z21] - T[T_PHI] + nn1 - q[15] * d_u + T[T_DALPHA] + T[T_CROSS])
     zb22 = -q[4] * z22 - T[T_PHI + 1] + nn2 + T[T_DALPHA + 1] - q[16] * d_v + T[T_CROSS + 1]
     zb31 = -q[5] * z23 - T[T_PHI + 2] + nn3 + T[T_DALPHA + 2] - q[17] * d_r + T[T_CROSS + 2]
-    q_inverse1(beta, tr[0], m22, m23, mb33, q[18], q[19], Qi)
+    _q_inverse_sq(beta, tr[5], tr[6], m22, m23, mb33, q[18], q[19], Qi)
     out[0] = tau_u
     out[1] = Qi[0, 0] * zb22 + Qi[0, 1] * zb31
     out[2] = Qi[1, 0] * zb22 + Qi[1, 1] * zb31
@@ -300,7 +309,7 @@ def controller_step(  # noqa: PLR0913
     k4 = np.empty(nx)
     xs = np.empty(nx)
     lw = np.empty(13)
-    sc = np.empty(5)
+    sc = np.empty(7)
     Qi = np.empty((2, 2))
     ref = np.empty(9)
     bv = np.empty((6, 3))

@@ -65,16 +65,17 @@ class SB3VectorAdapter(VecEnv):
     def step_wait(self):
         obs, reward, term, trunc, info = self.venv.step(self._actions)
         dones = term | trunc
-        meas_eta, meas_nu = info["measurement"]["eta"], info["measurement"]["nu"]
-        state_eta, state_nu = info["state"]["eta"], info["state"]["nu"]
-        infos: list[dict[str, Any]] = [
-            {
-                **{k: info[k][i] for k in _PER_ENV_INFO},
-                "measurement": {"eta": meas_eta[i], "nu": meas_nu[i]},
-                "state": {"eta": state_eta[i], "nu": state_nu[i]},
-            }
-            for i in range(self.num_envs)
-        ]
+        # Per-env dicts are SB3's contract; build them from whole columns (one pass per key, rows as
+        # views), not key by key and env by env.
+        columns = [info[k] for k in _PER_ENV_INFO]
+        meas = zip(info["measurement"]["eta"], info["measurement"]["nu"])
+        state = zip(info["state"]["eta"], info["state"]["nu"])
+        infos: list[dict[str, Any]] = []
+        for row, (me, mn), (se, sn) in zip(zip(*columns), meas, state):
+            d = dict(zip(_PER_ENV_INFO, row))
+            d["measurement"] = {"eta": me, "nu": mn}
+            d["state"] = {"eta": se, "nu": sn}
+            infos.append(d)
         if dones.any():
             idx, new_obs = self.venv.reset_done()
             for j, i in enumerate(idx):
