@@ -120,14 +120,19 @@ def run(
             import ray
         except ImportError:
             raise SystemExit("--ray needs Ray: pip install 'usv-gym[ray]'") from None
+        started_here = not ray.is_initialized()
         ray.init(address=ray_address, ignore_reinit_error=True)
-        task = ray.remote(_cell)
-        pending = [task.remote(spec, scen, seeds, max_steps, t_steady) for spec, scen in cells]
-        with tqdm(total=len(pending), desc="cells", unit="cell", disable=not progress) as bar:
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                rows.extend(ray.get(done[0]))
-                bar.update(1)
+        try:
+            task = ray.remote(_cell)
+            pending = [task.remote(spec, scen, seeds, max_steps, t_steady) for spec, scen in cells]
+            with tqdm(total=len(pending), desc="cells", unit="cell", disable=not progress) as bar:
+                while pending:
+                    done, pending = ray.wait(pending, num_returns=1)
+                    rows.extend(ray.get(done[0]))
+                    bar.update(1)
+        finally:
+            if started_here:  # leave a cluster we did not start alone
+                ray.shutdown()
         order = {(s.name, c): i for i, (s, c) in enumerate(cells)}
         rows.sort(key=lambda r: (order[(r["policy"], r["scenario"])], r["seed"]))
         return rows

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Create .venv and install usv-gym with its test tools. torch is pinned first to the CPU wheel
+# Create .venv and install usv-gym with its test tools and the Ray extra (sweeps over seeds,
+# scenarios and agents run on Ray, local by default). torch is pinned first to the CPU wheel
 # (any other torch requirement resolved by pip would pull a multi-GB CUDA build).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,4 +11,4 @@ fi
 . .venv/bin/activate
 python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
 python -m pip install -q "torch==2.13.0"
-python -m pip install -q -e ".[test]"
+python -m pip install -q -e ".[test,ray]"

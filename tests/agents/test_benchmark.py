@@ -91,6 +91,28 @@ def test_ray_flag_without_ray_says_how_to_install_it(tmp_path):
               "--agents", "--no-progress"])  # fmt: skip
 
 
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="the ray extra is not installed")
+def test_ray_backend_gives_the_local_results(tmp_path):
+    """--ray (a local Ray instance) runs the same cells as the local loop: identical per-episode results."""
+
+    def episodes(out, *extra):
+        main(["--out", str(out), "--suite", "tiny", "--episodes", "1", "--max-steps", "40", "--agents",
+              "--no-progress", *extra])  # fmt: skip
+        rows = json.loads((out / "episodes.json").read_text())
+        for r in rows:
+            r.pop("wall_time_s")
+        return sorted(rows, key=lambda r: (r["policy"], r["scenario"], r["seed"]))
+
+    local = episodes(tmp_path / "local")
+    remote = episodes(tmp_path / "ray", "--ray")
+    assert len(local) == len(remote) > 0
+    for a, b in zip(local, remote):
+        assert a.keys() == b.keys()
+        for k in a:
+            same = a[k] == b[k] or (isinstance(a[k], float) and math.isnan(a[k]) and math.isnan(b[k]))
+            assert same, (a["policy"], a["scenario"], k)
+
+
 def test_an_episode_does_not_depend_on_the_rest_of_the_batch(tiny_agent):
     """Seed k evaluated alone or inside a batch of seeds gives the same episode (trained agents infer row by row)."""
     from agents.evaluate import trained_policy
