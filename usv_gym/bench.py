@@ -202,6 +202,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="STEPS",
         help="also check memory over a rollout of STEPS single-env steps with MBC (e.g. 1000000)",
     )
+    ap.add_argument(
+        "--ppo-share",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="also train residual PPO for STEPS on 16 native envs and report the env's share of the time",
+    )
     args = ap.parse_args(argv)
     quick = args.quick
     R = 1 if quick else args.repeats
