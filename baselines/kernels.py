@@ -148,6 +148,35 @@ def expanded1(nu, M, T, with_damping):
         T[T_F + 2] = 0.0
 
 
+# -- shared by both controllers: the second backstepping step's sway-yaw part -----------------------
+
+
+@numba.njit(cache=True)
+def _z3(beta, T, M, eps1, eps2, tr):
+    """``z_22, z_23`` of (13) with the transverse functions (30) at ``β`` (fills ``tr``)."""
+    transverse1(beta, M[1], M[2], eps1, eps2, tr)
+    return T[T_V] - T[T_ALPHA + 1] - tr[1], T[T_R] - T[T_ALPHA + 2] - tr[2]
+
+
+@numba.njit(cache=True)
+def _finish(out, tau_u, zb22, zb31, z22, z23, beta, M, eps1, eps2, tr, Qi):
+    """``[τ_r, β̇] = Q⁻¹ [z̄_22, z̄_31]`` ((38)-(39), (56)-(57)) and the outputs both laws share."""
+    _q_inverse_sq(beta, tr[5], tr[6], M[1], M[2], M[4], eps1, eps2, Qi)
+    out[0] = tau_u
+    out[1] = Qi[0, 0] * zb22 + Qi[0, 1] * zb31
+    out[2] = Qi[1, 0] * zb22 + Qi[1, 1] * zb31
+    out[3] = z22
+    out[4] = z23
+    out[8] = tr[3]
+    out[9] = tr[4]
+
+
+@numba.njit(cache=True)
+def _q_times(M, lw, tau_r):
+    """``Q [τ_r, β̇]`` of (28) from the laws' outputs ``lw`` (β̇ and ∂h/∂β)."""
+    return -M[2] / M[4] * tau_r - lw[8] * lw[2], M[1] / M[4] * tau_r - lw[9] * lw[2]
+
+
 # -- MBC, §3 ----------------------------------------------------------------------------------------
 
 
@@ -158,40 +187,26 @@ def mbc_laws(x, T, M, q, out, tr, Qi):
     ``out`` (10,): ``τ_u, τ_r, β̇, z_22, z_23, τ̂_wu, τ̂_wv, τ̂_wr, ∂h_1/∂β, ∂h_2/∂β``;
     ``tr`` (7,) and ``Qi`` (2, 2) are scratch (no allocation in the RK4 loop).
     """
-    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
-    beta = x[0]
-    transverse1(beta, m22, m23, q[9], q[10], tr)
-    z22 = T[T_V] - T[T_ALPHA + 1] - tr[1]
-    z23 = T[T_R] - T[T_ALPHA + 2] - tr[2]
+    z22, z23 = _z3(x[0], T, M, q[9], q[10], tr)
     tw_u = x[1] + q[6] * T[T_Z21]
     tw_v = x[2] + q[7] * z22
     tw_r = x[3] + q[8] * z23
-    tau_u = m11 * (-q[5] * T[T_Z21] - T[T_PHI] + T[T_F] - tw_u + T[T_DALPHA] + T[T_CROSS])
+    tau_u = M[0] * (-q[5] * T[T_Z21] - T[T_PHI] + T[T_F] - tw_u + T[T_DALPHA] + T[T_CROSS])
     zb22 = -q[3] * z22 - T[T_PHI + 1] + T[T_F + 1] + T[T_DALPHA + 1] - tw_v + T[T_CROSS + 1]
     zb31 = -q[4] * z23 - T[T_PHI + 2] + T[T_F + 2] + T[T_DALPHA + 2] - tw_r + T[T_CROSS + 2]
-    _q_inverse_sq(beta, tr[5], tr[6], m22, m23, mb33, q[9], q[10], Qi)
-    out[0] = tau_u
-    out[1] = Qi[0, 0] * zb22 + Qi[0, 1] * zb31
-    out[2] = Qi[1, 0] * zb22 + Qi[1, 1] * zb31
-    out[3] = z22
-    out[4] = z23
+    _finish(out, tau_u, zb22, zb31, z22, z23, x[0], M, q[9], q[10], tr, Qi)
     out[5] = tw_u
     out[6] = tw_v
     out[7] = tw_r
-    out[8] = tr[3]
-    out[9] = tr[4]
 
 
 @numba.njit(cache=True)
 def mbc_deriv(x, T, M, q, tau_u, tau_r, dx, lw, tr, Qi):
     """``ẋ`` of the MBC state with the applied ``τ`` held: (39), (33), (35)."""
-    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
     mbc_laws(x, T, M, q, lw, tr, Qi)
-    beta_dot = lw[2]
-    q_v = -m23 / mb33 * tau_r - lw[8] * beta_dot  # Q [τ_r, β̇] of (28)
-    q_r = m22 / mb33 * tau_r - lw[9] * beta_dot
-    dx[0] = beta_dot
-    dx[1] = T[T_Z21] - q[6] * (T[T_PHI] - T[T_F] + tau_u / m11 - T[T_DALPHA] + lw[5])
+    q_v, q_r = _q_times(M, lw, tau_r)
+    dx[0] = lw[2]
+    dx[1] = T[T_Z21] - q[6] * (T[T_PHI] - T[T_F] + tau_u / M[0] - T[T_DALPHA] + lw[5])
     dx[2] = lw[3] - q[7] * (T[T_PHI + 1] - T[T_F + 1] + q_v - T[T_DALPHA + 1]) - q[7] * lw[6]
     dx[3] = lw[4] - q[8] * (T[T_PHI + 2] - T[T_F + 2] + q_r - T[T_DALPHA + 2]) - q[8] * lw[7]
 
@@ -206,11 +221,7 @@ def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
     ``out`` (13,): ``τ_u, τ_r, β̇, z_22, z_23, d̂_wu, d̂_wv, d̂_wr, ∂h_1/∂β, ∂h_2/∂β, Ŵ_1ᵀS_1,
     Ŵ_2ᵀS_2, Ŵ_3ᵀS_3``; ``tr`` and ``Qi`` are scratch.
     """
-    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
-    beta = x[0]
-    transverse1(beta, m22, m23, q[18], q[19], tr)
-    z22 = T[T_V] - T[T_ALPHA + 1] - tr[1]
-    z23 = T[T_R] - T[T_ALPHA + 2] - tr[2]
+    z22, z23 = _z3(x[0], T, M, q[18], q[19], tr)
     d_u = x[1] + q[12] * T[T_Z21]
     d_v = x[2] + q[13] * z22
     d_r = x[3] + q[14] * z23
@@ -223,20 +234,13 @@ def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
         s2 = T[N_TERMS + n1 + j]
         nn2 += x[4 + n1 + j] * s2
         nn3 += x[4 + n1 + n2 + j] * s2
-    tau_u = m11 * (-q[3] * T[T_Z21] - T[T_PHI] + nn1 - q[15] * d_u + T[T_DALPHA] + T[T_CROSS])
+    tau_u = M[0] * (-q[3] * T[T_Z21] - T[T_PHI] + nn1 - q[15] * d_u + T[T_DALPHA] + T[T_CROSS])
     zb22 = -q[4] * z22 - T[T_PHI + 1] + nn2 + T[T_DALPHA + 1] - q[16] * d_v + T[T_CROSS + 1]
     zb31 = -q[5] * z23 - T[T_PHI + 2] + nn3 + T[T_DALPHA + 2] - q[17] * d_r + T[T_CROSS + 2]
-    _q_inverse_sq(beta, tr[5], tr[6], m22, m23, mb33, q[18], q[19], Qi)
-    out[0] = tau_u
-    out[1] = Qi[0, 0] * zb22 + Qi[0, 1] * zb31
-    out[2] = Qi[1, 0] * zb22 + Qi[1, 1] * zb31
-    out[3] = z22
-    out[4] = z23
+    _finish(out, tau_u, zb22, zb31, z22, z23, x[0], M, q[18], q[19], tr, Qi)
     out[5] = d_u
     out[6] = d_v
     out[7] = d_r
-    out[8] = tr[3]
-    out[9] = tr[4]
     out[10] = nn1
     out[11] = nn2
     out[12] = nn3
@@ -245,14 +249,13 @@ def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
 @numba.njit(cache=True)
 def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw, tr, Qi):
     """``ẋ`` of the ANNC state with the applied ``τ`` held: (57), (51), (53), (58)."""
-    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    m11 = M[0]
     annc_laws(x, T, M, q, n1, n2, lw, tr, Qi)
     beta_dot = lw[2]
     z21 = T[T_Z21]
     z22 = lw[3]
     z23 = lw[4]
-    q_v = -m23 / mb33 * tau_r - lw[8] * beta_dot
-    q_r = m22 / mb33 * tau_r - lw[9] * beta_dot
+    q_v, q_r = _q_times(M, lw, tau_r)
     kd3, kd41, kd42, kwu, kwv, kwr = q[12], q[13], q[14], q[15], q[16], q[17]
     dx[0] = beta_dot
     dx[1] = kwu * z21 - kd3 * (T[T_PHI] - lw[10] + tau_u / m11 - T[T_DALPHA]) - kd3 * kwu * lw[5]
