@@ -445,8 +445,12 @@ class Engine:
         if self._any_user:
             for i in np.flatnonzero(act & (self.ref_kind < 0)):
                 self._user_references(np.array([i]), (self.k + 1) * self.dt)
-        obs = self.obs.copy()
-        rep = self.rep.copy()
+        if active is None:  # every row is written by the kernel
+            obs = np.empty_like(self.obs)
+            rep = np.empty_like(self.rep)
+        else:  # inactive rows keep their last values
+            obs = self.obs.copy()
+            rep = self.rep.copy()
         ok = engine_step_packed(action, self.S, self.F, self.I, self.W, self.G, self.bnd, X, self.misc, act, obs, rep)
         if not ok:
             raise ValueError(f"action must be finite, got {action!r}")

@@ -243,11 +243,9 @@ class UnderactuatedUSVEnv(gym.Env):
         else:
             a = validate_action(action)[None, :]
         obs, rep = self.engine.step(a, [self.np_random])
-        fault = FAULTS[int(rep[0, R_FAULT])]
-        violation = bool(rep[0, R_VIOL])
-        terminated = fault is not None or (violation and self.terminate_on_violation)
+        info = row_info(rep, 0, FAULTS[int(rep[0, R_FAULT])])
+        terminated = info["fault"] is not None or (info["violation"] and self.terminate_on_violation)
         self._needs_reset = terminated
-        info = row_info(rep, 0, fault)
         if self.render_mode:
             self._history.append(info)
             if self.render_mode == "human":
