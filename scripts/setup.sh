@@ -12,7 +12,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 . .venv/bin/activate
 log=.venv/install.log
-if ! { python -m pip install -q --upgrade pip && python -m pip install -q "torch==2.13.0" \
+if ! { python -m pip install -q "torch==2.13.0" \
        && python -m pip install -q -e ".[test,ray]"; } > "$log" 2>&1; then
   cat "$log"
   echo "installation failed; the full pip output is above (and in $log)" >&2
