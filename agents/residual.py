@@ -131,8 +131,8 @@ class ResidualCore:
             res = self.scale_fraction * act
         if self.saturation is not None:
             caps = np.tile(np.asarray(self.saturation), (len(scenarios), 1))
-        else:  # what each actuator can produce: actuator.saturate of an infinite demand
-            caps = np.stack([s.actuator.saturate(np.full((1, 2), np.inf))[0] for s in scenarios])
+        else:  # what each actuator can produce
+            caps = np.array([s.actuator.cap for s in scenarios])
         self._cache = (list(scenarios), (res, caps, act))
         return res, caps, act
 

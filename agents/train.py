@@ -236,6 +236,7 @@ def train(
     save_agent(model, out, meta=meta)
     run_path.write_text(json.dumps({**json.loads(run_path.read_text()), "sessions": sessions}, indent=2, default=str))
     model.get_env().close()
+    model.logger.close()  # flush and close progress.csv and the TensorBoard writer
     return out
 
 

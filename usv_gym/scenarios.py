@@ -93,9 +93,16 @@ class Actuator:
             tau = np.clip(tau, -lim, lim)
         return tau
 
+    @property
+    def cap(self) -> tuple[float, float]:
+        """What this actuator can produce, ``|τ_u|, |τ_r|`` (N, N·m): ``scale``, then ``limit``."""
+        if self.limit is None:
+            return self.scale
+        return (min(self.scale[0], self.limit[0]), min(self.scale[1], self.limit[1]))
+
     def saturate(self, tau: np.ndarray) -> np.ndarray:
-        """Clip physical ``τ`` to what this actuator can produce (``scale``, then ``limit``)."""
-        cap = np.asarray(self.scale if self.limit is None else np.minimum(self.scale, self.limit))
+        """Clip physical ``τ`` to what this actuator can produce (:attr:`cap`)."""
+        cap = np.asarray(self.cap)
         return np.clip(tau, -cap, cap)
 
 

@@ -6,6 +6,8 @@ import csv
 import importlib.util
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -96,8 +98,11 @@ def test_ray_backend_gives_the_local_results(tmp_path):
     """--ray (a local Ray instance) runs the same cells as the local loop: identical per-episode results."""
 
     def episodes(out, *extra):
-        main(["--out", str(out), "--suite", "tiny", "--episodes", "1", "--max-steps", "40", "--agents",
-              "--no-progress", *extra])  # fmt: skip
+        # In a child process: Ray's workers and threads must leave nothing in this test session
+        # (a background thread's warning would land in a later test's warning capture).
+        args = ["--out", str(out), "--suite", "tiny", "--episodes", "1", "--max-steps", "40", "--agents",
+                "--no-progress", *extra]  # fmt: skip
+        subprocess.run([sys.executable, "-m", "agents.benchmark", *args], check=True, capture_output=True)
         rows = json.loads((out / "episodes.json").read_text())
         for r in rows:
             r.pop("wall_time_s")
