@@ -210,10 +210,6 @@ class ReferenceController:
             "clipped": out[:, 5] > 0,
         }
 
-    def normalised(self, tau: np.ndarray) -> np.ndarray:
-        """``τ / scale`` clipped to the action box, float32."""
-        return np.clip(tau / self.scale, -1.0, 1.0).astype(np.float32)
-
     def predict(
         self,
         observation: np.ndarray,

@@ -23,7 +23,7 @@ from usv_gym.dynamics import rk4_vehicle
 from usv_gym.references import ReferenceValues
 from usv_gym.scenarios import Scenario
 
-__all__ = ["OBS_LAYOUT", "OBS_DIM", "RewardWeights", "Engine", "ControllerInput", "observe", "time_functions", "FAULTS"]
+__all__ = ["OBS_LAYOUT", "OBS_DIM", "RewardWeights", "Engine", "ControllerInput", "time_functions", "FAULTS"]
 
 #: Observation elements: (name, unit, meaning). Errors use the *measured* state.
 OBS_LAYOUT: tuple[tuple[str, str, str], ...] = (
@@ -77,18 +77,6 @@ class ControllerInput(NamedTuple):
     eta: np.ndarray
     nu: np.ndarray
     tau: np.ndarray
-
-
-def observe(eta_m: np.ndarray, nu_m: np.ndarray, ref: ReferenceValues, b: BoundValues) -> np.ndarray:
-    """The observation of :data:`OBS_LAYOUT` for ``N`` vehicles, float32 ``(N, OBS_DIM)``
-    (a batched front of the kernel :func:`_observe_into` the engine uses)."""
-    n = eta_m.shape[0]
-    out = np.empty((n, OBS_DIM), dtype=np.float32)
-    refv = np.concatenate([ref.eta, ref.deta, ref.ddeta], axis=1)
-    for i in range(n):
-        _observe_into(out[i], np.ascontiguousarray(eta_m[i]), np.ascontiguousarray(nu_m[i]), refv[i],
-                      np.ascontiguousarray(b.low[i]), np.ascontiguousarray(b.up[i]))  # fmt: skip
-    return out
 
 
 def time_functions(
@@ -318,7 +306,7 @@ class Engine:
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self.rep = np.zeros((n, N_REPORT))
         self._all_active = np.ones(n, dtype=np.bool_)
-        self._gm_flag = False
+        self._any_gm = False
         for i, s in enumerate(scenarios):
             self._pack(i, s)
 
@@ -364,12 +352,8 @@ class Engine:
         self._any_noise = bool(self.noise_on.any())
         self._any_user = bool((self.ref_kind < 0).any())
 
-    @property
-    def _any_gm(self) -> bool:
-        return self._gm_flag
-
     def _refresh_flags(self) -> None:
-        self._gm_flag = bool(self.dist.gm_active.any())
+        self._any_gm = bool(self.dist.gm_active.any())
 
     # -- reset --------------------------------------------------------------------------------
     def reset_vehicle(self, i: int, scenario: Scenario, rng: np.random.Generator, *, fresh: bool = True) -> None:
@@ -406,13 +390,6 @@ class Engine:
             if self.ref_kind[i] < 0:
                 r = self.scenarios[i].reference.evaluate(t[i : i + 1])
                 self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
-
-    # -- evaluation of time functions -----------------------------------------------------------
-    def reference_and_bounds(self) -> tuple[ReferenceValues, BoundValues]:
-        r = self.rep
-        ref = ReferenceValues(r[:, R_REF : R_REF + 3].copy(), r[:, R_REF + 3 : R_REF + 6].copy(),
-                              r[:, R_REF + 6 : R_REF + 9].copy())  # fmt: skip
-        return ref, time_functions(self.scenarios, self.t)[1]
 
     def controller_input(self) -> ControllerInput:
         return ControllerInput(self.t.copy(), self.eta_m.copy(), self.nu_m.copy(), self.tau.copy())

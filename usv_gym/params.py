@@ -134,20 +134,3 @@ PAPER_TABLE1 = VesselParams()
 SKJETNE_2004 = dataclasses.replace(PAPER_TABLE1, Y_v=-0.88965, Y_vv=-36.47287, Y_r=-7.250, N_v=0.03130, N_vv=3.95645)
 
 VESSELS: dict[str, VesselParams] = {"paper": PAPER_TABLE1, "skjetne2004": SKJETNE_2004}
-
-
-class BatchParams:
-    """Vessel parameters of ``N`` vehicles as ``(N,)`` arrays, with the attribute names of
-    :class:`VesselParams` (so the batched model functions broadcast over vehicles)."""
-
-    def __init__(self, params: list[VesselParams]) -> None:
-        if not params:
-            raise ValueError("BatchParams needs at least one VesselParams")
-        self.items = list(params)
-        for f in dataclasses.fields(VesselParams):
-            setattr(self, f.name, np.array([getattr(p, f.name) for p in params]))
-        for name in ("m11", "m22", "m23", "m33", "mbar33"):
-            setattr(self, name, np.array([getattr(p, name) for p in params]))
-
-    def __len__(self) -> int:
-        return len(self.items)
