@@ -100,11 +100,15 @@ def build_env(
     return venv
 
 
-def build_model(cfg: AgentConfig, venv, *, seed: int, tensorboard_log: str | None = None):
-    cls = ALGO_CLASSES[cfg.algo]
+def build_model(
+    cfg: AgentConfig, venv, *, seed: int, tensorboard_log: str | None = None, algo_class=None, algo_kwargs=None
+):
+    """The SB3 model of ``cfg``; ``algo_class`` (a subclass of the algo's class, e.g.
+    ``agents.lagrangian.LagrangianPPO``) with its extra constructor ``algo_kwargs`` if given."""
+    cls = algo_class or ALGO_CLASSES[cfg.algo]
     return cls(
         cfg.policy, venv, seed=seed, device="cpu", verbose=0, policy_kwargs=cfg.policy_kwargs.to_sb3(),
-        tensorboard_log=tensorboard_log, **cfg.algo_kwargs(),
+        tensorboard_log=tensorboard_log, **cfg.algo_kwargs(), **(algo_kwargs or {}),
     )  # fmt: skip
 
 
@@ -158,8 +162,11 @@ def train(
     argv: list[str] | None = None,
     name: str | None = None,
     config_path: str | None = None,
+    algo_class=None,
+    algo_kwargs: dict[str, Any] | None = None,
 ) -> Path:
-    """Train (or, with ``resume``, continue) ``cfg`` into ``out``; returns ``out``."""
+    """Train (or, with ``resume``, continue) ``cfg`` into ``out``; returns ``out``.  ``algo_class``
+    and ``algo_kwargs``: see :func:`build_model` (a resumed run loads with that class)."""
     import torch
 
     torch.set_num_threads(1)
@@ -168,7 +175,7 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     run_path = out / RUN_FILE
     sessions: list[dict[str, Any]] = []
-    cls = ALGO_CLASSES[cfg.algo]
+    cls = algo_class or ALGO_CLASSES[cfg.algo]
     if resume:
         run = json.loads(run_path.read_text())
         sessions = run["sessions"]
@@ -184,7 +191,7 @@ def train(
             model.load_replay_buffer(rb)
     else:
         venv = build_env(cfg, seed=seed, out=out)
-        model = build_model(cfg, venv, seed=seed)
+        model = build_model(cfg, venv, seed=seed, algo_class=algo_class, algo_kwargs=algo_kwargs)
     start_steps = int(model.num_timesteps)
     model.set_logger(_logger(out, len(sessions)))
     remaining = cfg.n_timesteps - start_steps
@@ -214,6 +221,7 @@ def train(
     meta = {
         "name": name or out.name,
         "algo": cfg.algo,
+        "algo_class": f"{cls.__module__}.{cls.__qualname__}",
         "env_id": cfg.env_id,
         "controller": cfg.controller,
         "residual_kwargs": ek.residual_kwargs() if cfg.controller else {},

@@ -1,0 +1,484 @@
+"""Sweeps: training over seeds x configurations and their evaluation, as Ray tasks, resumable.
+
+    python -m agents.sweep agents/sweeps/main.yml --out runs/main [--address ADDR] [--workers N]
+                           [--only-train | --only-eval] [--families F ...] [--results DIR]
+
+A sweep file (YAML, loaded with ``yaml.safe_load`` into :class:`SweepSpec`)::
+
+    name: main
+    seeds: [1000, 2000, 3000, 4000, 5000]      # training seeds (run s seeds its envs s, s+1, ...)
+    families:
+      - name: ppo-residual-mbc-mix
+        kind: sb3
+        algo: ppo
+        env: UnderactuatedUSV-ResidualMBC-v0
+        config: agents/hyperparams/sweep/ppo-mix.yml   # rl-zoo layout; default agents/hyperparams/<algo>.yml
+        timesteps: 1000000                      # optional override of n_timesteps
+    evaluation:
+      scenarios: [paper, paper-saturated, cybership-lab]   # benchmark scenarios or suite cases
+      episodes: 10                              # evaluation seeds 10^9 + k, the same for every run
+      baselines: [mbc, annc]
+      max_steps: null
+
+Layout under ``--out``: ``runs/<family>/seed-<s>/`` (what ``agents.train`` writes, plus ``DONE``
+once finished), ``eval/<family>/seed-<s>/<scenario>.csv`` (one row per episode),
+``aggregate.json`` and ``aggregate.png`` (:mod:`agents.stats`).
+
+Resuming: a run whose directory holds ``DONE`` is skipped; one with a checkpoint continues from
+it (``agents.train``'s resume: same settings, the step count kept); one with neither starts
+afresh.  An evaluation cell whose CSV exists is skipped.  So the same command, stopped at any
+point, continues where it was.
+
+Every run and cell is one Ray task of one CPU (``ray.init()`` locally, ``--address`` for a
+cluster); ``--workers`` caps how many run at once on a local cluster.  ``--no-ray`` runs the same
+tasks in this process, one after another.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import shutil
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from agents import seeds as seeding
+
+__all__ = [
+    "KINDS",
+    "FamilySpec",
+    "EvalSpec",
+    "SweepSpec",
+    "RunTask",
+    "EvalTask",
+    "load_sweep",
+    "parse_sweep",
+    "plan",
+    "run_training",
+    "run_evaluation",
+    "aggregate",
+    "run_sweep",
+    "main",
+]
+
+KINDS = ("sb3",)
+DONE_FILE = "DONE"
+EPISODE_FIELDS = ("family", "train_seed", "scenario", "seed")
+
+
+@dataclass(frozen=True)
+class FamilySpec:
+    """One configuration trained with every seed of the sweep."""
+
+    name: str
+    kind: str
+    algo: str
+    env: str
+    config: str | None = None
+    timesteps: int | None = None
+    options: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name or "/" in self.name:
+            raise ValueError(f"family name = {self.name!r} is invalid: expected a non-empty name without '/'")
+        if self.kind not in KINDS:
+            raise ValueError(f"family {self.name}: kind = {self.kind!r} is invalid: expected one of {list(KINDS)}")
+        if self.timesteps is not None and (
+            isinstance(self.timesteps, bool) or not isinstance(self.timesteps, int) or self.timesteps < 1
+        ):
+            raise ValueError(f"family {self.name}: timesteps = {self.timesteps!r} is invalid: expected a positive int")
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    scenarios: tuple[str, ...]
+    episodes: int = 10
+    baselines: tuple[str, ...] = ("mbc",)
+    max_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
+            raise ValueError(f"evaluation.episodes = {self.episodes!r} is invalid: expected a positive int")
+        if self.max_steps is not None and (
+            isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1
+        ):
+            raise ValueError(f"evaluation.max_steps = {self.max_steps!r} is invalid: expected a positive int or null")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    seeds: tuple[int, ...]
+    families: tuple[FamilySpec, ...]
+    evaluation: EvalSpec
+    source: str = "<sweep>"
+
+    def __post_init__(self) -> None:
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"{self.source}: seeds = {list(self.seeds)!r} is invalid: expected distinct seeds")
+        for s in self.seeds:
+            seeding.check_train_seed(s)
+        names = [f.name for f in self.families]
+        if len(set(names)) != len(names):
+            raise ValueError(f"{self.source}: family names must be distinct, got {names}")
+
+
+def parse_sweep(raw: Any, *, source: str = "<sweep>") -> SweepSpec:
+    """Validate a sweep mapping (see the module docstring) into a :class:`SweepSpec`."""
+    if not isinstance(raw, dict):
+        raise ValueError(f"{source}: a sweep must be a mapping, got {type(raw).__name__}")
+    unknown = set(raw) - {"name", "seeds", "families", "evaluation"}
+    if unknown:
+        raise ValueError(f"{source}: unknown keys {sorted(unknown)}; allowed: name, seeds, families, evaluation")
+    fams = []
+    for i, f in enumerate(raw.get("families") or []):
+        if not isinstance(f, dict):
+            raise ValueError(f"{source}: families[{i}] must be a mapping, got {f!r}")
+        bad = set(f) - {"name", "kind", "algo", "env", "config", "timesteps", "options"}
+        if bad:
+            raise ValueError(f"{source}: families[{i}]: unknown keys {sorted(bad)}")
+        opts = f.get("options") or {}
+        if not isinstance(opts, dict):
+            raise ValueError(f"{source}: families[{i}].options = {opts!r} is invalid: expected a mapping")
+        fams.append(
+            FamilySpec(name=f.get("name"), kind=f.get("kind", "sb3"), algo=f.get("algo", "ppo"), env=f.get("env"),
+                       config=f.get("config"), timesteps=f.get("timesteps"), options=tuple(sorted(opts.items())))
+        )  # fmt: skip
+    if not fams:
+        raise ValueError(f"{source}: families must list at least one family")
+    ev = raw.get("evaluation") or {}
+    if not isinstance(ev, dict) or not ev.get("scenarios"):
+        raise ValueError(f"{source}: evaluation.scenarios must list at least one scenario")
+    bad = set(ev) - {"scenarios", "episodes", "baselines", "max_steps"}
+    if bad:
+        raise ValueError(f"{source}: evaluation: unknown keys {sorted(bad)}")
+    evaluation = EvalSpec(scenarios=tuple(ev["scenarios"]), episodes=ev.get("episodes", 10),
+                          baselines=tuple(ev.get("baselines", ("mbc",))), max_steps=ev.get("max_steps"))  # fmt: skip
+    seeds = raw.get("seeds")
+    if not isinstance(seeds, list) or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
+        raise ValueError(f"{source}: seeds = {seeds!r} is invalid: expected a list of integers")
+    return SweepSpec(name=str(raw.get("name", Path(source).stem)), seeds=tuple(seeds), families=tuple(fams),
+                     evaluation=evaluation, source=source)  # fmt: skip
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    with open(path, encoding="utf-8") as fh:
+        return parse_sweep(yaml.safe_load(fh), source=str(path))
+
+
+# -- tasks ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunTask:
+    family: FamilySpec
+    seed: int
+    out: str
+
+    @property
+    def key(self) -> str:
+        return f"{self.family.name}/seed-{self.seed}"
+
+
+@dataclass(frozen=True)
+class EvalTask:
+    family: str
+    seed: int | None  # None: a baseline (no training seed)
+    policy: str  # the run directory, or the baseline's name
+    scenario: str
+    episodes: int
+    max_steps: int | None
+    out: str
+
+    @property
+    def key(self) -> str:
+        return f"{self.family}/{'-' if self.seed is None else self.seed}/{self.scenario}"
+
+
+def _run_dir(out: Path, fam: str, seed: int) -> Path:
+    return out / "runs" / fam / f"seed-{seed}"
+
+
+def _eval_file(out: Path, fam: str, seed: int | None, scenario: str) -> Path:
+    return out / "eval" / fam / ("baseline" if seed is None else f"seed-{seed}") / f"{scenario}.csv"
+
+
+def is_done(run_dir: Path) -> bool:
+    return (run_dir / DONE_FILE).exists()
+
+
+def plan(spec: SweepSpec, out: str | Path, families: Sequence[str] | None = None) -> list[RunTask]:
+    """The sweep's training runs, family by family (so a family's seeds finish together)."""
+    out = Path(out)
+    fams = [f for f in spec.families if families is None or f.name in families]
+    if families is not None:
+        unknown = set(families) - {f.name for f in spec.families}
+        if unknown:
+            raise ValueError(f"--families: unknown {sorted(unknown)}; the sweep has {[f.name for f in spec.families]}")
+    return [RunTask(f, s, str(_run_dir(out, f.name, s))) for f in fams for s in spec.seeds]
+
+
+def _load_cfg(fam: FamilySpec):
+    from agents.config import load_config
+    from agents.train import _with_timesteps
+
+    cfg = load_config(fam.algo, fam.env, fam.config)
+    return cfg if fam.timesteps is None else _with_timesteps(cfg, fam.timesteps)
+
+
+def _trainer(kind: str) -> Callable[..., Any]:
+    return {"sb3": _train_sb3}[kind]
+
+
+def _train_sb3(fam: FamilySpec, cfg, *, seed: int, out: Path, resume: bool) -> None:
+    from agents.train import train
+
+    if fam.options:
+        raise ValueError(f"family {fam.name}: kind sb3 takes no options, got {dict(fam.options)}")
+    argv = ["python", "-m", "agents.sweep", f"family={fam.name}", f"seed={seed}"]
+    train(cfg, seed=seed, out=out, resume=resume, progress_bar=False, argv=argv, name=fam.name,
+          config_path=fam.config)  # fmt: skip
+
+
+def run_training(task: RunTask) -> dict[str, Any]:
+    """Train one run unless it is done; resume it from its checkpoint if it has one."""
+    import torch
+
+    from agents.train import RUN_FILE, latest_checkpoint
+
+    torch.set_num_threads(1)
+    out = Path(task.out)
+    if is_done(out):
+        return {"key": task.key, "status": "skipped", **json.loads((out / DONE_FILE).read_text())}
+    resume = (out / RUN_FILE).exists() and latest_checkpoint(out) is not None
+    if out.exists() and not resume:
+        shutil.rmtree(out)  # started but nothing to continue from: start afresh
+    fam = task.family
+    cfg = _load_cfg(fam)
+    t0 = time.perf_counter()
+    _trainer(fam.kind)(fam, cfg, seed=task.seed, out=out, resume=resume)
+    meta = json.loads((out / "meta.json").read_text())
+    done = {
+        "family": fam.name,
+        "seed": task.seed,
+        "wall_time_s": meta.get("wall_time_s", time.perf_counter() - t0),
+        "num_timesteps": meta.get("num_timesteps"),
+        "resumed": resume,
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    (out / DONE_FILE).write_text(json.dumps(done, indent=2) + "\n")
+    return {"key": task.key, "status": "resumed" if resume else "trained", **done}
+
+
+def eval_tasks(spec: SweepSpec, out: str | Path, families: Sequence[str] | None = None) -> list[EvalTask]:
+    """Evaluation cells of every finished run and of the baselines, not yet written."""
+    out = Path(out)
+    ev = spec.evaluation
+    tasks = []
+    for b in ev.baselines:
+        for scen in ev.scenarios:
+            f = _eval_file(out, b.upper(), None, scen)
+            if not f.exists():
+                tasks.append(EvalTask(b.upper(), None, b, scen, ev.episodes, ev.max_steps, str(f)))
+    for run in plan(spec, out, families):
+        if not is_done(Path(run.out)):
+            continue
+        for scen in ev.scenarios:
+            f = _eval_file(out, run.family.name, run.seed, scen)
+            if not f.exists():
+                tasks.append(EvalTask(run.family.name, run.seed, run.out, scen, ev.episodes, ev.max_steps, str(f)))
+    return tasks
+
+
+def resolve_scenario(name: str):
+    """A benchmark scenario or a case of the generalisation suite (:mod:`agents.suites`)."""
+    try:
+        from agents.suites import get_case
+    except ImportError:  # pragma: no cover - the suite module ships with the package
+        get_case = None
+    if get_case is not None:
+        case = get_case(name, missing_ok=True)
+        if case is not None:
+            return case
+    from usv_gym.scenarios import get_scenario
+
+    return get_scenario(name)
+
+
+def run_evaluation(task: EvalTask) -> dict[str, Any]:
+    """One (policy, scenario) cell over the sweep's evaluation seeds; rows written to its CSV."""
+    import torch
+
+    from agents.evaluate import baseline_policy, evaluate, trained_policy
+
+    torch.set_num_threads(1)
+    spec = baseline_policy(task.policy) if task.seed is None else trained_policy(task.policy)
+    scen = resolve_scenario(task.scenario)
+    t0 = time.perf_counter()
+    rows = evaluate(spec, scen, seeding.eval_seeds(task.episodes), max_steps=task.max_steps)
+    for r in rows:
+        r["family"] = task.family
+        r["train_seed"] = -1 if task.seed is None else task.seed
+        r["scenario"] = task.scenario
+    path = Path(task.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".csv.tmp")
+    fields = [*EPISODE_FIELDS, *[k for k in rows[0] if k not in EPISODE_FIELDS]]
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(path)  # a cell is either complete or absent
+    return {"key": task.key, "status": "evaluated", "wall_time_s": time.perf_counter() - t0}
+
+
+def aggregate(out: str | Path, *, results: str | Path | None = None, reps: int | None = None) -> Path | None:
+    """``aggregate.json`` and ``aggregate.png`` from every evaluation CSV under ``out/eval``."""
+    from agents import stats
+
+    out = Path(out)
+    rows = [r for p in sorted((out / "eval").glob("*/*/*.csv")) for r in stats.read_episodes(p)]
+    if not rows:
+        return None
+    agg = stats.aggregate_rows(rows, **({} if reps is None else {"reps": reps}))
+    agg["sweep"] = {"wall_times_s": _wall_times(out)}
+    dests = [out] + ([Path(results)] if results is not None else [])
+    for d in dests:
+        stats.write_aggregate(agg, d)
+        stats.plot_intervals(agg, Path(d) / "aggregate.png")
+    return out / "aggregate.json"
+
+
+def _wall_times(out: Path) -> dict[str, dict[str, float]]:
+    times: dict[str, dict[str, float]] = {}
+    for d in sorted((out / "runs").glob(f"*/*/{DONE_FILE}")):
+        done = json.loads(d.read_text())
+        times.setdefault(done["family"], {})[str(done["seed"])] = float(done["wall_time_s"])
+    return times
+
+
+# -- driver --------------------------------------------------------------------------------------
+def _execute(fn: Callable, tasks: Sequence[Any], *, use_ray: bool, label: str, report: Callable[[str], None]) -> list:
+    if not tasks:
+        return []
+    from tqdm import tqdm
+
+    results = []
+    bar = tqdm(total=len(tasks), desc=label, unit="task", file=sys.stderr, dynamic_ncols=True)
+    if not use_ray:
+        for t in tasks:
+            results.append(fn(t))
+            report(_line(results[-1]))
+            bar.update(1)
+        bar.close()
+        return results
+    import ray
+
+    remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+    pending = {remote.remote(t): t for t in tasks}
+    failures = []
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        task = pending.pop(done[0])
+        try:
+            results.append(ray.get(done[0]))
+            report(_line(results[-1]))
+        except Exception as exc:  # one failed run must not lose the others: report, continue
+            failures.append((task.key, exc))
+            report(f"FAILED {task.key}: {type(exc).__name__}: {exc}")
+        bar.update(1)
+    bar.close()
+    if failures:
+        raise RuntimeError(f"{len(failures)} task(s) failed: {[k for k, _ in failures]}")
+    return results
+
+
+def _line(r: dict[str, Any]) -> str:
+    wall = r.get("wall_time_s")
+    return f"{r['status']:9s} {r['key']}" + ("" if wall is None else f"  ({wall:.0f} s)")
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    *,
+    use_ray: bool = True,
+    address: str | None = None,
+    workers: int | None = None,
+    train: bool = True,
+    evaluate: bool = True,
+    families: Sequence[str] | None = None,
+    results: str | Path | None = None,
+    report: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Train every run not done, evaluate every cell not written, aggregate; returns a summary."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(json.dumps(dataclasses.asdict(spec), indent=2, default=str) + "\n")
+    started = False
+    if use_ray:
+        import ray
+
+        if not ray.is_initialized():
+            kw: dict[str, Any] = {"address": address, "include_dashboard": False, "log_to_driver": False}
+            if address is None and workers is not None:
+                kw["num_cpus"] = int(workers)
+            ray.init(**kw)
+            started = True
+    t0 = time.perf_counter()
+    try:
+        trained = _execute(run_training, plan(spec, out, families), use_ray=use_ray, label="train",
+                           report=report) if train else []  # fmt: skip
+        evaluated = _execute(run_evaluation, eval_tasks(spec, out, families), use_ray=use_ray, label="evaluate",
+                             report=report) if evaluate else []  # fmt: skip
+    finally:
+        if started:
+            import ray
+
+            ray.shutdown()
+    agg = aggregate(out, results=results) if evaluate else None
+    return {"trained": trained, "evaluated": evaluated, "aggregate": None if agg is None else str(agg),
+            "wall_time_s": time.perf_counter() - t0}  # fmt: skip
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m agents.sweep", description=__doc__.split("\n\n")[0])
+    p.add_argument("sweep", type=Path, help="sweep YAML")
+    p.add_argument("--out", type=Path, required=True, help="sweep directory (runs/, eval/, aggregate.json)")
+    p.add_argument("--address", help="Ray cluster address (default: a local ray.init())")
+    p.add_argument("--workers", type=int, help="CPUs of the local Ray cluster (tasks running at once)")
+    p.add_argument("--no-ray", action="store_true", help="run the tasks in this process, one after another")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--only-train", action="store_true", help="train, do not evaluate")
+    g.add_argument("--only-eval", action="store_true", help="evaluate finished runs and aggregate, do not train")
+    p.add_argument("--families", nargs="+", help="only these families (default: all)")
+    p.add_argument("--results", type=Path, help="also write aggregate.json and aggregate.png here")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        raise SystemExit(f"--workers must be >= 1, got {args.workers}")
+    if args.no_ray and args.address:
+        raise SystemExit("--address needs Ray; drop --no-ray")
+    try:
+        spec = load_sweep(args.sweep)
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"{args.sweep}: {exc}") from None
+    summary = run_sweep(spec, args.out, use_ray=not args.no_ray, address=args.address, workers=args.workers,
+                        train=not args.only_eval, evaluate=not args.only_train, families=args.families,
+                        results=args.results)  # fmt: skip
+    print(f"sweep {spec.name}: {len(summary['trained'])} run(s), {len(summary['evaluated'])} cell(s) in "
+          f"{summary['wall_time_s']:.0f} s; aggregate: {summary['aggregate']}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

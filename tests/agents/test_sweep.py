@@ -1,0 +1,114 @@
+"""Sweeps (agents.sweep): the plan, resume-skip of finished runs, resume of a half-finished run from
+its checkpoint, evaluation cells and aggregation, and the same on a local Ray instance."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from agents import sweep as sw
+
+from .conftest import MBC_ID, TINY_PPO, write_config
+
+
+def _spec(tmp_path, *, timesteps=128, seeds=(11, 12)):
+    cfg = write_config(tmp_path, TINY_PPO, "ppo.yml")
+    raw = {
+        "name": "tiny",
+        "seeds": list(seeds),
+        "families": [{"name": "ppo-tiny", "kind": "sb3", "algo": "ppo", "env": MBC_ID, "config": str(cfg),
+                      "timesteps": timesteps}],
+        "evaluation": {"scenarios": ["paper"], "episodes": 2, "baselines": ["mbc"], "max_steps": 30},
+    }  # fmt: skip
+    return raw
+
+
+def test_parse_rejects_bad_entries(tmp_path):
+    # bad families, seeds and evaluation settings raise ValueError naming the field
+    raw = _spec(tmp_path)
+    with pytest.raises(ValueError, match="kind"):
+        sw.parse_sweep({**raw, "families": [{**raw["families"][0], "kind": "magic"}]})
+    with pytest.raises(ValueError, match="training seeds"):
+        sw.parse_sweep({**raw, "seeds": [2_000_000_000]})
+    with pytest.raises(ValueError, match="distinct"):
+        sw.parse_sweep({**raw, "seeds": [1, 1]})
+    with pytest.raises(ValueError, match="episodes"):
+        sw.parse_sweep({**raw, "evaluation": {**raw["evaluation"], "episodes": 0}})
+    with pytest.raises(ValueError, match="unknown keys"):
+        sw.parse_sweep({**raw, "colour": "red"})
+
+
+def test_plan_is_family_major(tmp_path):
+    # every seed of the first family is scheduled before the second family's
+    raw = _spec(tmp_path, seeds=(1, 2, 3))
+    raw["families"].append({**raw["families"][0], "name": "b"})
+    tasks = sw.plan(sw.parse_sweep(raw), tmp_path / "o")
+    assert [t.key for t in tasks] == [f"{f}/seed-{s}" for f in ("ppo-tiny", "b") for s in (1, 2, 3)]
+
+
+def test_sweep_trains_evaluates_aggregates_and_skips_finished_runs(tmp_path):
+    # first pass: both runs trained and marked DONE, baseline + 2 runs evaluated, aggregate written;
+    # second pass: nothing retrained (runs skipped, models untouched) and no cell re-evaluated
+    spec = sw.parse_sweep(_spec(tmp_path))
+    out = tmp_path / "sweep"
+    s1 = sw.run_sweep(spec, out, use_ray=False, report=lambda _: None)
+    assert sorted(r["status"] for r in s1["trained"]) == ["trained", "trained"]
+    assert len(s1["evaluated"]) == 3
+    agg = json.loads((out / "aggregate.json").read_text())
+    cell = agg["families"]["ppo-tiny"]["paper"]
+    assert cell["n_seeds"] == 2 and cell["n_episodes"] == 2
+    assert agg["families"]["MBC"]["paper"]["n_seeds"] == 1
+    assert set(agg["sweep"]["wall_times_s"]["ppo-tiny"]) == {"11", "12"}
+    model = out / "runs" / "ppo-tiny" / "seed-11" / "model.zip"
+    mtime = model.stat().st_mtime_ns
+    s2 = sw.run_sweep(spec, out, use_ray=False, report=lambda _: None)
+    assert [r["status"] for r in s2["trained"]] == ["skipped", "skipped"]
+    assert s2["evaluated"] == []
+    assert model.stat().st_mtime_ns == mtime
+
+
+def test_half_finished_run_resumes_from_its_checkpoint(tmp_path):
+    # a run stopped at 128 of 256 steps (no DONE) continues from its 128-step checkpoint: two
+    # training sessions, the second starting at 128, ending at 256; a run with no checkpoint restarts
+    out = tmp_path / "sweep"
+    short = sw.parse_sweep(_spec(tmp_path, timesteps=128, seeds=(21,)))
+    sw.run_sweep(short, out, use_ray=False, evaluate=False, report=lambda _: None)
+    run = out / "runs" / "ppo-tiny" / "seed-21"
+    (run / sw.DONE_FILE).unlink()
+    assert (run / "checkpoints" / "model_128_steps.zip").exists()
+    full = sw.parse_sweep(_spec(tmp_path, timesteps=256, seeds=(21,)))
+    s = sw.run_sweep(full, out, use_ray=False, evaluate=False, report=lambda _: None)
+    assert [r["status"] for r in s["trained"]] == ["resumed"]
+    sessions = json.loads((run / "run.json").read_text())["sessions"]
+    assert [x["from_timesteps"] for x in sessions] == [0, 128]
+    assert json.loads((run / "meta.json").read_text())["num_timesteps"] == 256
+    # started but never checkpointed: thrown away and trained afresh
+    (run / sw.DONE_FILE).unlink()
+    import shutil
+
+    shutil.rmtree(run / "checkpoints")
+    s = sw.run_sweep(full, out, use_ray=False, evaluate=False, report=lambda _: None)
+    assert [r["status"] for r in s["trained"]] == ["trained"]
+    assert [x["from_timesteps"] for x in json.loads((run / "run.json").read_text())["sessions"]] == [0]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="the ray extra is not installed")
+def test_cli_on_local_ray_then_rerun_skips(tmp_path):
+    # the one-command CLI on a local Ray instance (in a child process: Ray's threads stay out of
+    # this test session): runs marked DONE and aggregated; a second invocation trains nothing
+    raw = _spec(tmp_path, seeds=(31,))
+    path = tmp_path / "sweep.yml"
+    path.write_text(yaml.safe_dump(raw))
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "agents.sweep", str(path), "--out", str(out), "--workers", "1"]
+    first = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    assert "trained   ppo-tiny/seed-31" in first.stdout
+    assert (out / "runs" / "ppo-tiny" / "seed-31" / sw.DONE_FILE).exists()
+    assert json.loads((out / "aggregate.json").read_text())["families"]["ppo-tiny"]["paper"]["n_seeds"] == 1
+    second = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    assert "skipped   ppo-tiny/seed-31" in second.stdout and "evaluated" not in second.stdout
