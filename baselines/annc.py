@@ -17,7 +17,8 @@ __all__ = ["ANNCParams", "ANNC"]
 @dataclass(frozen=True)
 class ANNCParams:
     """Gains, network layout and initial conditions of the adaptive controller; defaults are §5's
-    and, where the paper is silent, ERRATA's (RBF width convention, grid shape, end points)."""
+    and, where the paper is silent, the readings of docs/paper-notes.md (RBF width convention,
+    grid shape, end points)."""
 
     k1: tuple[float, float, float] = (0.1, 0.1, 0.4)  # k_11, k_12, k_13 of (22)-(24)
     k41: float = 2.0  # surge gain of (55)
@@ -31,7 +32,7 @@ class ANNCParams:
     eps1: float = 6.0
     eps2: float = 4.0
     beta0: float = 0.0
-    xi3_0: float = -2.0  # ξ_3(0) (ERRATA: the paper's "ξ_1(0) = -2")
+    xi3_0: float = -2.0  # ξ_3(0): §5's "ξ_1(0) = -2" names ANNC's surge observer ξ_3 (docs/paper-notes.md)
     xi4_0: tuple[float, float] = (6.0, 9.0)  # ξ_4(0)
     # Network S_1(u): nodes evenly spaced on u_range, endpoints included.
     u_range: tuple[float, float] = (-2.4, 0.0)  # m/s

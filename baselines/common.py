@@ -1,7 +1,7 @@
 """Pieces shared by both controllers of Dai, He and Lin (2019).
 
 * Step 1 of the backstepping design: the virtual controls ``α_1, α_2, α_3`` of (22)-(24) and
-  their total time derivatives in closed form, ``α̇ = ∂α/∂η · J(ψ)ν + ∂α/∂t`` (ERRATA), from the
+  their total time derivatives in closed form, ``α̇ = ∂α/∂η · J(ψ)ν + ∂α/∂t`` (docs/paper-notes.md), from the
   measured ``η, ν``, the reference (with ``η̇_d, η̈_d``) and the bounds (with two derivatives);
 * the transverse functions ``h_1, h_2`` of (30), their derivatives (31), ``Q`` (28) and
   ``Q⁻¹`` (32);

@@ -66,7 +66,7 @@ def q_inverse1(beta, h0, m22, m23, mb33, eps1, eps2, out):
 
 @numba.njit(cache=True)
 def virtual_control1(eta, nu, ref, bv, k1, edge, T, scratch):
-    """Step 1 of the design for one vehicle: ``α``, ``α̇`` (closed form, ERRATA), ``z_1``, ``p``.
+    """Step 1 of the design for one vehicle: ``α``, ``α̇`` (closed form, see docs/paper-notes.md), ``z_1``, ``p``.
 
     ``ref`` (9,) is ``η_d, η̇_d, η̈_d``; ``bv`` (6, 3) the bound values; ``scratch`` (16,).  Writes ``T[3:13]`` and the
     edge flags ``T[19:22]``; returns nothing.  Errors at or past ``(1 - edge)`` of a bound are
@@ -264,7 +264,8 @@ def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw, tr, Qi):
     g1, g2, g3, s1, s2, s3 = q[6], q[7], q[8], q[9], q[10], q[11]
     for j in range(n1):  # (58), i = 1 adapts with z_21
         dx[4 + j] = -g1 * (T[N_TERMS + j] * z21 + s1 * x[4 + j])
-    for j in range(n2):  # i = 2 with z_22, i = 3 with z_23 (ERRATA); S_2 = S_3 on Z_2 = [v, r]
+    # i = 2 adapts with z_22, i = 3 with z_23 (the pairing of (58), docs/paper-notes.md); S_2 = S_3 on Z_2 = [v, r]
+    for j in range(n2):
         sj = T[N_TERMS + n1 + j]
         dx[4 + n1 + j] = -g2 * (sj * z22 + s2 * x[4 + n1 + j])
         dx[4 + n1 + n2 + j] = -g3 * (sj * z23 + s3 * x[4 + n1 + n2 + j])

@@ -26,7 +26,7 @@ class MBCParams:
     kd2: tuple[float, float] = (2.0, 2.0)  # K_d2 = diag of (35)
     eps1: float = 6.0  # ε_1 of (30)
     eps2: float = 4.0  # ε_2 of (30)
-    beta0: float = 0.0  # β(0) (ERRATA: the paper's "β̇(0) = 0" read as β(0) = 0)
+    beta0: float = 0.0  # β(0): §5's "β̇(0) = 0" read as β(0) = 0 (docs/paper-notes.md)
     xi1_0: float = 0.0  # ξ_1(0)
     xi2_0: tuple[float, float] = (9.0, 2.0)  # ξ_2(0)
     edge: float = 1e-3  # measured errors are kept inside (1 - edge) of the band

@@ -1,4 +1,4 @@
-"""Gaussian RBF networks (48) with the node layout of §5 (ERRATA's defaults)."""
+"""Gaussian RBF networks (48) with the node layout of §5 (the reading of docs/paper-notes.md)."""
 
 from __future__ import annotations
 

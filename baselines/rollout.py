@@ -99,8 +99,11 @@ def rollout(
     }
     bar = None
     if progress:
-        from tqdm import tqdm
-
+        try:
+            from tqdm import tqdm
+        except ImportError:  # tqdm comes with the ``rl`` extra; the core runs without it
+            tqdm = None
+    if progress and tqdm is not None:
         bar = tqdm(total=steps, desc=f"{ctrl.name} on {scen.name}", unit="step", leave=False)
     fault = None
     start = time.perf_counter()

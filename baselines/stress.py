@@ -13,13 +13,21 @@ import json
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
 from baselines.annc import ANNC
 from baselines.mbc import MBC
 from baselines.reproduce import T_STEADY, check_claims
 from baselines.rollout import rollout
 from usv_gym.scenarios import STRESS_KINDS, get_scenario, stressed
+
+
+def tqdm(items, **kwargs):
+    """A progress bar when tqdm is installed (the ``rl`` extra), else the items as they are."""
+    try:
+        from tqdm import tqdm as bar
+    except ImportError:
+        return items
+    return bar(items, **kwargs)
+
 
 CONTROLLERS = (("MBC", MBC), ("ANNC", ANNC))
 PERIODS = (0.005, 0.01, 0.02, 0.05, 0.1)

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Create .venv and install usv-gym with its test tools, the Ray extra (sweeps over seeds,
-# scenarios and agents run on Ray, local by default) and the MPC extra (CasADi). torch is pinned
-# first to the CPU wheel (any other torch requirement resolved by pip would pull a multi-GB CUDA
-# build).
+# Create .venv and install usv-gym with every extra the tests and the main jobs use: rl (torch,
+# Stable-Baselines3, sb3-contrib, pydantic, TensorBoard), zoo (rl_zoo3), mpc (casadi), ray, video
+# (moviepy) and the test tools. torch is pinned first to the CPU wheel (any other torch
+# requirement resolved by pip would pull a multi-GB CUDA build). The environment alone needs
+# none of the extras: `pip install usv-gym` is gymnasium, numpy, scipy, numba and matplotlib.
 # pip's output goes to .venv/install.log and is shown only if something fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,7 +15,7 @@ fi
 . .venv/bin/activate
 log=.venv/install.log
 if ! { python -m pip install -q "torch==2.13.0" \
-       && python -m pip install -q -e ".[test,ray,mpc]"; } > "$log" 2>&1; then
+       && python -m pip install -q -e ".[test,rl,zoo,mpc,ray,video]"; } > "$log" 2>&1; then
   cat "$log"
   echo "installation failed; the full pip output is above (and in $log)" >&2
   exit 1

@@ -23,7 +23,9 @@ from usv_gym.scenarios import SCENARIOS, Actuator, Scenario, ScenarioSampler, Se
 
 __version__ = "0.1.0"
 ENV_ID = "UnderactuatedUSV-v0"
-#: Registered episode length: 80 s at the default period of 0.02 s.
+#: Episode length of the paper's scenario: 80 s at the default period of 0.02 s.  The
+#: registration sets no step limit: every env truncates itself at its scenario's horizon
+#: (``Scenario.horizon_steps``), so ``gym.make(ENV_ID, dt=0.01)`` runs the whole 80 s.
 MAX_EPISODE_STEPS = 4000
 
 if ENV_ID not in registry:
@@ -31,7 +33,6 @@ if ENV_ID not in registry:
         id=ENV_ID,
         entry_point="usv_gym.env:UnderactuatedUSVEnv",
         vector_entry_point="usv_gym.vector_env:UnderactuatedUSVVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
     )
 
 

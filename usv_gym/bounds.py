@@ -6,8 +6,8 @@ exponentially shrinking bounds (4), (63)::
     e_up_i(t)  = (e_up0_i  - e_upinf_i)  exp(-κ_up_i t)  + e_upinf_i
     e_low_i(t) = (e_low0_i - e_lowinf_i) exp(-κ_low_i t) + e_lowinf_i
 
-The transformed error ``z_1i`` of (7)/(10) (ERRATA's corrected form), its inverse ``T`` (9), and
-``p_i, l_i`` (19)-(20) with ``ż_1i = p_i ė_i + l_i`` are pure functions over arrays.  The partial
+The transformed error ``z_1i`` of (7)/(10) (the corrected form derived in docs/paper-notes.md), its
+inverse ``T`` (9), and ``p_i, l_i`` (19)-(20) with ``ż_1i = p_i ė_i + l_i`` are pure functions over arrays.  The partial
 derivatives of ``p`` and ``l`` that the controllers need for ``α̇`` in closed form are here too,
 so there is one source of truth for every barrier quantity.
 """
@@ -117,7 +117,7 @@ def transform(z: np.ndarray, gamma: np.ndarray) -> np.ndarray:
 
 
 def transformed_error(e: np.ndarray, low: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """``z = ½ ln((e_low + e) / (γ (e_up - e)))``, (10) as ERRATA corrects it; finite inside the band."""
+    """``z = ½ ln((e_low + e) / (γ (e_up - e)))``, (10) as docs/paper-notes.md derives it; finite inside the band."""
     gamma = low / up
     return 0.5 * np.log((low + e) / (gamma * (up - e)))
 

@@ -148,8 +148,9 @@ class UnderactuatedUSVEnv(gym.Env):
     -----------
     Terminated when a true error leaves its band (``terminate_on_violation``, default True) or
     the state becomes non-finite or a body velocity exceeds ``max_speed`` (``info["fault"]``
-    says which; the observation stays finite).  Truncated only by the registered time limit
-    (4000 steps: 80 s at 0.02 s).
+    says which; the observation stays finite).  Truncated at the scenario's horizon
+    (``round(horizon / dt)`` steps: 4000 for the paper's 80 s at 0.02 s, 8000 at ``dt=0.01``),
+    or earlier by a ``max_episode_steps`` given to ``gym.make``.
 
     Info
     ----
@@ -170,7 +171,7 @@ class UnderactuatedUSVEnv(gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -198,11 +199,14 @@ class UnderactuatedUSVEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
+        # One frame per control period, so a recorded video plays in real time (50 fps at 0.02 s).
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.base_scenario.dt}
         self.engine = Engine([self.base_scenario], reward=reward_weights, max_speed=max_speed)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         low, high = observation_bounds()
         self.observation_space = spaces.Box(low, high, (OBS_DIM,), np.float32)
         self._needs_reset = True
+        self._horizon_steps = self.base_scenario.horizon_steps
         self._history: list[dict] = []
         self._renderer = None
 
@@ -225,6 +229,7 @@ class UnderactuatedUSVEnv(gym.Env):
         elif self.sampler is not None:
             scenario = self.sampler.sample(self.np_random)
         self.engine.reset_vehicle(0, scenario, self.np_random)
+        self._horizon_steps = scenario.horizon_steps
         self._needs_reset = False
         obs, rep = self.engine.report()
         info = row_info(rep, 0, None)
@@ -245,12 +250,15 @@ class UnderactuatedUSVEnv(gym.Env):
         obs, rep = self.engine.step(a, [self.np_random])
         info = row_info(rep, 0, FAULTS[int(rep[0, R_FAULT])])
         terminated = info["fault"] is not None or (info["violation"] and self.terminate_on_violation)
+        # The env ends its own episode at the scenario's horizon, whatever dt is (a registered
+        # step count would cut a finer-period episode short).
+        truncated = not terminated and int(self.engine.k[0]) >= self._horizon_steps
         self._needs_reset = terminated
         if self.render_mode:
             self._history.append(info)
             if self.render_mode == "human":
                 self.render()
-        return obs[0], float(rep[0, R_REWARD]), terminated, False, info
+        return obs[0], float(rep[0, R_REWARD]), terminated, truncated, info
 
     def render(self):
         if self.render_mode is None:

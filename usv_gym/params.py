@@ -1,4 +1,4 @@
-"""Vessel parameters of CyberShip II (Table 1 of Dai, He and Lin 2019, read as ERRATA gives it).
+"""Vessel parameters of CyberShip II (Table 1 of Dai, He and Lin 2019, read as docs/paper-notes.md gives it).
 
 The hydrodynamic coefficients follow the SNAME notation of the paper: ``X_udot`` is the added mass
 ``X_u̇`` and so on.  All quantities are SI.  The derived quantities ``m11 .. m33`` and ``mbar33``
@@ -20,7 +20,7 @@ __all__ = ["VesselParams", "PAPER_TABLE1", "SKJETNE_2004", "VESSELS", "N_PACKED"
 class VesselParams:
     """CyberShip II rigid-body, added-mass and damping coefficients (SI units).
 
-    Defaults are the paper's Table 1 as ERRATA reads it. Every field must be finite; ``m``,
+    Defaults are the paper's Table 1 as docs/paper-notes.md reads it. Every field must be finite; ``m``,
     ``I_z`` and the derived ``m11, m22, m33, mbar33`` must be positive.
     """
 
@@ -130,7 +130,7 @@ N_PACKED = 19
 PAPER_TABLE1 = VesselParams()
 
 #: Skjetne, Smogeli and Fossen (2004): the better-known CyberShip II set. Its symmetric damping
-#: part is indefinite at low speed (ERRATA), so energy need not decay monotonically with it.
+#: part is indefinite at low speed (docs/paper-notes.md), so energy need not decay monotonically with it.
 SKJETNE_2004 = dataclasses.replace(PAPER_TABLE1, Y_v=-0.88965, Y_vv=-36.47287, Y_r=-7.250, N_v=0.03130, N_vv=3.95645)
 
 VESSELS: dict[str, VesselParams] = {"paper": PAPER_TABLE1, "skjetne2004": SKJETNE_2004}

@@ -70,7 +70,7 @@ class PaperLineEllipse(Reference):
     ``x_d = V t_c + a sin(ω s)``, ``y_d = b - b cos(ω s)``, ``ψ_d = ω s`` with ``s = t - t_c``.
 
     With the paper's numbers (``V = 3, a = 30, b = 20, ω = 0.1``) position and velocity are
-    continuous at ``t_c`` but ``ψ̇_d`` and ``ÿ_d`` step there (ERRATA).
+    continuous at ``t_c`` but ``ψ̇_d`` and ``ÿ_d`` step there (docs/paper-notes.md).
     """
 
     t_c: float = 10.0  # s

@@ -47,7 +47,8 @@ __all__ = ["UnderactuatedUSVVectorEnv"]
 
 class UnderactuatedUSVVectorEnv(VectorEnv):
     """``num_envs`` copies of ``UnderactuatedUSV-v0`` in one engine (same arguments as the env,
-    plus ``max_episode_steps``, which the registration passes)."""
+    plus ``max_episode_steps``).  Each vehicle's episode is truncated at its scenario's horizon
+    (``round(horizon / dt)`` steps), or at ``max_episode_steps`` if that comes first."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
@@ -89,6 +90,8 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self._rngs: list[np.random.Generator] | None = None
         self._done = np.zeros(num_envs, dtype=bool)
+        #: Each vehicle's episode length in steps: its scenario's horizon, capped by max_episode_steps.
+        self._horizon_steps = np.full(num_envs, self.base_scenario.horizon_steps, dtype=np.int64)
 
     # -- the documented path for controllers -------------------------------------------------------
     @property
@@ -106,6 +109,7 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         elif self.sampler is not None:
             scen = self.sampler.sample(self._rngs[i])
         self.engine.reset_vehicle(i, scen, self._rngs[i], fresh=False)
+        self._horizon_steps[i] = scen.horizon_steps
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         n = self.num_envs
@@ -147,9 +151,10 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         obs, rep = self.engine.step(a, self._rngs, active=~restarted)
         faults = np.where(restarted, 0, rep[:, R_FAULT].astype(np.int64))
         terminated = ~restarted & ((faults != 0) | ((rep[:, R_VIOL] > 0) & self.terminate_on_violation))
-        truncated = np.zeros(self.num_envs, dtype=bool)
+        limit = self._horizon_steps
         if self.max_episode_steps is not None:
-            truncated = ~restarted & (self.engine.k >= self.max_episode_steps) & ~terminated
+            limit = np.minimum(limit, self.max_episode_steps)
+        truncated = ~restarted & (self.engine.k >= limit) & ~terminated
         reward = np.where(restarted, 0.0, rep[:, R_REWARD])
         self._done = terminated | truncated
         return obs, reward, terminated, truncated, self._infos(rep, faults)

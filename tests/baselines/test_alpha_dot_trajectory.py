@@ -1,4 +1,4 @@
-"""The closed-form α̇ of (22)-(24) (ERRATA: ∂α/∂η · J(ψ)ν + ∂α/∂t) against central differences of α
+"""The closed-form α̇ of (22)-(24) (∂α/∂η · J(ψ)ν + ∂α/∂t) against central differences of α
 along simulated closed-loop trajectories, on the line (t < t_c = 10 s) and on the ellipse (t > t_c)."""
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ def _alpha(scenario, eta, nu, t, k1=K1):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_dalpha_is_the_directional_derivative_along_eta_dot(seed):
-    """α̇ of virtual_control equals d/dδ α(η + J(ψ)ν δ, t + δ) at δ = 0 (ERRATA on (22)-(24)): random
+    """α̇ of virtual_control equals d/dδ α(η + J(ψ)ν δ, t + δ) at δ = 0 (total derivative of (22)-(24)): random
     states inside the band, on the line (t < t_c) and the ellipse (t > t_c) of §5."""
     rng = np.random.default_rng(seed)
     scen = get_scenario("paper")
@@ -65,7 +65,7 @@ def test_alpha_matches_22_to_24_written_out():
     ref, b = time_functions([scen], t)
     e = eta - ref.eta
     a, c = b.low + e, b.up - e
-    z = 0.5 * np.log((b.low + e) / ((b.low / b.up) * (b.up - e)))  # (10), ERRATA's form
+    z = 0.5 * np.log((b.low + e) / ((b.low / b.up) * (b.up - e)))  # (10), with e_low in the numerator
     p = 0.5 * (1 / a + 1 / c)  # (19)
     gdot_g = b.dlow / b.low - b.dup / b.up
     l = 0.5 * (b.dlow / a - b.dup / c - gdot_g)  # noqa: E741 - (20)

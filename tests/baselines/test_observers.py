@@ -34,7 +34,7 @@ CASES_ANNC = [("paper", t) for t in (0.6, 3.0, 5.0, 15.0, 20.0)] + [("custom", t
 
 @pytest.mark.parametrize("which,t_mid", CASES_MBC)
 def test_mbc_observer_error_dynamics_34_36(which, t_mid):
-    """d/dt τ̂_w = z_2 − K_d (τ̂_w − τ̄_w) for MBC, i.e. (34)/(36) τ̃̇ = z − K_d τ̃ − τ̄̇ (ERRATA: the true
+    """d/dt τ̂_w = z_2 − K_d (τ̂_w − τ̄_w) for MBC, i.e. (34)/(36) τ̃̇ = z − K_d τ̃ − τ̄̇ (the true
     τ̄̇), with central differences of the recomputed estimate along the 1 ms loop (2 % relative:
     the controller integrates with the sample frozen over each period); §5's and distinct custom gains."""
     r = fine(MBC, which)
@@ -53,7 +53,7 @@ def test_mbc_observer_error_dynamics_34_36(which, t_mid):
 def test_annc_observer_and_adaptation_dynamics_52_54_58(which, t_mid):
     """For ANNC along the 1 ms loop: d/dt d̂_w = K_w z_2 − K_d K_w d̂_w + K_d (ŴᵀS − f + τ̄_w), which is
     (52)/(54) with f = W*ᵀS + ϵ and d_w = K_w⁻¹(τ̄_w − ϵ); and Ŵ̇_i = −Γ_i (S_i z_2i + σ_i Ŵ_i) (58) with
-    Ŵ_1 ← z_21, Ŵ_2 ← z_22, Ŵ_3 ← z_23 and S_3 = S_2 (ERRATA).  2 % relative; Ŵ is compared with the
+    Ŵ_1 ← z_21, Ŵ_2 ← z_22, Ŵ_3 ← z_23 and S_3 = S_2 (the pairing of (58)).  2 % relative; Ŵ is compared with the
     forward difference over the period it was integrated with this sample's S and z."""
     r = fine(ANNC, which)
     p = r.ctrl.params

@@ -1,4 +1,4 @@
-"""Parameter dataclasses: §5's numbers as defaults, the ANNC network layout of §5/ERRATA, and
+"""Parameter dataclasses: §5's numbers as defaults, the ANNC network layout of §5 (docs/paper-notes.md), and
 validation that names the offending field."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ NAN, INF = math.nan, math.inf
 
 def test_mbc_defaults_are_section_5():
     """MBC defaults = §5: k_11 = 0.1, k_12 = 0.4, k_13 = 0.8, K_2 = diag[2, 5], k_31 = 10, k_d1 = 2,
-    K_d2 = diag[2, 2], ε_1 = 6, ε_2 = 4, ξ_1(0) = 0, ξ_2(0) = [9, 2], β(0) = 0 (ERRATA)."""
+    K_d2 = diag[2, 2], ε_1 = 6, ε_2 = 4, ξ_1(0) = 0, ξ_2(0) = [9, 2], β(0) = 0 (§5's β̇(0) = 0 read as β(0))."""
     p = MBCParams()
     assert p.k1 == (0.1, 0.4, 0.8)
     assert p.k2 == (2.0, 5.0)
@@ -33,7 +33,7 @@ def test_mbc_defaults_are_section_5():
 def test_annc_defaults_are_section_5():
     """ANNC defaults = §5: k_11 = 0.1, k_12 = 0.1, k_13 = 0.4, k_41 = 2, K_5 = diag[3, 3], Γ = (2, 10, 4),
     σ = (0.2, 0.2, 0.4), k_d3 = 4, K_d4 = diag[3, 1], k_wu = 2, K_wvr = diag[6, 10], ε = (6, 4), widths
-    0.4 and 0.6, ξ_3(0) = −2, ξ_4(0) = [6, 9] (ERRATA's reading of "ξ_1(0) = −2"), Ŵ_i(0) = 0."""
+    0.4 and 0.6, ξ_3(0) = −2, ξ_4(0) = [6, 9] (the reading of §5's "ξ_1(0) = −2"), Ŵ_i(0) = 0."""
     p = ANNCParams()
     assert p.k1 == (0.1, 0.1, 0.4)
     assert p.k41 == 2.0
@@ -55,7 +55,7 @@ def test_annc_defaults_are_section_5():
 
 def test_annc_network_layout_is_section_5():
     """S_1: 9 centres evenly spaced on [−2.4, 0] with both endpoints; S_2 = S_3: 60 centres on the 6 × 10
-    grid of [0, 1.5] × [−3, 4] (ERRATA's default), endpoints included: 9 + 60 + 60 weights."""
+    grid of [0, 1.5] × [−3, 4] (the default reading), endpoints included: 9 + 60 + 60 weights."""
     ctrl = ANNC(None)
     assert ctrl.n_state == 133
     np.testing.assert_allclose(ctrl.c1[:, 0], np.linspace(-2.4, 0.0, 9), atol=1e-15)
@@ -114,7 +114,7 @@ def test_annc_params_reject_bad_values_naming_the_field(field, value):
 
 
 def test_valid_alternatives_are_accepted():
-    """The documented alternatives construct: width_factor = 2 (the other RBF convention of ERRATA),
+    """The documented alternatives construct: width_factor = 2 (the other RBF width convention),
     other grids, numpy inputs (stored as float tuples)."""
     p = ANNCParams(width_factor=2.0, v_nodes=3, r_nodes=4, gamma=np.array([1.0, 2.0, 3.0]))
     assert p.gamma == (1.0, 2.0, 3.0) and isinstance(p.gamma[0], float)

@@ -127,7 +127,7 @@ def test_barrier_p_is_dz_de_and_l_is_dz_dt(bounds):
 
 @BOUNDS
 def test_zdot_equals_p_edot_plus_l_along_a_trajectory(bounds):
-    """Along any smooth e(t) inside the band, dz/dt = p ė + l (ERRATA's form of (19)-(20))."""
+    """Along any smooth e(t) inside the band, dz/dt = p ė + l ((19)-(20) with e_low, e_up restored)."""
     t = np.linspace(0.5, 8.0, 31)
     h = 1e-6
 

@@ -56,7 +56,7 @@ def test_paper_disturbance_formula():
         f = st.force(t, t - 0.013)
         expected = 0.5 * (vessel.mass_matrix() @ np.stack([1.5 + np.sin(t), 1.5 + np.cos(t), 1.5 + np.sin(t)])).T
         np.testing.assert_allclose(f, expected, rtol=1e-13, atol=1e-12)
-    # The magnitude is 6 to 43 N as ERRATA states.
+    # The magnitude is 6 to 43 N (docs/paper-notes.md).
     f = st.force(t, t)[:, :2]
     assert 6.0 < np.abs(f).min() and np.abs(f).max() < 44.0
 

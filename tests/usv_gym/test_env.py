@@ -102,7 +102,7 @@ def test_spaces():
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
     assert env.observation_space.shape == (core.OBS_DIM,) == (21,) and env.observation_space.dtype == np.float32
     assert len(core.OBS_LAYOUT) == 21
-    assert env.spec.max_episode_steps == usv_gym.MAX_EPISODE_STEPS == 4000
+    assert env.spec.max_episode_steps is None  # the env truncates itself at its scenario's horizon
 
 
 # -- determinism and round-trips -----------------------------------------------------------------
@@ -403,6 +403,30 @@ def test_make_sets_max_episode_steps_from_horizon():
     assert info["t"] == pytest.approx(1.0)
     assert usv_gym.make("cybership-lab").spec.max_episode_steps == 4000
     assert usv_gym.make(usv_gym.get_scenario("paper", horizon=3.0)).spec.max_episode_steps == 150
+
+
+@pytest.mark.parametrize("kw, steps", [({}, 4000), ({"dt": 0.01}, 8000), ({"dt": 0.04}, 2000), ({"horizon": 3.0}, 150)])
+def test_gym_make_runs_the_scenarios_whole_horizon(kw, steps):
+    """gym.make with a changed dt or horizon truncates at round(horizon/dt) steps, i.e. at the
+    scenario's horizon in seconds (no registered step count cuts a finer-period episode)."""
+    env = gym.make(ENV_ID, terminate_on_violation=False, disturbance=usv_gym.NoDisturbance(), **kw)
+    env.reset(seed=0)
+    env.unwrapped.engine.k[0] = steps - 2  # jump close to the end: the count is what decides
+    assert env.step(np.zeros(2, np.float32))[3] is False
+    _, _, term, trunc, info = env.step(np.zeros(2, np.float32))
+    assert trunc is True and term is False
+    horizon = usv_gym.get_scenario("paper", **kw).horizon
+    assert steps * env.unwrapped.scenario.dt == pytest.approx(horizon)
+
+
+def test_gym_make_dt_001_episode_lasts_80_s():
+    """With dt = 0.01 an episode of the paper scenario is not cut at 4000 steps (40 s)."""
+    env = gym.make(ENV_ID, dt=0.01, horizon=41.0, terminate_on_violation=False, disturbance=usv_gym.NoDisturbance())
+    env.reset(seed=0)
+    for k in range(1, 4101):
+        _, _, term, trunc, info = env.step(np.zeros(2, np.float32))
+        assert not term and trunc == (k == 4100)
+    assert info["t"] == pytest.approx(41.0)
 
 
 def test_reset_options_scenario():

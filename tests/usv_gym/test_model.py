@@ -55,7 +55,7 @@ def _matrix_form_rhs(p: VesselParams, tau: np.ndarray, dist: DisturbanceState):
 
 
 def test_table1_derived_inertia():
-    """Table 1 gives m11 = 25.8, m22 = 33.8, m23 = m32 = 1.0948, m33 = 2.76 in eq. (1) (ERRATA)."""
+    """Table 1 gives m11 = 25.8, m22 = 33.8, m23 = m32 = 1.0948, m33 = 2.76 in eq. (1)."""
     p = PAPER_TABLE1
     assert p.m11 == pytest.approx(25.8, abs=1e-12)
     assert p.m22 == pytest.approx(33.8, abs=1e-12)
@@ -105,7 +105,7 @@ def test_rotation_is_orthonormal():
 
 
 def test_damping_symmetric_part_paper_definite_skjetne_indefinite():
-    """At low speed sym(D(ν)) of eq. (1) is positive definite for Table 1, indefinite for Skjetne 2004 (ERRATA)."""
+    """At low speed sym(D(ν)) of eq. (1) is positive definite for Table 1, indefinite for Skjetne 2004."""
     g = np.linspace(-0.5, 0.5, 11)
     nu = np.stack([a.ravel() for a in np.meshgrid(g, g, g, indexing="ij")], 1)
     for p, definite in ((PAPER_TABLE1, True), (SKJETNE_2004, False)):
@@ -121,7 +121,7 @@ def test_damping_symmetric_part_paper_definite_skjetne_indefinite():
 
 
 def test_skjetne_set_can_gain_energy_without_input():
-    """With Skjetne 2004 there are states where d(½νᵀMν)/dt = -νᵀD(ν)ν > 0 with τ = τ_w = 0 (eq. (1), ERRATA)."""
+    """With Skjetne 2004 there are states where d(½νᵀMν)/dt = -νᵀD(ν)ν > 0 with τ = τ_w = 0 (eq. (1))."""
     nu = np.array([[0.0, 0.1, -0.1]])
     nudot = vessel_acceleration(nu, np.zeros((1, 2)), np.zeros((1, 3)), SKJETNE_2004)
     power = float(nu[0] @ mass_matrix(SKJETNE_2004) @ nudot[0])
@@ -152,7 +152,7 @@ def _expanded_acceleration(nu, tau, tau_w, p):
 
 @PARAM_SETS
 def test_expanded_form_equals_matrix_form(p):
-    """The expansion (11)-(12) equals M⁻¹(-Cν - Dν + τ + τ_w) of eq. (1) on random states (ERRATA)."""
+    """The expansion (11)-(12) equals M⁻¹(-Cν - Dν + τ + τ_w) of eq. (1) on random states."""
     rng = np.random.default_rng(2)
     nu = _random_nu(rng, 500, 3.0)
     tau = rng.uniform(-50, 50, (500, 2))

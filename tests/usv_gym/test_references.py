@@ -75,7 +75,7 @@ def test_paper_reference_values():
 
 @pytest.mark.parametrize("ref", [REFS["paper"], REFS["paper-lab"]], ids=["paper", "lab"])
 def test_paper_reference_continuity_at_tc(ref):
-    """At t_c position and velocity are continuous while ψ̇_d jumps by ω and ÿ_d by bω² (ERRATA)."""
+    """At t_c position and velocity are continuous while ψ̇_d jumps by ω and ÿ_d by bω²."""
     eps = 1e-9
     before, after = ref.evaluate(np.array([ref.t_c - eps])), ref.evaluate(np.array([ref.t_c + eps]))
     np.testing.assert_allclose(after.eta, before.eta, atol=1e-7)

@@ -139,7 +139,7 @@ def test_sampler_lab_base_keeps_lab_scale():
 
 @pytest.mark.parametrize("base", ["paper", "cybership-lab", "station-keeping"])
 def test_sampler_works_from_every_base(base):
-    """Every base and reference kind gives valid draws; a drawn §5 reference keeps a·ω = V (C¹ at t_c, ERRATA)."""
+    """Every base and reference kind gives valid draws; a drawn §5 reference keeps a·ω = V (C¹ at t_c)."""
     refs = ("paper", "line", "circle", "figure-eight", "fixed-point")
     for s in _draws(ScenarioSampler(base=base, references=refs), 0, 40):
         assert isinstance(s, Scenario) and s.name == f"{base}-random"

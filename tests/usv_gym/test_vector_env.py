@@ -27,10 +27,11 @@ def _vec(n: int, **kw) -> UnderactuatedUSVVectorEnv:
 
 
 def test_make_vec_returns_the_native_vector_env():
-    """make_vec(vector_entry_point) gives one engine for N vehicles with batched spaces and the registered limit."""
+    """make_vec(vector_entry_point) gives one engine for N vehicles with batched spaces, truncating at the horizon."""
     venv = _vec(5)
     assert isinstance(venv, UnderactuatedUSVVectorEnv)
-    assert venv.engine.n == 5 and venv.max_episode_steps == usv_gym.MAX_EPISODE_STEPS
+    assert venv.engine.n == 5 and venv.max_episode_steps is None
+    assert (venv._horizon_steps == usv_gym.MAX_EPISODE_STEPS).all()
     assert venv.observation_space.shape == (5, 21) and venv.action_space.shape == (5, 2)
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
 
