@@ -34,6 +34,20 @@ VECNORM_FILE = "vecnormalize.pkl"
 META_FILE = "meta.json"
 
 
+#: Algorithm classes built on SB3's, recorded in ``meta.json`` as ``algo_class`` by ``agents.train``.
+EXTENDED_CLASSES = {"agents.lagrangian.LagrangianPPO": ("agents.lagrangian", "LagrangianPPO")}
+
+
+def model_class(meta: dict[str, Any]) -> type[BaseAlgorithm]:
+    """The class that loads the model of ``meta``: an extended class (``algo_class``) or the algo's."""
+    ext = EXTENDED_CLASSES.get(meta.get("algo_class", ""))
+    if ext is not None:
+        import importlib
+
+        return getattr(importlib.import_module(ext[0]), ext[1])
+    return ALGO_CLASSES[meta["algo"]]
+
+
 def read_meta(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     meta_path = path / META_FILE
@@ -85,7 +99,8 @@ def load_agent(
         raise ValueError(f"{path}: meta.json algo = {algo!r} is invalid: expected one of {sorted(ALGO_CLASSES)}")
     model_file = Path(meta.get("model_file", MODEL_FILE))
     model_file = model_file if model_file.is_absolute() else path / model_file
-    model = ALGO_CLASSES[algo].load(model_file, device="cpu")
+    cls = model_class(meta)
+    model = cls.load(model_file, device="cpu")
     env: VecEnv = venv
     if meta.get("controller"):
         env = ResidualVecEnv(env, meta["controller"], **meta.get("residual_kwargs", {}))
@@ -97,5 +112,5 @@ def load_agent(
         if not training:
             env.norm_reward = False
     if attach:
-        model = ALGO_CLASSES[algo].load(model_file, env=env, device="cpu")
+        model = cls.load(model_file, env=env, device="cpu")
     return model, env

@@ -9,11 +9,12 @@ A sweep file (YAML, loaded with ``yaml.safe_load`` into :class:`SweepSpec`)::
     seeds: [1000, 2000, 3000, 4000, 5000]      # training seeds (run s seeds its envs s, s+1, ...)
     families:
       - name: ppo-residual-mbc-mix
-        kind: sb3
+        kind: sb3                               # sb3 | lagppo (agents.lagrangian)
         algo: ppo
         env: UnderactuatedUSV-ResidualMBC-v0
         config: agents/hyperparams/sweep/ppo-mix.yml   # rl-zoo layout; default agents/hyperparams/<algo>.yml
         timesteps: 1000000                      # optional override of n_timesteps
+        options: {}                             # lagppo: cost_budget, lambda_lr, ... (OPTION_KEYS)
     evaluation:
       scenarios: [paper, paper-saturated, cybership-lab]   # benchmark scenarios or suite cases
       episodes: 10                              # evaluation seeds 10^9 + k, the same for every run
@@ -69,7 +70,7 @@ __all__ = [
     "main",
 ]
 
-KINDS = ("sb3",)
+KINDS = ("sb3", "lagppo")
 DONE_FILE = "DONE"
 EPISODE_FIELDS = ("family", "train_seed", "scenario", "seed")
 
@@ -233,7 +234,11 @@ def _load_cfg(fam: FamilySpec):
 
 
 def _trainer(kind: str) -> Callable[..., Any]:
-    return {"sb3": _train_sb3}[kind]
+    if kind == "lagppo":
+        from agents.lagrangian import train_lagrangian
+
+        return train_lagrangian
+    return _train_sb3
 
 
 def _train_sb3(fam: FamilySpec, cfg, *, seed: int, out: Path, resume: bool) -> None:
