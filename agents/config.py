@@ -33,6 +33,7 @@ from typing import Any
 
 import yaml
 
+from agents.mixes import MIXES
 from usv_gym.scenarios import SCENARIOS
 
 __all__ = [
@@ -268,9 +269,11 @@ class NormalizeConfig:
 @dataclass(frozen=True)
 class EnvKwargs:
     """How the training env is built.  ``scenario`` a name of ``usv_gym.SCENARIOS``; ``mix``
-    ``None`` (that scenario only) or ``"degraded"`` (:mod:`agents.envs`); ``max_episode_steps``
+    ``None`` (that scenario only), ``"degraded"`` (:mod:`agents.envs`) or a mix of
+    :data:`agents.mixes.MIXES`; ``max_episode_steps``
     the training time limit (``None``: the scenario's horizon).  Residual ids only: ``scale``
-    (N, N·m) or ``None`` for ``scale_fraction`` of the actuator scale, ``saturation`` or ``None``."""
+    (N, N·m) or ``None`` for ``scale_fraction`` of the actuator scale, ``saturation`` or ``None``,
+    ``presaturate`` (see :class:`agents.residual.ResidualCore`)."""
 
     scenario: str = "paper"
     mix: str | None = None
@@ -279,11 +282,14 @@ class EnvKwargs:
     scale: tuple[float, float] | None = None
     scale_fraction: float | None = None
     saturation: tuple[float, float] | None = None
+    presaturate: bool = False
 
     def residual_kwargs(self) -> dict[str, Any]:
         out: dict[str, Any] = {"scale": self.scale, "saturation": self.saturation}
         if self.scale_fraction is not None:
             out["scale_fraction"] = self.scale_fraction
+        if self.presaturate:
+            out["presaturate"] = True
         return out
 
 
@@ -383,11 +389,11 @@ _NORMALIZE_KEYS = {"norm_obs": _bool, "norm_reward": _bool, "clip_obs": _float(0
 _SHAPING_KEYS = {"margin_threshold": _float(0.0, 1.0, lo_open=True), "margin_weight": _float(0.0),
                  "action_weight": _float(0.0), "alive_bonus": _float(0.0)}  # fmt: skip
 _ENV_KEYS = {
-    "scenario": _choice(*SCENARIOS), "mix": _optional(_choice("degraded")),
+    "scenario": _choice(*SCENARIOS), "mix": _optional(_choice("degraded", *MIXES)),
     "max_episode_steps": _optional(_int(1)), "terminate_on_violation": _bool,
 }  # fmt: skip
 _RESIDUAL_ENV_KEYS = {"scale": _optional(_pair), "scale_fraction": _optional(_float(0.0, lo_open=True)),
-                      "saturation": _optional(_pair)}  # fmt: skip
+                      "saturation": _optional(_pair), "presaturate": _bool}  # fmt: skip
 _TOP = {"n_timesteps": _int(1), "policy": _choice("MlpPolicy"), "n_envs": _int(1), "checkpoint_freq": _int(1)}
 
 

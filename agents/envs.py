@@ -157,7 +157,8 @@ def make_base_env(
     monitor_append: bool = False,
 ) -> gym.Env:
     """A bare ``UnderactuatedUSV-v0`` (the scenario's horizon unless ``max_episode_steps``), with the
-    scenario draws of ``mix`` (``None`` or ``"degraded"``), episode cost, and a ``Monitor``."""
+    scenario draws of ``mix`` (``None``, ``"degraded"`` or a name of :data:`agents.mixes.MIXES`),
+    episode cost, and a ``Monitor``."""
     kw: dict[str, Any] = {"terminate_on_violation": terminate_on_violation}
     if max_episode_steps is not None:
         kw["max_episode_steps"] = int(max_episode_steps)
@@ -166,7 +167,11 @@ def make_base_env(
         base = scenario if isinstance(scenario, str) else "paper"
         env = ScenarioMix(env, lambda rng: draw_degraded(rng, base))
     elif mix is not None:
-        raise ValueError(f"mix must be None or 'degraded', got {mix!r}")
+        from agents.mixes import MIXES
+
+        if mix not in MIXES:
+            raise ValueError(f"mix must be None, 'degraded' or one of {sorted(MIXES)}, got {mix!r}")
+        env = ScenarioMix(env, MIXES[mix])
     env = EpisodeCost(env)
     return Monitor(
         env, filename=monitor_file, info_keywords=("episode_cost", "env_return"), override_existing=not monitor_append

@@ -102,6 +102,12 @@ class ResidualCore:
     (default :data:`DEFAULT_SCALE_FRACTION`) of each scenario's actuator scale.  ``saturation`` (N, N·m)
     caps ``|τ|``; ``None`` takes what each scenario's actuator can produce (its ``scale``, then
     its ``limit``).  Both are read per vehicle from the scenario of the current episode.
+
+    ``presaturate``: ``τ = sat(sat(τ_ref) + scale · a)`` and, with ``scale=None``, the residual
+    scale is ``scale_fraction`` of the cap instead of the actuator scale.  Without it, a controller
+    asking for far more than the actuator gives (MBC's barrier after a violation) leaves the
+    residual no authority; with it (``scale_fraction=1``) the residual reaches every force the
+    actuator can produce whatever the base asks.
     """
 
     def __init__(
@@ -110,7 +116,11 @@ class ResidualCore:
         scale: Sequence[float] | None = None,
         saturation: Sequence[float] | None = None,
         scale_fraction: float = DEFAULT_SCALE_FRACTION,
+        presaturate: bool = False,
     ) -> None:
+        if not isinstance(presaturate, bool):
+            raise ValueError(f"presaturate must be true or false, got {presaturate!r}")
+        self.presaturate = presaturate
         self.scale = None if scale is None else _pair("scale", scale)
         self.saturation = None if saturation is None else _pair("saturation", saturation)
         f = scale_fraction
@@ -125,14 +135,14 @@ class ResidualCore:
         if cached is not None and len(cached[0]) == len(scenarios) and all(map(operator.is_, cached[0], scenarios)):
             return cached[1]
         act = np.array([s.actuator.scale for s in scenarios])
-        if self.scale is not None:
-            res = np.tile(np.asarray(self.scale), (len(scenarios), 1))
-        else:
-            res = self.scale_fraction * act
         if self.saturation is not None:
             caps = np.tile(np.asarray(self.saturation), (len(scenarios), 1))
         else:  # what each actuator can produce
             caps = np.array([s.actuator.cap for s in scenarios])
+        if self.scale is not None:
+            res = np.tile(np.asarray(self.scale), (len(scenarios), 1))
+        else:
+            res = self.scale_fraction * (caps if self.presaturate else act)
         self._cache = (list(scenarios), (res, caps, act))
         return res, caps, act
 
@@ -153,7 +163,8 @@ class ResidualCore:
         """``(τ, residual, inner action)`` for ``τ_ref`` (N, 2) and agent actions (N, 2) in [-1, 1]."""
         res, cap, act = self._arrays(scenarios)
         residual = res * action
-        tau = np.clip(tau_ref + residual, -cap, cap)
+        base = np.clip(tau_ref, -cap, cap) if self.presaturate else tau_ref
+        tau = np.clip(base + residual, -cap, cap)
         inner = np.clip(tau / act, -1.0, 1.0).astype(np.float32)
         return tau, residual, inner
 
@@ -180,9 +191,11 @@ class ResidualWrapper(gym.Wrapper):
         saturation: Sequence[float] | None = None,
         scale_fraction: float = DEFAULT_SCALE_FRACTION,
         controller_kwargs: dict | None = None,
+        presaturate: bool = False,
     ) -> None:
         super().__init__(env)
-        self.core = ResidualCore(scale=scale, saturation=saturation, scale_fraction=scale_fraction)
+        self.core = ResidualCore(scale=scale, saturation=saturation, scale_fraction=scale_fraction,
+                                 presaturate=presaturate)  # fmt: skip
         self.controller = _controller(controller, env, controller_kwargs)
         self._read = make_reader(env)  # read_env's path, set up once
         self.observation_space = residual_observation_space(env.observation_space)
@@ -240,6 +253,7 @@ class ResidualVecEnv(VecEnvWrapper):
         saturation: Sequence[float] | None = None,
         scale_fraction: float = DEFAULT_SCALE_FRACTION,
         controller_kwargs: dict | None = None,
+        presaturate: bool = False,
     ) -> None:
         if not isinstance(venv, VecEnv):
             raise ValueError(f"ResidualVecEnv needs an SB3 VecEnv, got {venv!r}")
@@ -248,7 +262,8 @@ class ResidualVecEnv(VecEnvWrapper):
             observation_space=residual_observation_space(venv.observation_space),
             action_space=spaces.Box(-1.0, 1.0, (2,), np.float32),
         )
-        self.core = ResidualCore(scale=scale, saturation=saturation, scale_fraction=scale_fraction)
+        self.core = ResidualCore(scale=scale, saturation=saturation, scale_fraction=scale_fraction,
+                                 presaturate=presaturate)  # fmt: skip
         self.controller = _controller(controller, venv, controller_kwargs)
         self._read = make_reader(venv)  # read_env's path, set up once
         self._tau_ref: np.ndarray | None = None
@@ -327,6 +342,7 @@ def make_residual_env(
     saturation: Sequence[float] | None = None,
     scale_fraction: float = DEFAULT_SCALE_FRACTION,
     controller_kwargs: dict | None = None,
+    presaturate: bool = False,
     **env_kwargs: Any,
 ) -> ResidualWrapper:
     """Entry point of the registered residual ids: ``usv_gym.make(scenario, **env_kwargs)`` (the
@@ -334,5 +350,5 @@ def make_residual_env(
     env = usv_gym.make(scenario, **env_kwargs)
     return ResidualWrapper(
         env, controller, scale=scale, saturation=saturation, scale_fraction=scale_fraction,
-        controller_kwargs=controller_kwargs,
+        controller_kwargs=controller_kwargs, presaturate=presaturate,
     )  # fmt: skip

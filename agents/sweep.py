@@ -12,9 +12,11 @@ A sweep file (YAML, loaded with ``yaml.safe_load`` into :class:`SweepSpec`)::
         kind: sb3                               # sb3 | lagppo (agents.lagrangian)
         algo: ppo
         env: UnderactuatedUSV-ResidualMBC-v0
-        config: agents/hyperparams/sweep/ppo-mix.yml   # rl-zoo layout; default agents/hyperparams/<algo>.yml
+        config: ppo-lab.yml                     # rl-zoo layout, relative to this file; default
+                                                # agents/hyperparams/<algo>.yml
         timesteps: 1000000                      # optional override of n_timesteps
         options: {}                             # lagppo: cost_budget, lambda_lr, ... (OPTION_KEYS)
+        scenarios: [cybership-lab, lab-fast]    # optional: this family's evaluation scenarios
     evaluation:
       scenarios: [paper, paper-saturated, cybership-lab]   # benchmark scenarios or suite cases
       episodes: 10                              # evaluation seeds 10^9 + k, the same for every run
@@ -86,6 +88,7 @@ class FamilySpec:
     config: str | None = None
     timesteps: int | None = None
     options: tuple[tuple[str, Any], ...] = ()
+    scenarios: tuple[str, ...] | None = None  # evaluation scenarios of this family (default: the sweep's)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or "/" in self.name:
@@ -132,8 +135,9 @@ class SweepSpec:
             raise ValueError(f"{self.source}: family names must be distinct, got {names}")
 
 
-def parse_sweep(raw: Any, *, source: str = "<sweep>") -> SweepSpec:
-    """Validate a sweep mapping (see the module docstring) into a :class:`SweepSpec`."""
+def parse_sweep(raw: Any, *, source: str = "<sweep>", base_dir: Path | None = None) -> SweepSpec:
+    """Validate a sweep mapping (see the module docstring) into a :class:`SweepSpec`; relative
+    ``config`` paths are taken relative to ``base_dir`` (the sweep file's directory)."""
     if not isinstance(raw, dict):
         raise ValueError(f"{source}: a sweep must be a mapping, got {type(raw).__name__}")
     unknown = set(raw) - {"name", "seeds", "families", "evaluation"}
@@ -143,15 +147,22 @@ def parse_sweep(raw: Any, *, source: str = "<sweep>") -> SweepSpec:
     for i, f in enumerate(raw.get("families") or []):
         if not isinstance(f, dict):
             raise ValueError(f"{source}: families[{i}] must be a mapping, got {f!r}")
-        bad = set(f) - {"name", "kind", "algo", "env", "config", "timesteps", "options"}
+        bad = set(f) - {"name", "kind", "algo", "env", "config", "timesteps", "options", "scenarios"}
         if bad:
             raise ValueError(f"{source}: families[{i}]: unknown keys {sorted(bad)}")
         opts = f.get("options") or {}
         if not isinstance(opts, dict):
             raise ValueError(f"{source}: families[{i}].options = {opts!r} is invalid: expected a mapping")
+        config = f.get("config")
+        if config is not None and base_dir is not None and not Path(config).is_absolute():
+            config = str((base_dir / config).resolve())  # relative to the sweep file
+        scen = f.get("scenarios")
+        if scen is not None and (not isinstance(scen, list) or not scen):
+            raise ValueError(f"{source}: families[{i}].scenarios = {scen!r} is invalid: expected a non-empty list")
         fams.append(
             FamilySpec(name=f.get("name"), kind=f.get("kind", "sb3"), algo=f.get("algo", "ppo"), env=f.get("env"),
-                       config=f.get("config"), timesteps=f.get("timesteps"), options=tuple(sorted(opts.items())))
+                       config=config, timesteps=f.get("timesteps"), options=tuple(sorted(opts.items())),
+                       scenarios=None if scen is None else tuple(scen))
         )  # fmt: skip
     if not fams:
         raise ValueError(f"{source}: families must list at least one family")
@@ -172,7 +183,7 @@ def parse_sweep(raw: Any, *, source: str = "<sweep>") -> SweepSpec:
 
 def load_sweep(path: str | Path) -> SweepSpec:
     with open(path, encoding="utf-8") as fh:
-        return parse_sweep(yaml.safe_load(fh), source=str(path))
+        return parse_sweep(yaml.safe_load(fh), source=str(path), base_dir=Path(path).resolve().parent)
 
 
 # -- tasks ---------------------------------------------------------------------------------------
@@ -286,15 +297,16 @@ def eval_tasks(spec: SweepSpec, out: str | Path, families: Sequence[str] | None 
     out = Path(out)
     ev = spec.evaluation
     tasks = []
+    every = list(dict.fromkeys([*ev.scenarios, *(x for f in spec.families for x in (f.scenarios or ()))]))
     for b in ev.baselines:
-        for scen in ev.scenarios:
+        for scen in every:
             f = _eval_file(out, b.upper(), None, scen)
             if not f.exists():
                 tasks.append(EvalTask(b.upper(), None, b, scen, ev.episodes, ev.max_steps, str(f)))
     for run in plan(spec, out, families):
         if not is_done(Path(run.out)):
             continue
-        for scen in ev.scenarios:
+        for scen in run.family.scenarios or ev.scenarios:
             f = _eval_file(out, run.family.name, run.seed, scen)
             if not f.exists():
                 tasks.append(EvalTask(run.family.name, run.seed, run.out, scen, ev.episodes, ev.max_steps, str(f)))

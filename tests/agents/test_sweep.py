@@ -106,9 +106,11 @@ def test_cli_on_local_ray_then_rerun_skips(tmp_path):
     path.write_text(yaml.safe_dump(raw))
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "agents.sweep", str(path), "--out", str(out), "--workers", "1"]
-    first = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    first = subprocess.run(cmd, capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr[-3000:]
     assert "trained   ppo-tiny/seed-31" in first.stdout
     assert (out / "runs" / "ppo-tiny" / "seed-31" / sw.DONE_FILE).exists()
     assert json.loads((out / "aggregate.json").read_text())["families"]["ppo-tiny"]["paper"]["n_seeds"] == 1
-    second = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    second = subprocess.run(cmd, capture_output=True, text=True)
+    assert second.returncode == 0, second.stderr[-3000:]
     assert "skipped   ppo-tiny/seed-31" in second.stdout and "evaluated" not in second.stdout

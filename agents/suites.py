@@ -1,0 +1,128 @@
+"""The generalisation suite: scenarios never used for training or for choosing hyperparameters.
+
+Every case changes one thing outside the training mixes of :mod:`agents.mixes` (a reference shape
+or speed, a disturbance model or strength, sensor noise above the trained x 1.5, a model error
+beyond the trained range in either direction, an initial error near the edge of the band), at the
+lab ship's scale (``lab-*``, for policies trained on the ``lab`` mix) and at the paper's
+(``paper-*``, for the ``paper-wide`` mix; ``cybership-lab`` itself is out of distribution for
+those).  Names are distinct from the benchmark's scenarios.
+
+>>> get_case("lab-figure-eight").reference.name
+'figure-eight'
+
+Feasibility: a case is only called feasible or infeasible on the evidence of the feasibility tool
+(``baselines.feasibility``); :func:`verdicts` reads its ``feasibility.json`` when one is given, and
+a case without evidence is ``unverified``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from usv_gym.disturbances import GaussMarkovDisturbance, PaperDisturbance, WaveDisturbance
+from usv_gym.references import FigureEight, PaperLineEllipse, StraightLine
+from usv_gym.scenarios import Scenario, SensorNoise, get_scenario, stressed
+
+__all__ = ["SUITES", "CASES", "get_case", "suite", "verdicts"]
+
+
+def _edge_initial_error(s: Scenario, fraction: float) -> Scenario:
+    """The initial error at ``fraction`` of the initial band (upper side in x and y, lower in ψ)."""
+    eta_d0 = s.reference.evaluate(np.zeros(1)).eta[0]
+    b = s.bounds
+    e0 = np.array([fraction * b.up0[0], fraction * b.up0[1], -fraction * b.low0[2] / 3.0])
+    return s.replace(eta0=tuple(float(x) for x in eta_d0 + e0))
+
+
+def _at_reference(s: Scenario, ref) -> Scenario:
+    """``s`` following ``ref`` from the same initial error and initial velocity as in ``s``."""
+    old0 = s.reference.evaluate(np.zeros(1)).eta[0]
+    new0 = ref.evaluate(np.zeros(1)).eta[0]
+    eta0 = np.asarray(s.eta0) - old0 + new0
+    return s.replace(reference=ref, eta0=tuple(float(x) for x in eta0))
+
+
+def _noise(s: Scenario, factor: float) -> SensorNoise:
+    ref = stressed(s, "noisy").noise
+    return SensorNoise(eta_std=tuple(factor * x for x in ref.eta_std), nu_std=tuple(factor * x for x in ref.nu_std))
+
+
+def _lab_cases() -> dict[str, Callable[[], Scenario]]:
+    lab = get_scenario("cybership-lab")
+    gm = lab.disturbance
+    assert isinstance(gm, GaussMarkovDisturbance)
+    strong = dataclasses.replace(gm, mean=tuple(3.0 * x for x in gm.mean), std=tuple(2.5 * x for x in gm.std),
+                                 max_rate=tuple(2.5 * x for x in gm.max_rate))  # fmt: skip
+    return {
+        "lab-figure-eight": lambda: _at_reference(lab, FigureEight(a=2.5, omega=0.06)),
+        "lab-fast": lambda: _at_reference(lab, dataclasses.replace(lab.reference, speed=0.45)),
+        "lab-slow-line": lambda: _at_reference(lab, StraightLine(speed=0.05, heading=0.5)),
+        "lab-strong-current": lambda: lab.replace(disturbance=strong),
+        "lab-strong-waves": lambda: lab.replace(disturbance=WaveDisturbance(rms=(0.35, 0.35, 0.1), mean=gm.mean)),
+        "lab-high-noise": lambda: lab.replace(noise=_noise(lab, 2.5)),
+        "lab-damping-low": lambda: lab.replace(nominal=lab.vessel.scaled_damping(0.4)),
+        "lab-damping-high": lambda: lab.replace(nominal=lab.vessel.scaled_damping(1.8)),
+        "lab-initial-edge": lambda: _edge_initial_error(lab, 0.9),
+    }
+
+
+def _paper_cases() -> dict[str, Callable[[], Scenario]]:
+    p = get_scenario("paper")
+    ref = p.reference
+    assert isinstance(ref, PaperLineEllipse)
+    return {
+        "paper-figure-eight": lambda: _at_reference(p, FigureEight(a=25.0, omega=0.06)),
+        "paper-fast": lambda: _at_reference(p, dataclasses.replace(ref, speed=4.0)),
+        "paper-strong-current": lambda: p.replace(disturbance=GaussMarkovDisturbance(scale=5.0)),
+        "paper-strong-waves": lambda: p.replace(disturbance=WaveDisturbance(scale=5.0)),
+        "paper-6x": lambda: p.replace(disturbance=PaperDisturbance(scale=6.0)),
+        "paper-high-noise": lambda: p.replace(noise=_noise(p, 2.5)),
+        "paper-damping-low": lambda: p.replace(nominal=p.vessel.scaled_damping(0.3)),
+        "paper-damping-high": lambda: p.replace(nominal=p.vessel.scaled_damping(2.0)),
+        "paper-initial-edge": lambda: _edge_initial_error(p, 0.9),
+    }
+
+
+#: Every case by name (a factory: cases are built on demand).
+CASES: dict[str, Callable[[], Scenario]] = {**_lab_cases(), **_paper_cases()}
+#: The suites: the lab cases, and the paper cases plus the lab ship (out of distribution there).
+SUITES: dict[str, tuple[str, ...]] = {
+    "lab": tuple(k for k in CASES if k.startswith("lab-")),
+    "paper": (*(k for k in CASES if k.startswith("paper-")), "cybership-lab"),
+}
+
+
+def get_case(name: str, *, missing_ok: bool = False) -> Scenario | None:
+    """The case ``name`` as a :class:`Scenario` named ``name`` (``None`` if unknown and
+    ``missing_ok``; else ``ValueError``)."""
+    if name not in CASES:
+        if missing_ok:
+            return None
+        raise ValueError(f"unknown suite case {name!r}; choose one of {sorted(CASES)}")
+    return CASES[name]().replace(name=name)
+
+
+def suite(name: str) -> list[Scenario]:
+    """The scenarios of suite ``name`` (benchmark scenarios named in it included)."""
+    if name not in SUITES:
+        raise ValueError(f"unknown suite {name!r}; choose one of {sorted(SUITES)}")
+    return [get_case(n, missing_ok=True) or get_scenario(n) for n in SUITES[name]]
+
+
+def verdicts(feasibility_json: str | Path | None = None) -> dict[str, str]:
+    """``{case: verdict}`` for every case: the feasibility tool's verdict where its JSON has one
+    (keyed by scenario name, with a ``verdict`` entry), else ``"unverified"``."""
+    found: dict[str, str] = {}
+    if feasibility_json is not None:
+        data = json.loads(Path(feasibility_json).read_text())
+        table = data.get("scenarios", data) if isinstance(data, dict) else {}
+        for k, v in table.items():
+            if isinstance(v, dict) and "verdict" in v:
+                found[k] = str(v["verdict"])
+    names = [*CASES, *(n for s in SUITES.values() for n in s if n not in CASES)]
+    return {n: found.get(n, "unverified") for n in names}

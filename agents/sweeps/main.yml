@@ -1,0 +1,43 @@
+# The learned-policy sweep: every family trained with 5 seeds, evaluated on its benchmark
+# scenarios and its generalisation suite (agents.suites, never trained on) over 10 evaluation
+# episodes, beside MBC and ANNC; aggregated with IQM and 95 % stratified-bootstrap intervals.
+#   python -m agents.sweep agents/sweeps/main.yml --out runs/sweep-main --workers 2
+# Families are trained in this order (all seeds of one before the next).
+name: main
+seeds: [1000, 2000, 3000, 4000, 5000]
+families:
+  - name: lagppo-residual-mbc-lab
+    kind: lagppo
+    algo: ppo
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: ppo-lab.yml
+    options: {cost_budget: 10.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
+    scenarios: &lab [cybership-lab, lab-figure-eight, lab-fast, lab-slow-line, lab-strong-current, lab-strong-waves,
+                     lab-high-noise, lab-damping-low, lab-damping-high, lab-initial-edge]
+  - name: ppo-residual-mbc-lab
+    kind: sb3
+    algo: ppo
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: ppo-lab.yml
+    scenarios: *lab
+  - name: lagppo-residual-mbc-paper
+    kind: lagppo
+    algo: ppo
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: ppo-paper.yml
+    options: {cost_budget: 10.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
+    scenarios: &paper [paper, paper-saturated, paper-noisy, paper-mismatch, paper-2x, paper-4x, paper-figure-eight,
+                       paper-fast, paper-strong-current, paper-strong-waves, paper-6x, paper-high-noise,
+                       paper-damping-low, paper-damping-high, paper-initial-edge, cybership-lab]
+  - name: lagppo-scratch-lab
+    kind: lagppo
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: ppo-lab.yml
+    options: {cost_budget: 10.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
+    scenarios: *lab
+evaluation:
+  scenarios: [cybership-lab]
+  episodes: 10
+  baselines: [mbc, annc]
+  max_steps: null

@@ -1,0 +1,99 @@
+"""Training mixes (agents.mixes) and the presaturated residual composition (agents.residual)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.config import parse_entry
+from agents.envs import make_base_env
+from agents.mixes import MIXES, draw_lab, draw_paper_wide
+from agents.residual import ResidualCore
+from usv_gym.disturbances import GaussMarkovDisturbance, WaveDisturbance
+from usv_gym.references import FigureEight, FixedPoint
+from usv_gym.scenarios import get_scenario
+
+
+@pytest.mark.parametrize("name", sorted(MIXES))
+def test_draws_are_valid_and_reproducible(name):
+    # 200 draws construct (Scenario validates Assumption 2 and every field); one seed, one draw
+    draw = MIXES[name]
+    rng = np.random.default_rng(0)
+    scens = [draw(rng) for _ in range(200)]
+    assert all(np.all(np.isfinite(s.eta0)) for s in scens)
+    a, b = draw(np.random.default_rng(7)), draw(np.random.default_rng(7))
+    assert a == b
+    # the generalisation suite's reference shapes are never drawn
+    assert not any(isinstance(s.reference, (FigureEight, FixedPoint)) for s in scens)
+
+
+def test_lab_factors_cover_what_the_benchmark_asks():
+    # the advertised factors occur at about their rates over 400 draws: limits, current, waves,
+    # noise, model error in both directions; limits stay in the drawn ranges
+    rng = np.random.default_rng(1)
+    scens = [draw_lab(rng) for _ in range(400)]
+    lab = get_scenario("cybership-lab")
+    limited = [s for s in scens if s.actuator != lab.actuator]
+    assert 0.4 < len(limited) / 400 < 0.6
+    assert all(1.5 <= s.actuator.limit[0] <= 3.0 and 0.6 <= s.actuator.limit[1] <= 2.0 for s in limited)
+    assert 0.5 < np.mean([isinstance(s.disturbance, GaussMarkovDisturbance) for s in scens]) < 0.7
+    assert 0.15 < np.mean([isinstance(s.disturbance, WaveDisturbance) for s in scens]) < 0.35
+    assert 0.4 < np.mean([s.noise.enabled for s in scens]) < 0.6
+    ratios = [s.nominal.X_u / s.vessel.X_u for s in scens if s.nominal is not None]
+    assert min(ratios) < 0.8 and max(ratios) > 1.2
+
+
+def test_paper_wide_saturation_is_above_the_infeasible_paper_limits():
+    # the paper's 100 N / 50 N·m is infeasible; the mix only draws limits of at least 150 / 75
+    rng = np.random.default_rng(2)
+    lims = [s.actuator.limit for s in (draw_paper_wide(rng) for _ in range(300)) if s.actuator.limit is not None]
+    assert 0.3 < len(lims) / 300 < 0.5
+    assert min(x for x, _ in lims) >= 150 and min(y for _, y in lims) >= 75
+
+
+def test_env_draws_from_its_own_generator():
+    # the mix draws with the env's np_random: the same reset seed gives the same scenario
+    env = make_base_env("cybership-lab", mix="lab", max_episode_steps=10)
+    env.reset(seed=5)
+    s1 = env.unwrapped.scenario
+    env.reset(seed=6)
+    env.reset(seed=5)
+    assert env.unwrapped.scenario == s1
+    with pytest.raises(ValueError, match="mix must be"):
+        make_base_env("paper", mix="nonsense")
+
+
+def test_config_accepts_the_mixes_and_presaturate():
+    # env_kwargs.mix takes a mix name and presaturate a bool; the residual kwargs carry it
+    cfg = parse_entry("ppo", "UnderactuatedUSV-ResidualMBC-v0", {
+        "n_timesteps": 10, "env_kwargs": {"scenario": "cybership-lab", "mix": "lab", "presaturate": True,
+                                          "scale_fraction": 1.0}})  # fmt: skip
+    assert cfg.env_kwargs.residual_kwargs() == {"scale": None, "saturation": None, "scale_fraction": 1.0,
+                                                "presaturate": True}  # fmt: skip
+    with pytest.raises(ValueError, match="presaturate"):
+        parse_entry("ppo", "UnderactuatedUSV-ResidualMBC-v0", {"n_timesteps": 10, "env_kwargs": {"presaturate": 1}})
+
+
+def test_presaturated_residual_keeps_authority_when_the_base_saturates():
+    # MBC asking for 1e5 N (its barrier after a violation): the plain composition is pinned at the
+    # cap whatever the residual; presaturated with scale_fraction 1 the residual reaches -cap..cap
+    lab = get_scenario("cybership-lab")
+    cap = np.array(lab.actuator.cap)
+    tau_ref = np.array([[1e5, -1e5]])
+    plain = ResidualCore(scale_fraction=1.0)
+    pre = ResidualCore(scale_fraction=1.0, presaturate=True)
+    for a in (-1.0, 0.0, 1.0):
+        act = np.array([[a, -a]])
+        assert np.array_equal(plain.compose(tau_ref, act, [lab])[0], [[cap[0], -cap[1]]])
+    np.testing.assert_allclose(pre.compose(tau_ref, np.array([[-1.0, 1.0]]), [lab])[0], [[0.0, 0.0]])
+    np.testing.assert_allclose(pre.compose(tau_ref, np.array([[-0.5, 0.25]]), [lab])[0],
+                               [[0.5 * cap[0], -0.75 * cap[1]]])  # fmt: skip
+    # a zero residual is the base controller's own saturated force, float for float
+    for t in (np.array([[0.3, -0.2]]), tau_ref):
+        assert np.array_equal(pre.compose(t, np.zeros((1, 2)), [lab])[0], plain.compose(t, np.zeros((1, 2)), [lab])[0])
+    # the residual scale is a fraction of the cap, not of the actuator scale
+    paper_sat = get_scenario("paper-saturated")
+    np.testing.assert_allclose(ResidualCore(scale_fraction=0.5, presaturate=True).residual_scale([paper_sat]),
+                               [0.5 * np.array(paper_sat.actuator.cap)])  # fmt: skip
+    with pytest.raises(ValueError, match="presaturate"):
+        ResidualCore(presaturate="yes")
