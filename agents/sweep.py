@@ -9,13 +9,13 @@ A sweep file (YAML, loaded with ``yaml.safe_load`` into :class:`SweepSpec`)::
     seeds: [1000, 2000, 3000, 4000, 5000]      # training seeds (run s seeds its envs s, s+1, ...)
     families:
       - name: ppo-residual-mbc-mix
-        kind: sb3                               # sb3 | lagppo (agents.lagrangian)
+        kind: sb3                               # sb3 | lagppo | dagger (agents.imitation)
         algo: ppo
         env: UnderactuatedUSV-ResidualMBC-v0
         config: ppo-lab.yml                     # rl-zoo layout, relative to this file; default
                                                 # agents/hyperparams/<algo>.yml
         timesteps: 1000000                      # optional override of n_timesteps
-        options: {}                             # lagppo: cost_budget, lambda_lr, ... (OPTION_KEYS)
+        options: {}                             # lagppo: cost_budget, lambda_lr, ...; dagger: expert, ...
         scenarios: [cybership-lab, lab-fast]    # optional: this family's evaluation scenarios
     evaluation:
       scenarios: [paper, paper-saturated, cybership-lab]   # benchmark scenarios or suite cases
@@ -72,7 +72,7 @@ __all__ = [
     "main",
 ]
 
-KINDS = ("sb3", "lagppo")
+KINDS = ("sb3", "lagppo", "dagger")
 DONE_FILE = "DONE"
 EPISODE_FIELDS = ("family", "train_seed", "scenario", "seed")
 
@@ -249,6 +249,10 @@ def _trainer(kind: str) -> Callable[..., Any]:
         from agents.lagrangian import train_lagrangian
 
         return train_lagrangian
+    if kind == "dagger":
+        from agents.imitation import train_dagger
+
+        return train_dagger
     return _train_sb3
 
 

@@ -1,0 +1,384 @@
+"""Imitation: behaviour cloning and DAgger (Ross, Gordon and Bagnell 2011) from an expert with
+SB3's ``predict`` that reads the env itself (``baselines.MBC``, ``baselines.ANNC``, an NMPC).
+
+The ``imitation`` package would downgrade gymnasium and stable-baselines3 below this project's
+pins, so the loop is written here.  Iteration ``i`` rolls out the mixture policy that executes
+the expert's action with probability ``β_i = β_0 · decay^i`` (per env step) and the student's
+otherwise, labels *every* visited state with the expert's action, adds it to the aggregated
+dataset, and refits the student on all of it by supervised MSE on normalised actions
+(``a ∈ [-1, 1]²``).  Iteration 0 with ``β_0 = 1`` is behaviour cloning; later iterations add the
+states the student itself reaches.
+
+The student is an SB3 ``ActorCriticPolicy`` (its deterministic action is the mean head) inside a
+PPO model, with a ``VecNormalize`` observation normaliser, saved by :func:`agents.io.save_agent`:
+it loads, evaluates and benchmarks like any trained agent (bare env, no reference controller).
+
+    python -m agents.imitation bench DIR [--steps N] [--repeats R]   # inference time per step
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+
+__all__ = ["DAggerConfig", "Dataset", "dagger", "train_dagger", "student_actions", "EXPERTS", "main"]
+
+
+@dataclass(frozen=True)
+class DAggerConfig:
+    """``iterations`` rounds of ``steps_per_iteration`` env steps (all envs together); mixing
+    ``β_i = beta0 · beta_decay^i``; per round ``epochs`` passes of Adam (``lr``) over the whole
+    aggregated dataset in minibatches of ``batch_size``."""
+
+    iterations: int = 10
+    steps_per_iteration: int = 20_000
+    beta0: float = 1.0
+    beta_decay: float = 0.5
+    epochs: int = 10
+    batch_size: int = 256
+    lr: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for n in ("iterations", "steps_per_iteration", "epochs", "batch_size"):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"DAggerConfig.{n} must be a positive integer, got {v!r}")
+        for n, lo, hi in (("beta0", 0.0, 1.0), ("beta_decay", 0.0, 1.0)):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+                raise ValueError(f"DAggerConfig.{n} must be in [{lo}, {hi}], got {v!r}")
+        if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) or not 0 < self.lr < 1:
+            raise ValueError(f"DAggerConfig.lr must be in (0, 1), got {self.lr!r}")
+
+    def beta(self, i: int) -> float:
+        return float(self.beta0 * self.beta_decay**i)
+
+
+@dataclass
+class Dataset:
+    """The aggregated dataset: raw observations, expert actions, which policy acted, iteration."""
+
+    obs: list[np.ndarray]
+    actions: list[np.ndarray]
+    expert_acted: list[np.ndarray]
+    iteration: list[np.ndarray]
+
+    @classmethod
+    def empty(cls) -> Dataset:
+        return cls([], [], [], [])
+
+    def add(self, obs: np.ndarray, actions: np.ndarray, expert_acted: np.ndarray, iteration: int) -> None:
+        self.obs.append(np.asarray(obs, np.float32))
+        self.actions.append(np.asarray(actions, np.float32))
+        self.expert_acted.append(np.asarray(expert_acted, bool))
+        self.iteration.append(np.full(len(obs), iteration, np.int32))
+
+    def __len__(self) -> int:
+        return int(sum(len(a) for a in self.obs))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        if not self.obs:
+            return {"obs": np.zeros((0, 0), np.float32), "actions": np.zeros((0, 0), np.float32),
+                    "expert_acted": np.zeros(0, bool), "iteration": np.zeros(0, np.int32)}  # fmt: skip
+        cat = np.concatenate
+        return {"obs": cat(self.obs), "actions": cat(self.actions), "expert_acted": cat(self.expert_acted),
+                "iteration": cat(self.iteration)}  # fmt: skip
+
+    def save(self, path: Path) -> None:
+        np.savez_compressed(path, **self.arrays())
+
+    @classmethod
+    def load(cls, path: Path) -> Dataset:
+        with np.load(path) as z:
+            d = cls.empty()
+            for it in np.unique(z["iteration"]):
+                m = z["iteration"] == it
+                d.add(z["obs"][m], z["actions"][m], z["expert_acted"][m], int(it))
+            return d
+
+
+def student_actions(model, obs_norm: np.ndarray) -> th.Tensor:
+    """The student's deterministic (mean) action for normalised observations, differentiable."""
+    policy = model.policy
+    features = policy.extract_features(th.as_tensor(obs_norm, dtype=th.float32), policy.pi_features_extractor)
+    latent_pi = policy.mlp_extractor.forward_actor(features)
+    return policy.action_net(latent_pi)
+
+
+def _student_params(model) -> list[th.nn.Parameter]:
+    policy = model.policy
+    return [*policy.features_extractor.parameters(), *policy.mlp_extractor.policy_net.parameters(),
+            *policy.action_net.parameters()]  # fmt: skip
+
+
+def _fit(model, norm, data: Dataset, cfg: DAggerConfig, gen: th.Generator, opt: th.optim.Optimizer) -> float:
+    """``cfg.epochs`` passes of minibatch Adam on the MSE between the student's and the expert's
+    actions over the whole dataset; the mean loss of the last epoch."""
+    arr = data.arrays()
+    x = th.as_tensor(norm.normalize_obs(arr["obs"]), dtype=th.float32)
+    y = th.as_tensor(np.clip(arr["actions"], -1.0, 1.0), dtype=th.float32)
+    n = len(x)
+    last = []
+    for _ in range(cfg.epochs):
+        perm = th.randperm(n, generator=gen)
+        last = []
+        for s in range(0, n, cfg.batch_size):
+            idx = perm[s : s + cfg.batch_size]
+            loss = th.nn.functional.mse_loss(student_actions(model, x[idx]), y[idx])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            last.append(float(loss.detach()))
+    return float(np.mean(last))
+
+
+def _expert_mbc(venv):
+    from baselines import MBC
+
+    return MBC(venv)
+
+
+def _expert_annc(venv):
+    from baselines import ANNC
+
+    return ANNC(venv)
+
+
+def _expert_nmpc(venv):
+    from baselines.nmpc import NMPC  # the honest NMPC (measured state, believed model)
+
+    return NMPC(venv)
+
+
+#: Experts by name: ``factory(venv) -> predictor``, bound to the unnormalised training env.
+EXPERTS: dict[str, Callable[[Any], Any]] = {"mbc": _expert_mbc, "annc": _expert_annc, "nmpc": _expert_nmpc}
+
+
+def dagger(
+    venv,
+    expert_factory: Callable[[Any], Any],
+    cfg: DAggerConfig,
+    *,
+    seed: int,
+    net_arch: tuple[int, ...] = (64, 64),
+    activation: str = "tanh",
+    norm_obs: bool = True,
+    model=None,
+    norm=None,
+    data: Dataset | None = None,
+    start_iteration: int = 0,
+    on_iteration: Callable[[int, Any, Any, Dataset, dict], None] | None = None,
+):
+    """Run DAgger on ``venv`` (an SB3 VecEnv of the bare env); returns ``(model, norm, data, log)``.
+
+    ``model``, ``norm``, ``data`` and ``start_iteration`` continue a previous run (resume);
+    ``on_iteration(i, model, norm, data, row)`` is called after each refit (checkpoints).
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    th.manual_seed(seed)
+    if norm is None:
+        norm = VecNormalize(venv, norm_obs=norm_obs, norm_reward=False, training=True)
+    if model is None:
+        act = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}[activation]
+        model = PPO("MlpPolicy", norm, seed=seed, device="cpu", verbose=0, n_steps=8, batch_size=8,
+                    policy_kwargs={"net_arch": {"pi": list(net_arch), "vf": [8]}, "activation_fn": act})  # fmt: skip
+    data = Dataset.empty() if data is None else data
+    opt = th.optim.Adam(_student_params(model), lr=cfg.lr)
+    expert = expert_factory(venv)
+    rng = np.random.default_rng([seed, 0xDA66E4])  # the β coin; the env draws from its own np_random
+    gen = th.Generator().manual_seed(seed)
+    n_envs = venv.num_envs
+    log: list[dict[str, Any]] = []
+    norm.training = True
+    obs_norm = norm.reset()
+    raw = norm.get_original_obs()
+    start = np.ones(n_envs, dtype=bool)
+    for it in range(start_iteration, cfg.iterations):
+        beta = cfg.beta(it)
+        t0 = time.perf_counter()
+        n_steps = max(cfg.steps_per_iteration // n_envs, 1)
+        mismatch = []
+        for _ in range(n_steps):
+            a_exp = np.asarray(expert.predict(raw, episode_start=start)[0], np.float32)
+            with th.no_grad():
+                a_stu = np.clip(student_actions(model, obs_norm).numpy(), -1.0, 1.0)
+            use_expert = rng.random(n_envs) < beta
+            action = np.where(use_expert[:, None], a_exp, a_stu).astype(np.float32)
+            data.add(raw, a_exp, use_expert, it)
+            mismatch.append(np.mean((a_stu - np.clip(a_exp, -1, 1)) ** 2))
+            obs_norm, _, dones, _ = norm.step(action)
+            raw = norm.get_original_obs()
+            start = np.asarray(dones, bool)
+        collect = time.perf_counter() - t0
+        loss = _fit(model, norm, data, cfg, gen, opt)
+        row = {"iteration": it, "beta": beta, "dataset": len(data), "on_policy_mse": float(np.mean(mismatch)),
+               "fit_mse": loss, "collect_s": collect, "fit_s": time.perf_counter() - t0 - collect}  # fmt: skip
+        log.append(row)
+        if on_iteration is not None:
+            on_iteration(it, model, norm, data, row)
+    model.num_timesteps = len(data)
+    return model, norm, data, log
+
+
+def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
+    """Sweep trainer (kind ``dagger``): the env of ``cfg`` (a bare-env entry: scenario, mix, time
+    limit, ``n_envs``, policy ``net_arch``), options ``expert`` and :class:`DAggerConfig` fields;
+    ``n_timesteps`` of ``cfg`` caps the environment steps (``iterations x steps_per_iteration``).
+    Checkpoints after every iteration (student, normaliser, dataset); ``resume`` continues."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents import seeds as seeding
+    from agents.envs import make_vec
+    from agents.io import save_agent
+    from agents.train import RUN_FILE, versions
+
+    th.set_num_threads(1)
+    if cfg.controller is not None:
+        raise ValueError(f"family {fam.name}: kind dagger needs the bare env UnderactuatedUSV-v0, got {cfg.env_id}")
+    opts = dict(fam.options)
+    expert_name = opts.pop("expert", "mbc")
+    if expert_name not in EXPERTS:
+        raise ValueError(f"family {fam.name}: expert = {expert_name!r} is invalid: expected one of {sorted(EXPERTS)}")
+    known = set(DAggerConfig.__dataclass_fields__)
+    if set(opts) - known:
+        raise ValueError(
+            f"family {fam.name}: unknown dagger options {sorted(set(opts) - known)}; allowed: {sorted(known)}"
+        )
+    dcfg = DAggerConfig(**opts)
+    if dcfg.iterations * dcfg.steps_per_iteration > cfg.n_timesteps:
+        dcfg = DAggerConfig(**{**asdict(dcfg), "iterations": max(cfg.n_timesteps // dcfg.steps_per_iteration, 1)})
+    seeding.check_train_seed(seed, cfg.n_envs)
+    out = Path(out)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    ek = cfg.env_kwargs
+    venv = make_vec(cfg.n_envs, monitor_dir=str(out / "monitor"), monitor_append=resume, scenario=ek.scenario,
+                    mix=ek.mix, max_episode_steps=ek.max_episode_steps,
+                    terminate_on_violation=ek.terminate_on_violation)  # fmt: skip
+    venv.seed(seed)
+    arch = cfg.policy_kwargs.net_arch
+    pi = tuple(dict(arch)["pi"]) if arch and not isinstance(arch[0], int) else tuple(arch)
+    model = norm = data = None
+    start_it, sessions = 0, []
+    if resume:
+        run = json.loads((out / RUN_FILE).read_text())
+        sessions = run["sessions"]
+        state = json.loads((out / "checkpoints" / "dagger.json").read_text())
+        start_it = state["iteration"] + 1
+        norm = VecNormalize.load(str(out / "checkpoints" / "vecnormalize.pkl"), venv)
+        model = PPO.load(out / "checkpoints" / f"model_{state['dataset']}_steps.zip", env=norm, device="cpu")
+        data = Dataset.load(out / "checkpoints" / "dataset.npz")
+    session = {"from_iteration": start_it, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+               "argv": ["python", "-m", "agents.sweep", f"family={fam.name}", f"seed={seed}"]}  # fmt: skip
+    sessions.append(session)
+    (out / RUN_FILE).write_text(json.dumps({"algo": "dagger", "env_id": cfg.env_id, "seed": seed, "name": fam.name,
+                                            "config_path": fam.config, "sessions": sessions}, indent=2))  # fmt: skip
+    log_path = out / "progress.csv"
+
+    def checkpoint(it, model, norm, data, row):
+        ck = out / "checkpoints"
+        for old in ck.glob("model_*_steps.zip"):
+            old.unlink()
+        model.save(ck / f"model_{len(data)}_steps.zip")
+        norm.save(str(ck / "vecnormalize.pkl"))
+        data.save(ck / "dataset.npz")
+        (ck / "dagger.json").write_text(json.dumps({"iteration": it, "dataset": len(data)}))
+        new = not log_path.exists()
+        with open(log_path, "a", encoding="utf-8") as fh:
+            if new:
+                fh.write(",".join(row) + "\n")
+            fh.write(",".join(str(v) for v in row.values()) + "\n")
+
+    t0 = time.perf_counter()
+    model, norm, data, _ = dagger(venv, EXPERTS[expert_name], dcfg, seed=seed, net_arch=pi,
+                                  activation=cfg.policy_kwargs.activation_fn, model=model, norm=norm, data=data,
+                                  start_iteration=start_it, on_iteration=checkpoint)  # fmt: skip
+    session["wall_time_s"] = time.perf_counter() - t0
+    norm.training = False
+    meta = {
+        "name": fam.name, "algo": "ppo", "algo_class": "stable_baselines3.ppo.ppo.PPO", "env_id": cfg.env_id,
+        "controller": None, "residual_kwargs": {}, "seed": seed, "train_seeds": [seed, seed + cfg.n_envs - 1],
+        "eval_seed_range": [seeding.EVAL_SEEDS.start, seeding.EVAL_SEEDS.stop], "trainer": "dagger",
+        "expert": expert_name, "dagger": asdict(dcfg), "timesteps": len(data), "num_timesteps": len(data),
+        "wall_time_s": sum(s.get("wall_time_s", 0.0) for s in sessions), "sessions": sessions,
+        "versions": versions(), "config_path": fam.config, "config": cfg.to_dict(),
+        "training_distribution": ek.mix or ek.scenario, "model_file": "model.zip",
+        "vecnormalize_file": "vecnormalize.pkl", "torch_threads": 1,
+    }  # fmt: skip
+    save_agent(model, out, meta=meta)
+    (out / RUN_FILE).write_text(json.dumps({**json.loads((out / RUN_FILE).read_text()), "sessions": sessions},
+                                           indent=2))  # fmt: skip
+    venv.close()
+
+
+def bench(agent_dir: str | Path, *, scenario: str | None = None, steps: int = 2000, repeats: int = 5) -> dict:
+    """Inference time per control step of the student beside MBC's ``predict`` on the same env
+    (one env, interleaved repeats): min/median/max of each and the ratio per repeat."""
+    from agents.evaluate import make_eval_venv
+    from agents.io import load_agent, read_meta
+    from baselines import MBC
+
+    th.set_num_threads(1)
+    meta = read_meta(agent_dir)
+    scen = scenario or meta["config"]["env_kwargs"]["scenario"]
+    times: dict[str, list[float]] = {"student": [], "mbc": []}
+    for _ in range(repeats):
+        for who in ("student", "mbc"):
+            base = make_eval_venv([scen])
+            if who == "student":
+                model, env = load_agent(agent_dir, base)
+
+                def act(o, s, model=model):
+                    return model.predict(o, deterministic=True)[0]
+            else:
+                env = base
+                ctrl = MBC(base)
+
+                def act(o, s, ctrl=ctrl):
+                    return ctrl.predict(o, episode_start=s)[0]
+
+            obs = env.reset()
+            start = np.ones(1, bool)
+            spent = 0.0
+            for _ in range(steps):
+                t = time.perf_counter()
+                a = act(obs, start)
+                spent += time.perf_counter() - t
+                obs, _, d, _ = env.step(a)
+                start = d
+            times[who].append(spent / steps)
+            env.close()
+    ratio = [s / m for s, m in zip(times["student"], times["mbc"])]
+    stat = {k: {"min": min(v), "median": float(np.median(v)), "max": max(v)} for k, v in times.items()}
+    ratios = {"min": min(ratio), "median": float(np.median(ratio)), "max": max(ratio)}
+    return {"scenario": scen, "steps": steps, "repeats": repeats, "per_step_s": stat, "ratio_student_over_mbc": ratios}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m agents.imitation", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    b = sub.add_parser("bench", help="inference time per step of a cloned student beside MBC's predict")
+    b.add_argument("agent", type=Path)
+    b.add_argument("--scenario")
+    b.add_argument("--steps", type=int, default=2000)
+    b.add_argument("--repeats", type=int, default=5)
+    args = p.parse_args(argv)
+    if args.steps < 1 or args.repeats < 1:
+        raise SystemExit("--steps and --repeats must be >= 1")
+    print(json.dumps(bench(args.agent, scenario=args.scenario, steps=args.steps, repeats=args.repeats), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""Behaviour cloning and DAgger (agents.imitation): cloning a linear expert, the aggregated dataset
+growing with on-policy states at the β schedule's rate, an MBC expert on the real env, the sweep kind."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from agents.imitation import DAggerConfig, Dataset, dagger, student_actions
+
+W = np.array([[0.5, -0.3, 0.2, 0.0], [0.1, 0.4, -0.2, 0.3]])
+
+
+class _LinEnv(gym.Env):
+    """Observation x in [-1, 1]^4 drifting with the action; episodes of 50 steps."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        self.x = self.np_random.uniform(-1, 1, 4)
+        return self.x.astype(np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        self.x = np.clip(0.9 * self.x + 0.1 * np.r_[action, action] + self.np_random.normal(0, 0.1, 4), -1, 1)
+        return self.x.astype(np.float32), 0.0, False, self.t >= 50, {}
+
+
+class _LinearExpert:
+    """a = W x, SB3 predict interface (reads the observation it is given)."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.asarray(obs) @ W.T, state
+
+
+def _venv(n=2):
+    v = DummyVecEnv([_LinEnv] * n)
+    v.seed(3)
+    return v
+
+
+def test_behaviour_cloning_of_a_linear_expert_reaches_near_zero_action_error():
+    # one BC round (β = 1, only the expert acts) fits a = W x to a mean squared error < 1e-3 on
+    # fresh states
+    torch.set_num_threads(1)
+    cfg = DAggerConfig(iterations=1, steps_per_iteration=2000, beta0=1.0, epochs=30, batch_size=64, lr=3e-3)
+    model, norm, data, log = dagger(_venv(), lambda v: _LinearExpert(), cfg, seed=0, net_arch=(32,),
+                                    norm_obs=False)  # fmt: skip
+    assert data.arrays()["expert_acted"].all()
+    x = np.random.default_rng(5).uniform(-1, 1, (500, 4)).astype(np.float32)
+    with torch.no_grad():
+        err = np.mean((student_actions(model, norm.normalize_obs(x)).numpy() - x @ W.T) ** 2)
+    assert err < 1e-3, err
+
+
+def test_dagger_dataset_grows_with_on_policy_states_at_the_beta_schedule():
+    # each round adds steps_per_iteration labelled states; the share executed by the student is
+    # about 1 - β_i (β = 1, 0.5, 0.25), every state carries the expert's label
+    cfg = DAggerConfig(iterations=3, steps_per_iteration=1000, beta0=1.0, beta_decay=0.5, epochs=2, batch_size=128)
+    seen = []
+    model, norm, data, log = dagger(_venv(), lambda v: _LinearExpert(), cfg, seed=1, net_arch=(16,),
+                                    on_iteration=lambda i, m, n, d, row: seen.append(len(d)))  # fmt: skip
+    assert seen == [1000, 2000, 3000] and [r["dataset"] for r in log] == seen
+    arr = data.arrays()
+    for i, beta in enumerate((1.0, 0.5, 0.25)):
+        m = arr["iteration"] == i
+        assert m.sum() == 1000
+        assert abs(arr["expert_acted"][m].mean() - beta) < 0.06
+        np.testing.assert_allclose(arr["actions"][m], arr["obs"][m] @ W.T, atol=1e-6)
+
+
+def test_dataset_round_trip(tmp_path):
+    # saved and loaded, the aggregated dataset is the same arrays
+    d = Dataset.empty()
+    d.add(np.ones((3, 4)), np.zeros((3, 2)), np.array([True, False, True]), 0)
+    d.add(2 * np.ones((2, 4)), np.ones((2, 2)), np.array([False, False]), 1)
+    d.save(tmp_path / "d.npz")
+    e = Dataset.load(tmp_path / "d.npz")
+    for k, v in d.arrays().items():
+        np.testing.assert_array_equal(v, e.arrays()[k])
+
+
+def test_bad_config_is_refused():
+    with pytest.raises(ValueError, match="beta0"):
+        DAggerConfig(beta0=1.5)
+    with pytest.raises(ValueError, match="iterations"):
+        DAggerConfig(iterations=0)
+
+
+def test_mbc_expert_through_the_sweep_is_saved_loaded_and_resumed(tmp_path):
+    # the dagger kind on the real env with MBC as expert (reads the env like it does alone): the
+    # student saved as an agent, evaluated through agents.io; removing DONE resumes after the last
+    # finished iteration instead of starting over
+    from agents import sweep as sw
+
+    cfg = tmp_path / "bare.yml"
+    cfg.write_text(
+        "UnderactuatedUSV-v0:\n  n_timesteps: 400\n  n_envs: 2\n"
+        "  env_kwargs: {scenario: paper, mix: paper-wide, max_episode_steps: 60}\n"
+        "  policy_kwargs: {net_arch: {pi: [16], vf: [8]}, activation_fn: tanh}\n"
+    )
+    raw = {"name": "d", "seeds": [51],
+           "families": [{"name": "dagger-mbc", "kind": "dagger", "algo": "ppo", "env": "UnderactuatedUSV-v0",
+                         "config": str(cfg), "options": {"expert": "mbc", "iterations": 2,
+                                                         "steps_per_iteration": 200, "epochs": 2}}],
+           "evaluation": {"scenarios": ["paper"], "episodes": 1, "baselines": [], "max_steps": 20}}  # fmt: skip
+    out = tmp_path / "o"
+    sw.run_sweep(sw.parse_sweep(raw), out, use_ray=False, report=lambda _: None)
+    run = out / "runs" / "dagger-mbc" / "seed-51"
+    meta = json.loads((run / "meta.json").read_text())
+    assert meta["expert"] == "mbc" and meta["num_timesteps"] == 400
+    assert json.loads((out / "aggregate.json").read_text())["families"]["dagger-mbc"]["paper"]["n_seeds"] == 1
+    # interrupted after iteration 0: the checkpoint says so, the rerun does only iteration 1
+    (run / sw.DONE_FILE).unlink()
+    (run / "checkpoints" / "dagger.json").write_text(json.dumps({"iteration": 0, "dataset": 400}))
+    s = sw.run_sweep(sw.parse_sweep(raw), out, use_ray=False, evaluate=False, report=lambda _: None)
+    assert [r["status"] for r in s["trained"]] == ["resumed"]
+    sessions = json.loads((run / "run.json").read_text())["sessions"]
+    assert [x["from_iteration"] for x in sessions] == [0, 1]
