@@ -1,5 +1,5 @@
 """Imitation: behaviour cloning and DAgger (Ross, Gordon and Bagnell 2011) from an expert with
-SB3's ``predict`` that reads the env itself (``baselines.MBC``, ``baselines.ANNC``, an NMPC).
+SB3's ``predict`` that reads the env itself (``baselines.MBC``, ``baselines.ANNC``).
 
 The ``imitation`` package would downgrade gymnasium and stable-baselines3 below this project's
 pins, so the loop is written here.  Iteration ``i`` rolls out the mixture policy that executes
@@ -153,14 +153,8 @@ def _expert_annc(venv):
     return ANNC(venv)
 
 
-def _expert_nmpc(venv):
-    from baselines.nmpc import NMPC  # the honest NMPC (measured state, believed model)
-
-    return NMPC(venv)
-
-
 #: Experts by name: ``factory(venv) -> predictor``, bound to the unnormalised training env.
-EXPERTS: dict[str, Callable[[Any], Any]] = {"mbc": _expert_mbc, "annc": _expert_annc, "nmpc": _expert_nmpc}
+EXPERTS: dict[str, Callable[[Any], Any]] = {"mbc": _expert_mbc, "annc": _expert_annc}
 
 
 def dagger(
