@@ -281,13 +281,15 @@ def run_training(task: RunTask) -> dict[str, Any]:
         shutil.rmtree(out)  # started but nothing to continue from: start afresh
     fam = task.family
     cfg = _load_cfg(fam)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     _trainer(fam.kind)(fam, cfg, seed=task.seed, out=out, resume=resume)
+    cpu = time.process_time() - c0  # this process's CPU time: the one-core budget, whatever the load
     meta = json.loads((out / "meta.json").read_text())
     done = {
         "family": fam.name,
         "seed": task.seed,
         "wall_time_s": meta.get("wall_time_s", time.perf_counter() - t0),
+        "cpu_time_s": cpu,  # of this session only (an interrupted session's is lost with it)
         "num_timesteps": meta.get("num_timesteps"),
         "resumed": resume,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -377,7 +379,7 @@ def aggregate(out: str | Path, *, results: str | Path | None = None, reps: int |
 
 
 def _wall_times(out: Path) -> dict[str, dict[str, float]]:
-    times: dict[str, dict[str, float]] = {}
+    times: dict[str, dict[str, Any]] = {}
     for d in sorted((out / "runs").glob(f"*/*/{DONE_FILE}")):
         done = json.loads(d.read_text())
         times.setdefault(done["family"], {})[str(done["seed"])] = float(done["wall_time_s"])
