@@ -2,6 +2,7 @@
 
     python -m agents.sweep agents/sweeps/main.yml --out runs/main [--address ADDR] [--workers N]
                            [--only-train | --only-eval] [--families F ...] [--results DIR]
+    python -m agents.sweep agents/sweeps/main.yml --out runs/main --collect agents/results/sweep-main
 
 A sweep file (YAML, loaded with ``yaml.safe_load`` into :class:`SweepSpec`)::
 
@@ -386,6 +387,30 @@ def _wall_times(out: Path) -> dict[str, dict[str, float]]:
     return times
 
 
+#: What :func:`collect` copies of a finished run (small: no checkpoints, no TensorBoard logs).
+SHIPPED = ("model.zip", "vecnormalize.pkl", "meta.json", "run.json", DONE_FILE, "progress*.csv", "monitor/*.csv")
+
+
+def collect(out: str | Path, dest: str | Path) -> list[Path]:
+    """Copy the shipped artefacts of every finished run (:data:`SHIPPED`), every evaluation CSV
+    and the aggregate from the sweep directory ``out`` into ``dest`` (same layout); returns the
+    run directories copied.  Safe while the sweep runs: it only reads finished runs."""
+    out, dest = Path(out), Path(dest)
+    runs = []
+    for done in sorted((out / "runs").glob(f"*/*/{DONE_FILE}")):
+        src = done.parent
+        tgt = dest / src.relative_to(out)
+        for pattern in SHIPPED:
+            for f in src.glob(pattern):
+                (tgt / f.relative_to(src)).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(f, tgt / f.relative_to(src))
+        runs.append(tgt)
+    for f in [*(out / "eval").glob("*/*/*.csv"), *out.glob("aggregate.*"), *out.glob("sweep.json")]:
+        (dest / f.relative_to(out)).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(f, dest / f.relative_to(out))
+    return runs
+
+
 # -- driver --------------------------------------------------------------------------------------
 def _execute(fn: Callable, tasks: Sequence[Any], *, use_ray: bool, label: str, report: Callable[[str], None]) -> list:
     if not tasks:
@@ -482,6 +507,8 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--only-eval", action="store_true", help="evaluate finished runs and aggregate, do not train")
     p.add_argument("--families", nargs="+", help="only these families (default: all)")
     p.add_argument("--results", type=Path, help="also write aggregate.json and aggregate.png here")
+    p.add_argument("--collect", type=Path, metavar="DEST",
+                   help="only copy finished runs' small artefacts, evaluation CSVs, aggregate to DEST")  # fmt: skip
     return p
 
 
@@ -491,6 +518,10 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"--workers must be >= 1, got {args.workers}")
     if args.no_ray and args.address:
         raise SystemExit("--address needs Ray; drop --no-ray")
+    if args.collect is not None:
+        runs = collect(args.out, args.collect)
+        print(f"copied {len(runs)} finished run(s) from {args.out} to {args.collect}")
+        return 0
     try:
         spec = load_sweep(args.sweep)
     except (OSError, ValueError) as exc:

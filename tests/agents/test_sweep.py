@@ -72,6 +72,19 @@ def test_sweep_trains_evaluates_aggregates_and_skips_finished_runs(tmp_path):
     assert [r["status"] for r in s2["trained"]] == ["skipped", "skipped"]
     assert s2["evaluated"] == []
     assert model.stat().st_mtime_ns == mtime
+    # collect: the small artefacts of both runs, no checkpoints or TensorBoard logs
+    dest = tmp_path / "shipped"
+    assert sw.main([str(tmp_path / "none.yml"), "--out", str(out), "--collect", str(dest)]) == 0
+    got = {p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file()}
+    assert {
+        "runs/ppo-tiny/seed-11/model.zip",
+        "runs/ppo-tiny/seed-12/vecnormalize.pkl",
+        "runs/ppo-tiny/seed-11/DONE",
+        "runs/ppo-tiny/seed-11/monitor/0.monitor.csv",
+        "eval/MBC/baseline/paper.csv",
+        "aggregate.json",
+    } <= got
+    assert not any("checkpoints" in g or "/tb/" in g for g in got)
 
 
 def test_half_finished_run_resumes_from_its_checkpoint(tmp_path):
