@@ -300,24 +300,27 @@ def run_training(task: RunTask) -> dict[str, Any]:
 
 
 def eval_tasks(spec: SweepSpec, out: str | Path, families: Sequence[str] | None = None) -> list[EvalTask]:
-    """Evaluation cells of every finished run and of the baselines, not yet written."""
+    """Evaluation cells not yet written: every scenario of every finished run, and the baselines
+    on the scenarios of the families that have a finished run."""
     out = Path(out)
     ev = spec.evaluation
-    tasks = []
-    every = list(dict.fromkeys([*ev.scenarios, *(x for f in spec.families for x in (f.scenarios or ()))]))
-    for b in ev.baselines:
-        for scen in every:
-            f = _eval_file(out, b.upper(), None, scen)
-            if not f.exists():
-                tasks.append(EvalTask(b.upper(), None, b, scen, ev.episodes, ev.max_steps, str(f)))
+    runs: list[EvalTask] = []
+    needed: list[str] = []
     for run in plan(spec, out, families):
         if not is_done(Path(run.out)):
             continue
         for scen in run.family.scenarios or ev.scenarios:
+            needed.append(scen)
             f = _eval_file(out, run.family.name, run.seed, scen)
             if not f.exists():
-                tasks.append(EvalTask(run.family.name, run.seed, run.out, scen, ev.episodes, ev.max_steps, str(f)))
-    return tasks
+                runs.append(EvalTask(run.family.name, run.seed, run.out, scen, ev.episodes, ev.max_steps, str(f)))
+    base = []
+    for b in ev.baselines:
+        for scen in dict.fromkeys(needed):
+            f = _eval_file(out, b.upper(), None, scen)
+            if not f.exists():
+                base.append(EvalTask(b.upper(), None, b, scen, ev.episodes, ev.max_steps, str(f)))
+    return base + runs
 
 
 def resolve_scenario(name: str):
@@ -412,39 +415,86 @@ def collect(out: str | Path, dest: str | Path) -> list[Path]:
 
 
 # -- driver --------------------------------------------------------------------------------------
-def _execute(fn: Callable, tasks: Sequence[Any], *, use_ray: bool, label: str, report: Callable[[str], None]) -> list:
-    if not tasks:
-        return []
+def _schedule(
+    spec: SweepSpec,
+    out: Path,
+    families: Sequence[str] | None,
+    *,
+    use_ray: bool,
+    capacity: int,
+    train: bool,
+    evaluate: bool,
+    report: Callable[[str], None],
+    on_evaluated: Callable[[], None],
+) -> tuple[list, list]:
+    """Run the training tasks and the evaluation cells, at most ``capacity`` at once; a run's cells
+    are queued as soon as it finishes and go before any training still waiting, so finished runs
+    are evaluated (and aggregated, through ``on_evaluated``) while the sweep goes on."""
+    from collections import deque
+
     from tqdm import tqdm
 
-    results = []
-    bar = tqdm(total=len(tasks), desc=label, unit="task", file=sys.stderr, dynamic_ncols=True)
+    train_q = deque(plan(spec, out, families) if train else [])
+    eval_q: deque = deque()
+    known: set[str] = set()
+
+    def refill() -> None:
+        if evaluate:
+            for t in eval_tasks(spec, out, families):
+                if t.out not in known:
+                    known.add(t.out)
+                    eval_q.append(t)
+                    bar.total += 1
+
+    bar = tqdm(total=len(train_q), desc="sweep", unit="task", file=sys.stderr, dynamic_ncols=True)
+    trained: list[dict] = []
+    evaluated: list[dict] = []
+    failures: list[tuple[str, BaseException]] = []
+    refill()
+
+    def done(task, result) -> None:
+        bar.update(1)
+        report(_line(result))
+        if isinstance(task, RunTask):
+            trained.append(result)
+            refill()
+        else:
+            evaluated.append(result)
+
+    def next_task():
+        return eval_q.popleft() if eval_q else train_q.popleft()
+
     if not use_ray:
-        for t in tasks:
-            results.append(fn(t))
-            report(_line(results[-1]))
-            bar.update(1)
+        while eval_q or train_q:
+            task = next_task()
+            done(task, (run_training if isinstance(task, RunTask) else run_evaluation)(task))
+            if isinstance(task, EvalTask) and not eval_q:
+                on_evaluated()
         bar.close()
-        return results
+        return trained, evaluated
     import ray
 
-    remote = ray.remote(num_cpus=1, max_retries=0)(fn)
-    pending = {remote.remote(t): t for t in tasks}
-    failures = []
-    while pending:
-        done, _ = ray.wait(list(pending), num_returns=1)
-        task = pending.pop(done[0])
+    remote_train = ray.remote(num_cpus=1, max_retries=0)(run_training)
+    remote_eval = ray.remote(num_cpus=1, max_retries=0)(run_evaluation)
+    pending: dict[Any, Any] = {}
+    while eval_q or train_q or pending:
+        while len(pending) < capacity and (eval_q or train_q):
+            task = next_task()
+            pending[(remote_train if isinstance(task, RunTask) else remote_eval).remote(task)] = task
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        task = pending.pop(ready[0])
         try:
-            results.append(ray.get(done[0]))
-            report(_line(results[-1]))
-        except Exception as exc:  # one failed run must not lose the others: report, continue
+            done(task, ray.get(ready[0]))
+        except Exception as exc:  # one failed task must not lose the others: report, continue
             failures.append((task.key, exc))
+            bar.update(1)
             report(f"FAILED {task.key}: {type(exc).__name__}: {exc}")
-        bar.update(1)
+        if isinstance(task, EvalTask) and not eval_q and not any(isinstance(t, EvalTask) for t in pending.values()):
+            on_evaluated()
     bar.close()
     if failures:
         raise RuntimeError(f"{len(failures)} task(s) failed: {[k for k, _ in failures]}")
-    return results
+    return trained, evaluated
 
 
 def _line(r: dict[str, Any]) -> str:
@@ -465,7 +515,8 @@ def run_sweep(
     results: str | Path | None = None,
     report: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Train every run not done, evaluate every cell not written, aggregate; returns a summary."""
+    """Train every run not done, evaluate every cell not written (a run's cells as soon as it
+    finishes), aggregate after each batch of cells and at the end; returns a summary."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps(dataclasses.asdict(spec), indent=2, default=str) + "\n")
@@ -481,10 +532,15 @@ def run_sweep(
             started = True
     t0 = time.perf_counter()
     try:
-        trained = _execute(run_training, plan(spec, out, families), use_ray=use_ray, label="train",
-                           report=report) if train else []  # fmt: skip
-        evaluated = _execute(run_evaluation, eval_tasks(spec, out, families), use_ray=use_ray, label="evaluate",
-                             report=report) if evaluate else []  # fmt: skip
+        capacity = 1
+        if use_ray:
+            import ray
+
+            capacity = int(workers) if workers is not None else max(int(ray.cluster_resources().get("CPU", 1)), 1)
+        trained, evaluated = _schedule(
+            spec, out, families, use_ray=use_ray, capacity=capacity, train=train, evaluate=evaluate, report=report,
+            on_evaluated=lambda: aggregate(out, results=results),
+        )  # fmt: skip
     finally:
         if started:
             import ray

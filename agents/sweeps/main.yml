@@ -1,8 +1,10 @@
 # The learned-policy sweep: every family trained with 5 seeds, evaluated on its benchmark
-# scenarios and its generalisation suite (agents.suites, never trained on) over 10 evaluation
+# scenarios and its generalisation suite (agents.suites, never trained on) over 5 evaluation
 # episodes, beside MBC and ANNC; aggregated with IQM and 95 % stratified-bootstrap intervals.
 #   python -m agents.sweep agents/sweeps/main.yml --out runs/sweep-main --workers 2
-# Families are trained in this order (all seeds of one before the next).
+# Families are trained in this order (all seeds of one before the next); a finished run is
+# evaluated before the next training starts.  300 000 steps per run: about 20 min of one core of
+# the reference machine under load.
 name: main
 seeds: [1000, 2000, 3000, 4000, 5000]
 families:
@@ -11,6 +13,7 @@ families:
     algo: ppo
     env: UnderactuatedUSV-ResidualMBC-v0
     config: ppo-lab.yml
+    timesteps: 300000
     options: {cost_budget: 10.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
     scenarios: &lab [cybership-lab, lab-figure-eight, lab-fast, lab-slow-line, lab-strong-current, lab-strong-waves,
                      lab-high-noise, lab-damping-low, lab-damping-high, lab-initial-edge]
@@ -19,12 +22,14 @@ families:
     algo: ppo
     env: UnderactuatedUSV-ResidualMBC-v0
     config: ppo-lab.yml
+    timesteps: 300000
     scenarios: *lab
   - name: lagppo-residual-mbc-paper
     kind: lagppo
     algo: ppo
     env: UnderactuatedUSV-ResidualMBC-v0
     config: ppo-paper.yml
+    timesteps: 300000
     options: {cost_budget: 10.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
     scenarios: &paper [paper, paper-saturated, paper-noisy, paper-mismatch, paper-2x, paper-4x, paper-figure-eight,
                        paper-fast, paper-strong-current, paper-strong-waves, paper-6x, paper-high-noise,
@@ -34,10 +39,11 @@ families:
     algo: ppo
     env: UnderactuatedUSV-v0
     config: ppo-lab.yml
+    timesteps: 300000
     options: {cost_budget: 10.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
     scenarios: *lab
 evaluation:
   scenarios: [cybership-lab]
-  episodes: 10
+  episodes: 5
   baselines: [mbc, annc]
   max_steps: null

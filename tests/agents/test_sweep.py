@@ -56,8 +56,13 @@ def test_sweep_trains_evaluates_aggregates_and_skips_finished_runs(tmp_path):
     # second pass: nothing retrained (runs skipped, models untouched) and no cell re-evaluated
     spec = sw.parse_sweep(_spec(tmp_path))
     out = tmp_path / "sweep"
-    s1 = sw.run_sweep(spec, out, use_ray=False, report=lambda _: None)
+    lines: list[str] = []
+    s1 = sw.run_sweep(spec, out, use_ray=False, report=lines.append)
     assert sorted(r["status"] for r in s1["trained"]) == ["trained", "trained"]
+    # a finished run is evaluated (with the baseline on its scenarios) before the next run trains
+    order = [" ".join(x.split()[:2]) for x in lines]
+    assert order == ["trained ppo-tiny/seed-11", "evaluated MBC/-/paper", "evaluated ppo-tiny/11/paper",
+                     "trained ppo-tiny/seed-12", "evaluated ppo-tiny/12/paper"]  # fmt: skip
     assert len(s1["evaluated"]) == 3
     agg = json.loads((out / "aggregate.json").read_text())
     cell = agg["families"]["ppo-tiny"]["paper"]
