@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import platform
 import statistics
 import sys
@@ -26,11 +27,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
+import numba
 import numpy as np
 
 import usv_gym
-from usv_gym.disturbances import DisturbanceState, fill_state
-from usv_gym.dynamics import plant_kernel
+from usv_gym.disturbances import DisturbanceState, disturbance_kinds, fill_state
+from usv_gym.dynamics import plant_kernel, vessel_rates
 from usv_gym.scenarios import get_scenario
 
 MBC_ENTRY = "baselines.mbc:MBC"
@@ -84,7 +86,51 @@ def vector_env_rate(n: int, steps: int, policy_entry: str | None = None) -> Call
     return run
 
 
-def plant_rate(n: int, steps: int) -> Callable[[], float]:
+@numba.njit(cache=True)
+def limit_kernel(eta, nu, tau, t0, h, substeps, P, scale):  # noqa: PLR0913
+    """The machine's reference: the paper's plant as lean as it can be written, in place.
+
+    RK4 of eq. (1) (the engine's own :func:`usv_gym.dynamics.vessel_rates`, so the model is the
+    same code) under the load of §5 written out by hand, ``τ_w = (scale/2) M [1.5 + sin t,
+    1.5 + cos t, 1.5 + sin t]`` with ``M`` from the packed row; one vehicle's state and stages
+    in registers, nothing general: no disturbance kinds, no fault checks, no report.  It is
+    tested equal to the engine's plant.
+    """
+    dt = h / substeps
+    for i in range(eta.shape[0]):
+        Pi = P[i]
+        g11 = 0.5 * scale * Pi[0]
+        g22 = 0.5 * scale * Pi[1]
+        g23 = 0.5 * scale * Pi[2]
+        g33 = 0.5 * scale * Pi[3]
+        tu = tau[i, 0]
+        tr = tau[i, 1]
+        x0, x1, x2, x3, x4, x5 = eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2]
+        for step in range(substeps):
+            t = t0[i] + step * dt
+            sa, ca = math.sin(t), math.cos(t)
+            sb, cb = math.sin(t + 0.5 * dt), math.cos(t + 0.5 * dt)
+            sc, cc = math.sin(t + dt), math.cos(t + dt)
+            a = vessel_rates(x2, x3, x4, x5, tu, tr, g11 * (1.5 + sa), g22 * (1.5 + ca) + g23 * (1.5 + sa),
+                             g23 * (1.5 + ca) + g33 * (1.5 + sa), Pi)  # fmt: skip
+            wb0, wb1, wb2 = g11 * (1.5 + sb), g22 * (1.5 + cb) + g23 * (1.5 + sb), g23 * (1.5 + cb) + g33 * (1.5 + sb)
+            hd = 0.5 * dt
+            b = vessel_rates(x2 + hd * a[2], x3 + hd * a[3], x4 + hd * a[4], x5 + hd * a[5], tu, tr, wb0, wb1, wb2, Pi)
+            c = vessel_rates(x2 + hd * b[2], x3 + hd * b[3], x4 + hd * b[4], x5 + hd * b[5], tu, tr, wb0, wb1, wb2, Pi)
+            d = vessel_rates(x2 + dt * c[2], x3 + dt * c[3], x4 + dt * c[4], x5 + dt * c[5], tu, tr, g11 * (1.5 + sc),
+                             g22 * (1.5 + cc) + g23 * (1.5 + sc), g23 * (1.5 + cc) + g33 * (1.5 + sc), Pi)  # fmt: skip
+            g = dt / 6.0
+            x0 += g * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0])
+            x1 += g * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1])
+            x2 += g * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2])
+            x3 += g * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3])
+            x4 += g * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4])
+            x5 += g * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5])
+        eta[i, 0], eta[i, 1], eta[i, 2] = x0, x1, x2
+        nu[i, 0], nu[i, 1], nu[i, 2] = x3, x4, x5
+
+
+def _plant_setup(n: int):
     scen = get_scenario("paper")
     dist = DisturbanceState.zeros(n)
     rng = np.random.default_rng(0)
@@ -94,14 +140,37 @@ def plant_rate(n: int, steps: int) -> Callable[[], float]:
     eta = np.tile(np.asarray(scen.eta0), (n, 1))
     nu = np.tile(np.asarray(scen.nu0), (n, 1))
     tau = np.full((n, 2), 50.0)
+    return scen, dist, P, eta, nu, tau
+
+
+def plant_rate(n: int, steps: int) -> Callable[[], float]:
+    """The engine's compiled plant alone (its disturbance kinds read from the arrays)."""
+    scen, dist, P, eta, nu, tau = _plant_setup(n)
+    dk, slots = disturbance_kinds(dist)
     t0 = np.zeros(n)
 
     def run() -> float:
         start = time.perf_counter()
         for k in range(steps):
             t0[:] = k * scen.dt
-            plant_kernel(eta, nu, tau, t0, scen.dt, scen.substeps, P, dist.G, dist.c, dist.amp, dist.omega,
-                         dist.phase, dist.gm_T, dist.gm_b, dist.gm_w)  # fmt: skip
+            plant_kernel(eta, nu, tau, t0, scen.dt, scen.substeps, P, dk, slots, dist.G, dist.c, dist.amp,
+                         dist.omega, dist.phase, dist.gm_T, dist.gm_b, dist.gm_w)  # fmt: skip
+        return n * steps / (time.perf_counter() - start)
+
+    return run
+
+
+def limit_rate(n: int, steps: int) -> Callable[[], float]:
+    """:func:`limit_kernel` on the same vehicles as :func:`plant_rate`."""
+    scen, _, P, eta, nu, tau = _plant_setup(n)
+    t0 = np.zeros(n)
+    scale = scen.disturbance.scale
+
+    def run() -> float:
+        start = time.perf_counter()
+        for k in range(steps):
+            t0[:] = k * scen.dt
+            limit_kernel(eta, nu, tau, t0, scen.dt, scen.substeps, P, scale)
         return n * steps / (time.perf_counter() - start)
 
     return run

@@ -18,7 +18,17 @@ import numpy as np
 from usv_gym import _validate as _v
 from usv_gym import kernels as K
 from usv_gym.bounds import Z_CLIP, BoundValues
-from usv_gym.disturbances import MAX_SINES, DisturbanceState, fill_state, gm_advance
+from usv_gym.disturbances import (
+    DK_GAUSS_MARKOV,
+    DK_GENERAL,
+    MAX_SINES,
+    DisturbanceState,
+    disturbance_kinds,
+    disturbance_params,
+    fill_state,
+    gm_advance,
+    wave_params,
+)
 from usv_gym.dynamics import rk4_vehicle
 from usv_gym.references import ReferenceValues
 from usv_gym.scenarios import Scenario
@@ -180,7 +190,7 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
 @numba.njit(cache=True)
 def engine_step(  # noqa: PLR0913
     action, t, k, eta, nu, eta_m, nu_m, tau, dt, substeps, P, act_scale, act_limit, noise_std,
-    G, c, amp, omega, phase, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed,
+    dk, slots, G, c, amp, omega, phase, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed,
     ref_kind, ref_par, ref_ext, bnd, noise_draw, gm_draw, weights, max_speed, active, obs, rep,
 ):  # fmt: skip
     """One control period for ``N`` vehicles (ARCHITECTURE's data flow, steps 5 then 1-2).
@@ -193,8 +203,6 @@ def engine_step(  # noqa: PLR0913
     for i in range(action.shape[0]):  # refuse a non-finite action before anything changes
         if active[i] and not (math.isfinite(action[i, 0]) and math.isfinite(action[i, 1])):
             return False
-    x = np.empty(6)
-    work = np.empty((6, 6))
     bvals = np.empty((6, 3))
     for i in range(action.shape[0]):
         if not active[i]:
@@ -205,10 +213,10 @@ def engine_step(  # noqa: PLR0913
         tr = _clip(tr, -act_limit[i, 1], act_limit[i, 1])
         tau[i, 0] = tu
         tau[i, 1] = tr
-        for j in range(3):
-            x[j] = eta[i, j]
-            x[3 + j] = nu[i, j]
-        rk4_vehicle(x, tu, tr, t[i], dt[i], substeps[i], P[i], i, G, c, amp, omega, phase, gm_T, gm_b, gm_w, work)
+        dp = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+        wv = wave_params(dk[i], i, amp, omega, phase)
+        x = rk4_vehicle(eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2], tu, tr, t[i], dt[i],
+                        substeps[i], P[i], dk[i], slots[i], dp, wv)  # fmt: skip
         fault = 0.0
         for j in range(6):
             if not math.isfinite(x[j]):
@@ -253,8 +261,8 @@ def engine_step_packed(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):  
     """:func:`engine_step` on the engine's packed arrays (the layout is in ``Engine.__init__``)."""
     return engine_step(
         action, S[:, 0], I[:, 0], S[:, 1:4], S[:, 4:7], S[:, 7:10], S[:, 10:13], S[:, 13:15], F[:, 0], I[:, 1],
-        F[:, 1:20], F[:, 20:22], F[:, 22:24], F[:, 24:30], G, F[:, 38:41], W[:, :, 0:3], W[:, :, 3:6], W[:, :, 6:9],
-        F[:, 41:44], F[:, 44:47], F[:, 47:50], S[:, 15:18], S[:, 18:21], F[:, 50], S[:, 21],
+        F[:, 1:20], F[:, 20:22], F[:, 22:24], F[:, 24:30], I[:, 3], I[:, 4], G, F[:, 38:41], W[:, :, 0:3],
+        W[:, :, 3:6], W[:, :, 6:9], F[:, 41:44], F[:, 44:47], F[:, 47:50], S[:, 15:18], S[:, 18:21], F[:, 50], S[:, 21],
         I[:, 2], F[:, 30:38], X[:, 0:9], bnd, X[:, 9:15], X[:, 15:18], misc[0:3], misc[3], active, obs, rep,
     )  # fmt: skip
 
@@ -290,7 +298,7 @@ class Engine:
         # dispatch costs ~0.1 µs per argument); the named attributes below are views of them.
         self.S = np.zeros((n, _S_COLS))  # dynamic state
         self.F = np.zeros((n, _F_COLS))  # static per-vehicle parameters
-        self.I = np.zeros((n, 3), dtype=np.int64)  # k, substeps, reference kind
+        self.I = np.zeros((n, 5), dtype=np.int64)  # k, substeps, reference kind, disturbance kind, slots
         self.W = np.zeros((n, MAX_SINES, 9))  # amp, omega, phase of the sinusoids
         self.G = np.zeros((n, 3, 3))
         self.bnd = np.zeros((n, 6, 3))
@@ -311,7 +319,7 @@ class Engine:
             self._pack(i, s)
 
     _VIEWS = ("t", "eta", "nu", "eta_m", "nu_m", "tau", "k", "substeps", "ref_kind", "dt", "P", "act_scale",
-              "act_limit", "noise_std", "ref_par", "ref_ext", "dist")  # fmt: skip
+              "act_limit", "noise_std", "ref_par", "ref_ext", "dist", "dist_kind", "dist_slots")  # fmt: skip
 
     def _bind_views(self) -> None:
         S, F = self.S, self.F
@@ -319,6 +327,7 @@ class Engine:
         self.eta, self.nu, self.eta_m, self.nu_m = S[:, 1:4], S[:, 4:7], S[:, 7:10], S[:, 10:13]
         self.tau = S[:, 13:15]
         self.k, self.substeps, self.ref_kind = self.I[:, 0], self.I[:, 1], self.I[:, 2]
+        self.dist_kind, self.dist_slots = self.I[:, 3], self.I[:, 4]
         self.dt, self.P = F[:, 0], F[:, 1:20]
         self.act_scale, self.act_limit, self.noise_std = F[:, 20:22], F[:, 22:24], F[:, 24:30]
         self.ref_par = F[:, 30:38]
@@ -352,8 +361,12 @@ class Engine:
         self._any_noise = bool(self.noise_on.any())
         self._any_user = bool((self.ref_kind < 0).any())
 
-    def _refresh_flags(self) -> None:
-        self._any_gm = bool(self.dist.gm_active.any())
+    def _refresh_flags(self, i: int) -> None:
+        # Which specialisation evaluates vehicle i's disturbance, read from its arrays.
+        kind, slots = disturbance_kinds(self.dist, slice(i, i + 1))
+        self.dist_kind[i], self.dist_slots[i] = kind[0], slots[0]
+        # Draw bookkeeping only where a Gauss-Markov term can be present (draws_due then decides).
+        self._any_gm = bool(((self.dist_kind == DK_GAUSS_MARKOV) | (self.dist_kind == DK_GENERAL)).any())
 
     # -- reset --------------------------------------------------------------------------------
     def reset_vehicle(self, i: int, scenario: Scenario, rng: np.random.Generator, *, fresh: bool = True) -> None:
@@ -374,7 +387,7 @@ class Engine:
         self.tau[i] = 0.0
         self.X[i] = 0.0  # per-step scratch (draws) carries nothing across a reset
         fill_state(scenario.disturbance, self.dist, i, rng, scenario.vessel, scenario.dt)
-        self._refresh_flags()
+        self._refresh_flags(i)
         self.eta_m[i] = self.eta[i]
         self.nu_m[i] = self.nu[i]
         if scenario.noise.enabled:

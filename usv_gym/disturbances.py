@@ -1,7 +1,7 @@
 """Environmental disturbances ``τ_w(t)`` acting on the body axes (surge N, sway N, yaw N·m).
 
 Every model is continuous in time and is evaluated inside every RK4 stage by the compiled
-plant kernel.  All of them reduce to one parametric form, so one kernel serves them all::
+plant kernel.  All of them reduce to one parametric form::
 
     τ_w(t) = G [ c + Σ_k a_k ∘ sin(ω_k t + φ_k) + b(t) ]
 
@@ -12,6 +12,13 @@ closed form, ``b(t_k + s) = b_k e^{-s/T} + T w_k (1 - e^{-s/T})``, continuous in
 ``|ḃ| ≤ |b|/T + |w| ≤ 2 w_max`` when ``|b_k| ≤ T w_max`` and ``|w_k| ≤ w_max`` (the rate bound).
 Random draws (phases, the Gauss-Markov forcing) come only from the generator passed in, which
 the env takes from its ``np_random``.
+
+The plant evaluates the form per *kind* (:func:`disturbance_kinds`, read from the arrays): no
+load, a constant, one sinusoid per axis (the paper's load), Gauss-Markov plus a mean, sinusoids
+in the slots in use, or all of it.  Each kind leaves out only terms that are identically zero
+and keeps the others in the same order, so its values are those of the general form
+(:func:`disturbance_force`), bit for bit (tested); a vehicle's terms are read once per period
+into a tuple, so the stages run from registers.
 """
 
 from __future__ import annotations
@@ -37,6 +44,17 @@ __all__ = [
     "DisturbanceState",
     "DISTURBANCES",
     "disturbance_force",
+    "DK_NONE",
+    "DK_CONSTANT",
+    "DK_SINE1",
+    "DK_GAUSS_MARKOV",
+    "DK_WAVE",
+    "DK_GENERAL",
+    "disturbance_kinds",
+    "disturbance_at",
+    "disturbance_params",
+    "wave_params",
+    "disturbance_value",
 ]
 
 MAX_SINES = 8
@@ -131,6 +149,137 @@ def _force_into(out, i, t, s, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noq
 
 
 disturbance_force = _force_into
+
+# -- the same form, specialised per kind -------------------------------------------------------
+#: Kinds of the parametric form, read off its arrays (:func:`disturbance_kinds`): no load; a
+#: constant load (no sinusoid, no Gauss-Markov state); one sinusoid per axis, in slot 0, with
+#: axes 1 and 3 in phase (the paper's load of §5); Gauss-Markov plus a mean, no sinusoid; sinusoids
+#: in the first ``n`` slots, no Gauss-Markov state; and the general form.
+DK_NONE, DK_CONSTANT, DK_SINE1, DK_GAUSS_MARKOV, DK_WAVE, DK_GENERAL = 0, 1, 2, 3, 4, 5
+
+
+def disturbance_kinds(st: DisturbanceState, rows: slice | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(kind, slots)``, each (N,) int64 (or for ``rows``): which specialisation of the form evaluates vehicle
+    ``i`` exactly as :func:`disturbance_force` does, and how many sinusoid slots are in use.
+
+    The kind is read from the arrays (not from the model's class), so whatever filled them, the
+    specialised evaluation is the general one with terms that are identically zero left out.
+    A Gauss-Markov component counts as present when its forcing std or its state is non-zero
+    (its state can only become non-zero through a draw, which needs a non-zero std).
+    """
+    r = slice(None) if rows is None else rows
+    amp, omega, phase = st.amp[r], st.omega[r], st.phase[r]
+    n = amp.shape[0]
+    any_slot = (amp != 0.0).any(axis=2)  # (n, K)
+    slots = np.where(any_slot.any(axis=1), MAX_SINES - np.argmax(any_slot[:, ::-1], axis=1), 0).astype(np.int64)
+    gm = (st.gm_sigma_w[r] > 0).any(axis=1) | (st.gm_b[r] != 0).any(axis=1) | (st.gm_w[r] != 0).any(axis=1)
+    g_zero = ~(st.G[r] != 0).any(axis=(1, 2))
+    in_phase = (omega[:, 0, 2] == omega[:, 0, 0]) & (phase[:, 0, 2] == phase[:, 0, 0])
+    kind = np.full(n, DK_GENERAL, dtype=np.int64)
+    kind[~gm & (slots > 0)] = DK_WAVE
+    kind[~gm & (slots == 1) & in_phase] = DK_SINE1
+    kind[gm & (slots == 0)] = DK_GAUSS_MARKOV
+    kind[~gm & (slots == 0)] = DK_CONSTANT
+    kind[g_zero] = DK_NONE  # G = 0 zeroes the whole load, whatever the rest holds
+    return kind, slots
+
+
+@numba.njit(cache=True, inline="always")
+def disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+    """Vehicle ``i``'s gain, bias, sinusoid slot 0 and Gauss-Markov terms as one tuple (30 floats:
+    ``G`` row-major, ``c``, ``a_0, ω_0, φ_0``, ``T, b, w``), read once per period so the stages
+    evaluate ``τ_w`` from registers."""
+    return (
+        G[i, 0, 0], G[i, 0, 1], G[i, 0, 2], G[i, 1, 0], G[i, 1, 1], G[i, 1, 2], G[i, 2, 0], G[i, 2, 1], G[i, 2, 2],
+        c[i, 0], c[i, 1], c[i, 2], amp[i, 0, 0], amp[i, 0, 1], amp[i, 0, 2],
+        omega[i, 0, 0], omega[i, 0, 1], omega[i, 0, 2], phase[i, 0, 0], phase[i, 0, 1], phase[i, 0, 2],
+        gm_T[i, 0], gm_T[i, 1], gm_T[i, 2], gm_b[i, 0], gm_b[i, 1], gm_b[i, 2], gm_w[i, 0], gm_w[i, 1], gm_w[i, 2],
+    )  # fmt: skip
+
+
+_NO_WAVES = (0.0,) * (9 * MAX_SINES)
+
+
+@numba.njit(cache=True, inline="always")
+def wave_params(kind, i, amp, omega, phase):
+    """Vehicle ``i``'s sinusoid slots as one tuple (slot ``k`` at ``9k``: ``a, ω, φ`` per axis),
+    read only for the kinds that loop over slots (zeros otherwise)."""
+    if kind != DK_WAVE and kind != DK_GENERAL:
+        return _NO_WAVES
+    return (
+        amp[i, 0, 0], amp[i, 0, 1], amp[i, 0, 2], omega[i, 0, 0], omega[i, 0, 1], omega[i, 0, 2],
+        phase[i, 0, 0], phase[i, 0, 1], phase[i, 0, 2],
+        amp[i, 1, 0], amp[i, 1, 1], amp[i, 1, 2], omega[i, 1, 0], omega[i, 1, 1], omega[i, 1, 2],
+        phase[i, 1, 0], phase[i, 1, 1], phase[i, 1, 2],
+        amp[i, 2, 0], amp[i, 2, 1], amp[i, 2, 2], omega[i, 2, 0], omega[i, 2, 1], omega[i, 2, 2],
+        phase[i, 2, 0], phase[i, 2, 1], phase[i, 2, 2],
+        amp[i, 3, 0], amp[i, 3, 1], amp[i, 3, 2], omega[i, 3, 0], omega[i, 3, 1], omega[i, 3, 2],
+        phase[i, 3, 0], phase[i, 3, 1], phase[i, 3, 2],
+        amp[i, 4, 0], amp[i, 4, 1], amp[i, 4, 2], omega[i, 4, 0], omega[i, 4, 1], omega[i, 4, 2],
+        phase[i, 4, 0], phase[i, 4, 1], phase[i, 4, 2],
+        amp[i, 5, 0], amp[i, 5, 1], amp[i, 5, 2], omega[i, 5, 0], omega[i, 5, 1], omega[i, 5, 2],
+        phase[i, 5, 0], phase[i, 5, 1], phase[i, 5, 2],
+        amp[i, 6, 0], amp[i, 6, 1], amp[i, 6, 2], omega[i, 6, 0], omega[i, 6, 1], omega[i, 6, 2],
+        phase[i, 6, 0], phase[i, 6, 1], phase[i, 6, 2],
+        amp[i, 7, 0], amp[i, 7, 1], amp[i, 7, 2], omega[i, 7, 0], omega[i, 7, 1], omega[i, 7, 2],
+        phase[i, 7, 0], phase[i, 7, 1], phase[i, 7, 2],
+    )  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def disturbance_value(kind, slots, p, wv, t, s):
+    """``τ_w`` at time ``t``, ``s`` into the period, as a tuple (3 floats), from the tuples of
+    :func:`disturbance_params` and :func:`wave_params`.
+
+    The terms each kind leaves out are identically zero, and the terms it keeps are evaluated in
+    the same order as in :func:`disturbance_force`, so the values are the same.
+    """
+    if kind == DK_NONE:
+        return 0.0, 0.0, 0.0
+    w0 = p[9]
+    w1 = p[10]
+    w2 = p[11]
+    if kind == DK_SINE1:
+        # The paper's load: axes 1 and 3 share one argument, so one sine serves both.
+        s02 = math.sin(p[15] * t + p[18])
+        if p[12] != 0.0:
+            w0 += p[12] * s02
+        if p[13] != 0.0:
+            w1 += p[13] * math.sin(p[16] * t + p[19])
+        if p[14] != 0.0:
+            w2 += p[14] * s02
+    elif kind == DK_WAVE or kind == DK_GENERAL:
+        for k in range(slots):
+            b = 9 * k
+            if wv[b] != 0.0:
+                w0 += wv[b] * math.sin(wv[b + 3] * t + wv[b + 6])
+            if wv[b + 1] != 0.0:
+                w1 += wv[b + 1] * math.sin(wv[b + 4] * t + wv[b + 7])
+            if wv[b + 2] != 0.0:
+                w2 += wv[b + 2] * math.sin(wv[b + 5] * t + wv[b + 8])
+    if kind == DK_GAUSS_MARKOV or kind == DK_GENERAL:
+        if p[24] != 0.0 or p[27] != 0.0:
+            e0 = math.exp(-s / p[21])
+            w0 += p[24] * e0 + p[21] * p[27] * (1.0 - e0)
+        if p[25] != 0.0 or p[28] != 0.0:
+            e1 = math.exp(-s / p[22])
+            w1 += p[25] * e1 + p[22] * p[28] * (1.0 - e1)
+        if p[26] != 0.0 or p[29] != 0.0:
+            e2 = math.exp(-s / p[23])
+            w2 += p[26] * e2 + p[23] * p[29] * (1.0 - e2)
+    return (
+        p[0] * w0 + p[1] * w1 + p[2] * w2,
+        p[3] * w0 + p[4] * w1 + p[5] * w2,
+        p[6] * w0 + p[7] * w1 + p[8] * w2,
+    )
+
+
+@numba.njit(cache=True)
+def disturbance_at(kind, slots, i, t, s, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+    """:func:`disturbance_value` for vehicle ``i`` of the arrays (the per-kind form, checked
+    against :func:`disturbance_force` by the tests)."""
+    p = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+    return disturbance_value(kind, slots, p, wave_params(kind, i, amp, omega, phase), t, s)
 
 
 @numba.njit(cache=True)

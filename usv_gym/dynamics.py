@@ -20,7 +20,13 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from usv_gym.disturbances import DisturbanceState, disturbance_force
+from usv_gym.disturbances import (
+    DisturbanceState,
+    disturbance_kinds,
+    disturbance_params,
+    disturbance_value,
+    wave_params,
+)
 from usv_gym.params import VesselParams
 
 __all__ = [
@@ -33,6 +39,8 @@ __all__ = [
     "expanded_terms",
     "kinetic_energy",
     "rk4_period",
+    "vessel_rates",
+    "rk4_vehicle",
     "plant_kernel",
 ]
 
@@ -147,80 +155,83 @@ def expanded_terms(nu: np.ndarray, p: VesselParams) -> ExpandedTerms:
 
 
 @numba.njit(cache=True)
-def _deriv(out, eta_psi, nu, tau_u, tau_r, tw, P):
-    """State derivative of eq. (1) for one vehicle, written as (11)-(12) solved for ``ν̇``."""
+def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
+    """``(ẋ, ẏ, ψ̇, u̇, v̇, ṙ)`` of eq. (1) for one vehicle, written as (11)-(12) solved for ``ν̇``.
+
+    Scalars in, a tuple out, so the RK4 stages stay in registers; ``P`` is the packed row
+    (:meth:`VesselParams.packed`).  This is the one compiled form of eq. (1): the engine, the
+    plant kernel and the benchmark's limit kernel all call it.
+    """
     m11, m22, m23, m33 = P[0], P[1], P[2], P[3]
-    u, v, r = nu[0], nu[1], nu[2]
     au, av, ar = abs(u), abs(v), abs(r)
     d11 = -(P[4] + P[5] * au + P[6] * u * u)
     d22 = -(P[7] + P[8] * av + P[9] * ar)
     d23 = -(P[10] + P[11] * av + P[12] * ar)
     d32 = -(P[13] + P[14] * av + P[15] * ar)
     d33 = -(P[16] + P[17] * av + P[18] * ar)
-    c = math.cos(eta_psi)
-    s = math.sin(eta_psi)
-    out[0] = u * c - v * s
-    out[1] = u * s + v * c
-    out[2] = r
+    c = math.cos(psi)
+    s = math.sin(psi)
     # Row 1 of eq. (1): m11 u̇ = (m22 v + m23 r) r - d11 u + τ_u + τ_wu.
-    out[3] = ((m22 * v + m23 * r) * r - d11 * u + tau_u + tw[0]) / m11
+    du = ((m22 * v + m23 * r) * r - d11 * u + tau_u + tw0) / m11
     # Rows 2-3: the (v, r) block [[m22, m23], [m23, m33]] solved in closed form (m̄33 = det).
-    rv = -m11 * u * r - (d22 * v + d23 * r) + tw[1]
-    rr = -(m22 - m11) * u * v - m23 * u * r - (d32 * v + d33 * r) + tau_r + tw[2]
+    rv = -m11 * u * r - (d22 * v + d23 * r) + tw1
+    rr = -(m22 - m11) * u * v - m23 * u * r - (d32 * v + d33 * r) + tau_r + tw2
     det = m22 * m33 - m23 * m23
-    out[4] = (m33 * rv - m23 * rr) / det
-    out[5] = (m22 * rr - m23 * rv) / det
+    return u * c - v * s, u * s + v * c, r, du, (m33 * rv - m23 * rr) / det, (m22 * rr - m23 * rv) / det
 
 
 @numba.njit(cache=True)
-def rk4_vehicle(x, tu, tr, t0, h, substeps, Pi, i, G, c, amp, omega, phase, gm_T, gm_b, gm_w, work):  # noqa: PLR0913
-    """Integrate vehicle ``i``'s state ``x = [η, ν]`` (6,) in place over one period ``h``.
+def rk4_vehicle(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, dp, wv):  # noqa: PLR0913
+    """A vehicle's state ``[η, ν]`` after one period ``h``: ``substeps`` RK4 steps, as a tuple.
 
-    ``τ`` is held (zero-order hold); the disturbance is evaluated at every RK4 stage time.
-    ``work`` is scratch space of shape (6, 6).
+    ``τ`` is held (zero-order hold); the disturbance (kind ``dk`` with ``slots`` sinusoid slots,
+    :func:`usv_gym.disturbances.disturbance_kinds`, terms ``dp`` and ``wv`` from
+    :func:`~usv_gym.disturbances.disturbance_params` and :func:`~usv_gym.disturbances.wave_params`)
+    is evaluated at every RK4 stage time.  The stages live in registers: nothing is read from or
+    written to memory until the period is done.
     """
     dt = h / substeps
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    tw = work[5, :3]
     for step in range(substeps):
         s0 = step * dt
         t = t0 + s0
-        disturbance_force(tw, i, t, s0, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-        _deriv(k1, x[2], x[3:], tu, tr, tw, Pi)
-        for j in range(6):
-            xs[j] = x[j] + 0.5 * dt * k1[j]
-        disturbance_force(tw, i, t + 0.5 * dt, s0 + 0.5 * dt, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-        _deriv(k2, xs[2], xs[3:], tu, tr, tw, Pi)
-        for j in range(6):
-            xs[j] = x[j] + 0.5 * dt * k2[j]
-        _deriv(k3, xs[2], xs[3:], tu, tr, tw, Pi)
-        for j in range(6):
-            xs[j] = x[j] + dt * k3[j]
-        disturbance_force(tw, i, t + dt, s0 + dt, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-        _deriv(k4, xs[2], xs[3:], tu, tr, tw, Pi)
-        for j in range(6):
-            x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t, s0)
+        a0, a1, a2, a3, a4, a5 = vessel_rates(x2, x3, x4, x5, tu, tr, w0, w1, w2, Pi)
+        w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t + 0.5 * dt, s0 + 0.5 * dt)
+        b0, b1, b2, b3, b4, b5 = vessel_rates(
+            x2 + 0.5 * dt * a2, x3 + 0.5 * dt * a3, x4 + 0.5 * dt * a4, x5 + 0.5 * dt * a5, tu, tr, w0, w1, w2, Pi
+        )
+        c0, c1, c2, c3, c4, c5 = vessel_rates(
+            x2 + 0.5 * dt * b2, x3 + 0.5 * dt * b3, x4 + 0.5 * dt * b4, x5 + 0.5 * dt * b5, tu, tr, w0, w1, w2, Pi
+        )
+        w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t + dt, s0 + dt)
+        d0, d1, d2, d3, d4, d5 = vessel_rates(
+            x2 + dt * c2, x3 + dt * c3, x4 + dt * c4, x5 + dt * c5, tu, tr, w0, w1, w2, Pi
+        )
+        g = dt / 6.0
+        x0 += g * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        x1 += g * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        x2 += g * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        x3 += g * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        x4 += g * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+        x5 += g * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+    return x0, x1, x2, x3, x4, x5
 
 
 @numba.njit(cache=True)
-def plant_kernel(eta, nu, tau, t0, h, substeps, P, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+def plant_kernel(eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
     """Integrate ``N`` vehicles over one control period ``h`` with ``substeps`` RK4 steps, in place.
 
-    This is the plant alone (the benchmark's machine limit). ``P`` is ``(N, 19)``
-    (:meth:`VesselParams.packed`), ``t0`` is ``(N,)``.
+    This is the plant alone. ``P`` is ``(N, 19)`` (:meth:`VesselParams.packed`), ``t0`` is
+    ``(N,)``, ``dk`` and ``slots`` (N,) the disturbance kinds
+    (:func:`usv_gym.disturbances.disturbance_kinds`).
     """
-    x = np.empty(6)
-    work = np.empty((6, 6))
     for i in range(eta.shape[0]):
-        for j in range(3):
-            x[j] = eta[i, j]
-            x[3 + j] = nu[i, j]
-        rk4_vehicle(
-            x, tau[i, 0], tau[i, 1], t0[i], h, substeps, P[i], i, G, c, amp, omega, phase, gm_T, gm_b, gm_w, work
-        )
-        for j in range(3):
-            eta[i, j] = x[j]
-            nu[i, j] = x[3 + j]
+        dp = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+        wv = wave_params(dk[i], i, amp, omega, phase)
+        x = rk4_vehicle(eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2], tau[i, 0], tau[i, 1], t0[i], h,
+                        substeps, P[i], dk[i], slots[i], dp, wv)  # fmt: skip
+        eta[i, 0], eta[i, 1], eta[i, 2] = x[0], x[1], x[2]
+        nu[i, 0], nu[i, 1], nu[i, 2] = x[3], x[4], x[5]
 
 
 def rk4_period(
@@ -246,9 +257,10 @@ def rk4_period(
     """
     e = np.array(eta, dtype=np.float64, copy=True)
     v = np.array(nu, dtype=np.float64, copy=True)
+    dk, slots = disturbance_kinds(dist)
     plant_kernel(
         e, v, np.ascontiguousarray(tau, dtype=np.float64), np.ascontiguousarray(t0, dtype=np.float64),
-        float(h), int(substeps), P, dist.G, dist.c, dist.amp, dist.omega, dist.phase,
+        float(h), int(substeps), P, dk, slots, dist.G, dist.c, dist.amp, dist.omega, dist.phase,
         dist.gm_T, dist.gm_b, dist.gm_w,
     )  # fmt: skip
     return e, v

@@ -254,3 +254,68 @@ def test_fill_leaves_other_vehicles_alone():
     fill_state(PaperDisturbance(), st, 0, np.random.default_rng(0), PAPER_TABLE1, H)
     for k, v in before.items():
         np.testing.assert_array_equal(getattr(st, k)[1], v, err_msg=k)
+
+
+# -- the per-kind specialisation of the parametric form -----------------------------------------
+
+from usv_gym.disturbances import (  # noqa: E402
+    DK_CONSTANT,
+    DK_GAUSS_MARKOV,
+    DK_GENERAL,
+    DK_NONE,
+    DK_SINE1,
+    DK_WAVE,
+    disturbance_at,
+    disturbance_kinds,
+)
+
+_KIND_CASES = [
+    (NoDisturbance(), DK_NONE, 0),
+    (PaperDisturbance(), DK_SINE1, 1),
+    (PaperDisturbance(scale=0.0), DK_NONE, 1),
+    (ConstantDisturbance(force=(1.0, -2.0, 0.3)), DK_CONSTANT, 0),
+    (GaussMarkovDisturbance(mean=(0.5, 0.0, 0.1)), DK_GAUSS_MARKOV, 0),
+    (WaveDisturbance(n_components=3), DK_WAVE, 3),
+    (WaveDisturbance(n_components=8, rms=(0.0, 0.4, 0.1)), DK_WAVE, 8),
+    (WaveDisturbance(n_components=1), DK_WAVE, 1),  # one slot, axes 1 and 3 not in phase
+]
+
+
+@pytest.mark.parametrize(("dist", "kind", "slots"), _KIND_CASES)
+def test_kind_read_from_arrays(dist, kind, slots):
+    """Each model's arrays are classified as the specialisation whose left-out terms are zero."""
+    st, _ = _state(dist, seed=3)
+    k, s = disturbance_kinds(st)
+    assert (int(k[0]), int(s[0])) == (kind, slots)
+
+
+def _general_state(seed: int) -> DisturbanceState:
+    """Sinusoids in slots 0-4 and a Gauss-Markov state at once (no model makes this; the arrays can)."""
+    st, _ = _state(WaveDisturbance(n_components=5, mean=(0.2, -0.1, 0.05)), seed=seed)
+    rng = np.random.default_rng(seed)
+    st.gm_T[0] = (5.0, 10.0, 20.0)
+    st.gm_b[0] = rng.normal(size=3)
+    st.gm_w[0] = rng.normal(size=3) * 0.1
+    st.gm_sigma_w[0] = 0.1
+    st.G[0] = rng.normal(size=(3, 3))
+    return st
+
+
+@pytest.mark.parametrize("case", [*range(len(_KIND_CASES)), "general"])
+def test_specialised_equals_general_form(case):
+    """disturbance_at (per kind) gives exactly the general form's τ_w = G[c + Σ a sin(ωt+φ) + b(t)]
+    at stage times over many periods, for every kind including the general one."""
+    if case == "general":
+        st = _general_state(7)
+        assert disturbance_kinds(st)[0][0] == DK_GENERAL
+    else:
+        st, rngs = _state(_KIND_CASES[case][0], seed=5)
+        st.advance(H, rngs)  # a Gauss-Markov state away from its initial draw
+    kind, slots = disturbance_kinds(st)
+    t = np.random.default_rng(1).uniform(0.0, 200.0, 300)
+    t_k = t - np.random.default_rng(2).uniform(0.0, H, 300)
+    s = t - t_k  # the time into the period exactly as the general form's caller forms it
+    want = _at_times(st, t, t_k)
+    got = np.array([disturbance_at(kind[0], slots[0], 0, ti, si, st.G, st.c, st.amp, st.omega, st.phase,
+                                   st.gm_T, st.gm_b, st.gm_w) for ti, si in zip(t, s, strict=True)])  # fmt: skip
+    np.testing.assert_array_equal(got, want)
