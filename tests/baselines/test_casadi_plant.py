@@ -16,9 +16,10 @@ from usv_gym.disturbances import (  # noqa: E402
     PaperDisturbance,
     WaveDisturbance,
     disturbance_force,
+    disturbance_kinds,
     fill_state,
 )
-from usv_gym.dynamics import _deriv, plant_kernel  # noqa: E402
+from usv_gym.dynamics import plant_kernel, vessel_rates  # noqa: E402
 from usv_gym.params import PAPER_TABLE1, SKJETNE_2004  # noqa: E402
 
 DISTURBANCES = [
@@ -50,8 +51,7 @@ def test_state_derivative_equals_compiled(vessel):
         x = _random_state(rng)
         tau = rng.uniform(-300, 300, 2)
         tw = rng.uniform(-50, 50, 3)
-        out = np.empty(6)
-        _deriv(out, x[2], x[3:], tau[0], tau[1], tw, P)
+        out = np.array(vessel_rates(x[2], x[3], x[4], x[5], tau[0], tau[1], tw[0], tw[1], tw[2], P))
         sym = np.asarray(ca.DM(cp.state_derivative(ca.DM(x), ca.DM(tau), ca.DM(tw), P))).ravel()
         np.testing.assert_allclose(sym, out, rtol=1e-13, atol=1e-12)
 
@@ -89,8 +89,9 @@ def test_period_equals_compiled_plant(dist, substeps):
         tau = rng.uniform(-200, 200, 2)
         t0 = float(rng.uniform(0, 50))
         eta, nu = x[None, :3].copy(), x[None, 3:].copy()
-        plant_kernel(eta, nu, tau[None], np.array([t0]), h, substeps, PAPER_TABLE1.packed()[None], st.G, st.c,
-                     st.amp, st.omega, st.phase, st.gm_T, st.gm_b, st.gm_w)  # fmt: skip
+        dk, slots = disturbance_kinds(st)
+        plant_kernel(eta, nu, tau[None], np.array([t0]), h, substeps, PAPER_TABLE1.packed()[None], dk, slots,
+                     st.G, st.c, st.amp, st.omega, st.phase, st.gm_T, st.gm_b, st.gm_w)  # fmt: skip
         ref = np.concatenate([eta[0], nu[0]])
         sym = np.asarray(F(x, tau, t0, PAPER_TABLE1.packed(), D)).ravel()
         np.testing.assert_allclose(sym, ref, rtol=1e-12, atol=1e-12)
