@@ -418,6 +418,24 @@ class Engine:
         Returns ``(obs, rep)``: float32 observations (N, 21) and the report rows (N, 34) (see
         ``R_*``); both are fresh arrays (inactive rows keep their last values).
         """
+        act, obs, rep = self.prepare_step(rngs, active)
+        ok = engine_step_packed(action, self.S, self.F, self.I, self.W, self.G, self.bnd, self.X, self.misc, act, obs,
+                                rep)  # fmt: skip
+        if not ok:
+            raise ValueError(f"action must be finite, got {action!r}")
+        self.obs, self.rep = obs, rep
+        return obs, rep
+
+    def prepare_step(
+        self, rngs: list[np.random.Generator], active: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Everything of :meth:`step` before the compiled call: the random draws and user
+        references of the coming period, and fresh ``(obs, rep)`` buffers.
+
+        Returns ``(active mask, obs, rep)``.  A caller fusing the compiled step into its own
+        kernel (``baselines.closed_loop``) calls this, then ``engine_step_packed`` on the packed
+        arrays, then stores ``(obs, rep)`` as :attr:`obs`, :attr:`rep`.
+        """
         act = self._all_active if active is None else np.asarray(active, dtype=np.bool_)
         d = self.dist
         # Random numbers in a fixed order per vehicle: the Gauss-Markov forcing (when due), then
@@ -441,11 +459,7 @@ class Engine:
         else:  # inactive rows keep their last values
             obs = self.obs.copy()
             rep = self.rep.copy()
-        ok = engine_step_packed(action, self.S, self.F, self.I, self.W, self.G, self.bnd, X, self.misc, act, obs, rep)
-        if not ok:
-            raise ValueError(f"action must be finite, got {action!r}")
-        self.obs, self.rep = obs, rep
-        return obs, rep
+        return act, obs, rep
 
     def report(self) -> tuple[np.ndarray, np.ndarray]:
         """The current ``(obs, rep)`` (as of the last reset or step)."""
