@@ -286,10 +286,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         if self._tau_ref is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        acts = np.asarray(actions)
-        if acts.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {acts.shape}")
-        a = validate_action(acts, (self.num_envs, 2))  # one vectorised check for the batch
+        a = validate_action(actions, (self.num_envs, 2))  # the shared check, before anything changes
         _, residual, inner = self.core.compose(self._tau_ref, a, self._scenarios)
         self._pending = (self._tau_ref, residual)
         self.venv.step_async(inner)

@@ -24,12 +24,13 @@ from typing import Any
 import numpy as np
 
 from baselines import kernels as BK
-from usv_gym.core import ControllerInput
+from usv_gym.core import OBS_DIM, ControllerInput
 from usv_gym.env import UnderactuatedUSVEnv
 from usv_gym.scenarios import Scenario
+from usv_gym.validation import check_episode_start, check_observation
 from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
-__all__ = ["read_env", "make_reader", "ReferenceController"]
+__all__ = ["NO_ENV", "read_env", "make_reader", "ReferenceController"]
 
 
 def _f64(a: np.ndarray) -> np.ndarray:
@@ -39,10 +40,28 @@ def _f64(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
+class _NoEnv:
+    """The explicit "no env" of a controller used only as a law, through ``step(ci, scenarios)``."""
+
+    def __repr__(self) -> str:
+        return "NO_ENV"
+
+    def __reduce__(self):
+        return "NO_ENV"
+
+
+#: Pass as ``env`` to use a controller only through :meth:`ReferenceController.step` (its
+#: ``predict`` then refuses); anything else that is not an env is refused at construction.
+NO_ENV = _NoEnv()
+
+
 class _Reader:
     """``read_env`` for one env, with the kind of env worked out once (picklable)."""
 
     def __init__(self, env: Any) -> None:
+        if env is NO_ENV:
+            self.mode, self.target, self.n, self.trusted = "none", None, 0, True
+            return
         direct = getattr(env, "controller_input", None)  # the native vector env and its SB3 adapter
         if hasattr(env, "env_method") and hasattr(env, "get_attr") and direct is None:  # SB3 VecEnv
             self.mode, self.target = "sb3", env
@@ -52,11 +71,40 @@ class _Reader:
             base = getattr(env, "unwrapped", env)
             self.mode = "many" if hasattr(base, "scenarios") else "one"
             self.target = base
+        self.n = self._check(env)
         # The project's own envs hand out fresh C-contiguous float64 copies; others are converted.
         self.trusted = self.mode == "sb3" or isinstance(self.target, (UnderactuatedUSVEnv, UnderactuatedUSVVectorEnv))
 
+    def _check(self, env: Any) -> int:
+        """The number of vehicles of ``env``, or a ``ValueError`` when ``env`` does not speak the
+        protocol (checked at construction, so a wrong env never reaches a step)."""
+        what = (
+            "a controller needs an UnderactuatedUSV-v0 env (possibly wrapped), an SB3 VecEnv of them or the "
+            "native vector env"
+        )
+        target = self.target
+        try:
+            if self.mode == "sb3":
+                scenarios = target.get_attr("scenario")
+                n = int(target.num_envs)
+            elif self.mode == "many":
+                scenarios = list(target.scenarios)
+                n = len(scenarios)
+            else:
+                scenarios = [target.scenario]
+                n = 1
+                if not callable(getattr(target, "controller_input", None)):
+                    raise AttributeError("controller_input")
+        except (AttributeError, TypeError) as exc:
+            raise ValueError(f"{what}; got {_describe(env)} (it has no {exc})") from None
+        if len(scenarios) != n or not all(isinstance(s, Scenario) for s in scenarios):
+            raise ValueError(f"{what}; got {_describe(env)}, whose scenarios are {scenarios!r:.200}")
+        return n
+
     def __call__(self) -> tuple[ControllerInput, list[Scenario]]:
         env = self.target
+        if self.mode == "none":
+            raise ValueError("this controller was built with env=NO_ENV: use step(ci, scenarios), not predict()")
         if self.mode == "one":
             ci, scenarios = env.controller_input(), [env.scenario]
         elif self.mode == "many":
@@ -68,6 +116,12 @@ class _Reader:
         if not self.trusted:  # another implementation of the protocol: make the arrays kernel-ready
             ci = ControllerInput(*(_f64(a) for a in ci))
         return ci, scenarios
+
+
+def _describe(env: Any) -> str:
+    spec = getattr(env, "spec", None)
+    name = getattr(spec, "id", None)
+    return f"{type(env).__name__}" + (f" ({name})" if name else "") if env is not None else "None"
 
 
 def make_reader(env: Any) -> Callable[[], tuple[ControllerInput, list[Scenario]]]:
@@ -221,11 +275,19 @@ class ReferenceController:
 
         ``observation`` only fixes the batch shape: the controller reads the measured state and
         time through :func:`read_env` (a model-based controller needs ``η`` and ``t``, which the
-        observation deliberately omits).
+        observation deliberately omits).  It must still be the env's: ``(21,)`` on a single env,
+        ``(N, 21)`` on ``N`` envs, real and finite (``ValueError`` otherwise, before anything
+        changes); ``episode_start`` is ``N`` booleans.  Before the env's first reset there is no
+        measurement: ``gymnasium.error.ResetNeeded``.
         """
-        obs = np.asarray(observation)
-        ci, scenarios = self._read()
-        action = self._step(ci, scenarios, episode_start)[1]
-        if obs.ndim == 1:
+        n = self._read.n
+        if self._read.mode == "none":
+            self._read()  # the clear refusal
+        # Checked before anything is read or advanced: a refused call changes nothing.
+        check_observation(observation, n, OBS_DIM)
+        start = check_episode_start(episode_start, n)
+        ci, scenarios = self._read()  # ResetNeeded before the env's first reset
+        action = self._step(ci, scenarios, start)[1]
+        if np.ndim(observation) == 1:
             return action[0], state
         return action, state

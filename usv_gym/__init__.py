@@ -37,13 +37,17 @@ if ENV_ID not in registry:
 
 
 def make(scenario: str | Scenario = "paper", **kwargs):
-    """``gym.make(ENV_ID, ...)`` with ``max_episode_steps`` set to the scenario's horizon."""
+    """``gym.make(ENV_ID, ...)`` with ``max_episode_steps`` set to the scenario's horizon, and
+    :class:`usv_gym.env.EpisodeGuard` outermost: ``step()`` after any episode end, a truncation
+    by the time limit included, raises ``ResetNeeded``."""
     import gymnasium as gym
+
+    from usv_gym.env import EpisodeGuard
 
     overrides = {k: v for k, v in kwargs.items() if k in Scenario.__dataclass_fields__}
     steps = get_scenario(scenario, **overrides).horizon_steps
     kwargs.setdefault("max_episode_steps", steps)
-    return gym.make(ENV_ID, scenario=scenario, **kwargs)
+    return EpisodeGuard(gym.make(ENV_ID, scenario=scenario, **kwargs))
 
 
 def make_sb3_vec(num_envs: int, *, seed: int | None = None, **kwargs):

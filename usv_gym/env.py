@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -10,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from usv_gym import validation as V
 from usv_gym.bounds import Z_CLIP
 from usv_gym.core import (
     FAULTS,
@@ -40,7 +40,7 @@ from usv_gym.core import (
 )
 from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
 
-__all__ = ["UnderactuatedUSVEnv", "validate_action", "observation_bounds"]
+__all__ = ["UnderactuatedUSVEnv", "EpisodeGuard", "validate_action", "observation_bounds"]
 
 
 def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
@@ -51,21 +51,15 @@ def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
 
 
 def validate_action(action: Any, shape: tuple[int, ...] = (2,)) -> np.ndarray:
-    """The action as float64 of ``shape``, clipped to [-1, 1]; NaN/inf or a wrong shape raise."""
-    raw = np.asarray(action)
-    if raw.dtype.kind not in "fiu":  # bools, complex numbers, strings and objects are refused
-        raise ValueError(f"action must be real numbers with shape {shape}, got dtype {raw.dtype}: {action!r}")
-    if raw.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got shape {raw.shape}: {action!r}")
-    if shape == (2,):  # the env's own case, on two Python floats (no array temporaries)
-        a0, a1 = float(raw[0]), float(raw[1])
-        if not (math.isfinite(a0) and math.isfinite(a1)):
-            raise ValueError(f"action must be finite, got {action!r}")
-        return np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)])
-    a = raw.astype(np.float64)
-    if not np.isfinite(a).all():
-        raise ValueError(f"action must be finite, got {action!r}")
-    return np.clip(a, -1.0, 1.0)
+    """The action as float64 of ``shape`` ((2,) or (N, 2)), clipped to [-1, 1]; NaN/inf, a wrong
+    shape, booleans or complex numbers raise (:func:`usv_gym.validation.check_action`)."""
+    if len(shape) == 1:
+        if shape != (2,):
+            raise ValueError(f"an action has shape (2,) or (N, 2), not {shape}")
+        return V.check_action(action)
+    if len(shape) != 2 or shape[1] != 2:
+        raise ValueError(f"an action has shape (2,) or (N, 2), not {shape}")
+    return V.check_action(action, shape[0])
 
 
 def row_info(rep: np.ndarray, i: int, fault: str | None) -> dict[str, Any]:
@@ -115,7 +109,8 @@ class UnderactuatedUSVEnv(gym.Env):
     ------------
     ``Box(-1, 1, (2,), float32)``: ``[τ_u, τ_r] = sat(a ∘ scale)`` with the scenario's
     ``Actuator`` (``scale`` in N and N·m, optional saturation ``limit``).  Actions outside
-    ``[-1, 1]`` are clipped; NaN/inf or a wrong shape raise ``ValueError``.
+    ``[-1, 1]`` are clipped; NaN/inf, a wrong shape, booleans or complex numbers raise
+    ``ValueError`` and change nothing (the random generator included).
 
     Observation Space
     -----------------
@@ -185,17 +180,9 @@ class UnderactuatedUSVEnv(gym.Env):
         **overrides: Any,
     ) -> None:
         self.base_scenario = get_scenario(scenario, **overrides)
-        if sampler is True:
-            sampler = ScenarioSampler()
-        if sampler is not None and sampler is not False and not isinstance(sampler, ScenarioSampler):
-            raise ValueError(f"sampler must be a ScenarioSampler, True or None, got {sampler!r}")
-        self.sampler = sampler or None
-        if not isinstance(terminate_on_violation, bool):
-            raise ValueError(f"terminate_on_violation must be a bool, got {terminate_on_violation!r}")
-        self.terminate_on_violation = terminate_on_violation
-        reward_weights = RewardWeights() if reward_weights is None else reward_weights
-        if not isinstance(reward_weights, RewardWeights):
-            raise ValueError(f"reward_weights must be a RewardWeights, got {reward_weights!r}")
+        self.sampler = V.check_sampler(sampler)
+        self.terminate_on_violation = V.check_bool("terminate_on_violation", terminate_on_violation)
+        reward_weights = V.check_reward_weights(reward_weights)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -207,6 +194,7 @@ class UnderactuatedUSVEnv(gym.Env):
         self.observation_space = spaces.Box(low, high, (OBS_DIM,), np.float32)
         self._needs_reset = True
         self._horizon_steps = self.base_scenario.horizon_steps
+        self._was_reset = False
         self._history: list[dict] = []
         self._renderer = None
 
@@ -217,20 +205,27 @@ class UnderactuatedUSVEnv(gym.Env):
         return self.engine.scenarios[0]
 
     def controller_input(self) -> ControllerInput:
-        """Measured ``t, η, ν`` and the last applied ``τ``, each with a leading axis of 1."""
+        """Measured ``t, η, ν`` and the last applied ``τ``, each with a leading axis of 1
+        (``ResetNeeded`` before the first reset: there is no measurement yet)."""
+        if not self._was_reset:
+            raise ResetNeeded("call reset() before reading the env's measurement (controller_input)")
         return self.engine.controller_input()
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        # Options are checked before the seed is taken: a refused reset changes nothing.
+        options = V.check_reset_options(options)
+        chosen = get_scenario(options["scenario"]) if "scenario" in options else None
         super().reset(seed=seed)
         scenario = self.base_scenario
-        if options and "scenario" in options:
-            scenario = get_scenario(options["scenario"])
+        if chosen is not None:
+            scenario = chosen
         elif self.sampler is not None:
             scenario = self.sampler.sample(self.np_random)
         self.engine.reset_vehicle(0, scenario, self.np_random)
         self._horizon_steps = scenario.horizon_steps
         self._needs_reset = False
+        self._was_reset = True
         obs, rep = self.engine.report()
         info = row_info(rep, 0, None)
         self._history = [info] if self.render_mode else []
@@ -253,7 +248,7 @@ class UnderactuatedUSVEnv(gym.Env):
         # The env ends its own episode at the scenario's horizon, whatever dt is (a registered
         # step count would cut a finer-period episode short).
         truncated = not terminated and int(self.engine.k[0]) >= self._horizon_steps
-        self._needs_reset = terminated
+        self._needs_reset = terminated or truncated  # step() after any episode end raises
         if self.render_mode:
             self._history.append(info)
             if self.render_mode == "human":
@@ -279,3 +274,27 @@ class UnderactuatedUSVEnv(gym.Env):
         state = self.__dict__.copy()
         state["_renderer"] = None
         return state
+
+
+class EpisodeGuard(gym.Wrapper):
+    """Refuses ``step()`` after any episode end, truncation included, until ``reset()``.
+
+    The env itself knows when it terminates but not when Gymnasium's ``TimeLimit`` truncates, so
+    ``gym.make`` puts this outermost (it is registered as an additional wrapper).
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self._ended = True
+
+    def reset(self, **kwargs):
+        out = self.env.reset(**kwargs)
+        self._ended = False
+        return out
+
+    def step(self, action):
+        if self._ended:
+            raise ResetNeeded("the episode has ended (terminated or truncated); call reset() before step()")
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._ended = terminated or truncated
+        return obs, reward, terminated, truncated, info

@@ -23,6 +23,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from usv_gym.core import ControllerInput
+from usv_gym.validation import check_action
 from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
 __all__ = ["SB3VectorAdapter", "make_sb3_vec"]
@@ -60,7 +61,8 @@ class SB3VectorAdapter(VecEnv):
         return [None if seed is None else seed + i for i in range(self.num_envs)]
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 2)
+        # Checked here, not reshaped: a (2, N) batch is refused rather than silently transposed.
+        self._actions = check_action(actions, self.num_envs, clip=False)
 
     def step_wait(self):
         obs, reward, term, trunc, info = self.venv.step(self._actions)

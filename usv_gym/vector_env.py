@@ -19,6 +19,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from usv_gym import validation as V
 from usv_gym.core import (
     FAULTS,
     OBS_DIM,
@@ -71,13 +72,10 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
             raise ValueError("the vector env does not render; use the single env with render_mode='rgb_array'")
         if max_episode_steps is not None and (not isinstance(max_episode_steps, int) or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be an int >= 1 or None, got {max_episode_steps!r}")
-        if not isinstance(terminate_on_violation, bool):
-            raise ValueError(f"terminate_on_violation must be a bool, got {terminate_on_violation!r}")
         self.base_scenario = get_scenario(scenario, **overrides)
-        self.sampler = ScenarioSampler() if sampler is True else (sampler or None)
-        if self.sampler is not None and not isinstance(self.sampler, ScenarioSampler):
-            raise ValueError(f"sampler must be a ScenarioSampler, True or None, got {sampler!r}")
-        reward_weights = RewardWeights() if reward_weights is None else reward_weights
+        self.sampler = V.check_sampler(sampler)
+        terminate_on_violation = V.check_bool("terminate_on_violation", terminate_on_violation)
+        reward_weights = V.check_reward_weights(reward_weights)
         self.num_envs = num_envs
         self.terminate_on_violation = terminate_on_violation
         self.max_episode_steps = max_episode_steps
@@ -99,13 +97,17 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         return self.engine.scenarios
 
     def controller_input(self) -> ControllerInput:
+        """Measured ``t, η, ν`` and the last applied ``τ`` of every env (``ResetNeeded`` before
+        the first reset: there is no measurement yet)."""
+        if self._rngs is None:
+            raise ResetNeeded("call reset() before reading the env's measurement (controller_input)")
         return self.engine.controller_input()
 
     # -- Gymnasium API ---------------------------------------------------------------------------
-    def _reset_one(self, i: int, options: dict | None) -> None:
+    def _reset_one(self, i: int, chosen: Scenario | None) -> None:
         scen = self.base_scenario
-        if options and "scenario" in options:
-            scen = get_scenario(options["scenario"])
+        if chosen is not None:
+            scen = chosen
         elif self.sampler is not None:
             scen = self.sampler.sample(self._rngs[i])
         self.engine.reset_vehicle(i, scen, self._rngs[i], fresh=False)
@@ -113,14 +115,23 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         n = self.num_envs
+        # Everything is checked before the generators are touched: a refused reset changes nothing.
+        options = V.check_reset_options(options)
+        chosen = get_scenario(options["scenario"]) if "scenario" in options else None
         if seed is None:
             seeds: list[int | None] = [None] * n
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)
+            try:
+                seeds = list(seed)
+            except TypeError:
+                raise ValueError(f"reset(seed=...) needs an int, None or {n} seeds, got {seed!r}") from None
             if len(seeds) != n:
                 raise ValueError(f"reset(seed=...) needs {n} seeds, got {len(seeds)}")
+            for s in seeds:
+                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
+                    raise ValueError(f"reset(seed=...) seeds must be non-negative ints or None, got {s!r}")
         if self._rngs is None:
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         else:
@@ -130,7 +141,7 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         self.engine.obs = self.engine.obs.copy()
         self.engine.rep = self.engine.rep.copy()
         for i in range(n):
-            self._reset_one(i, options)
+            self._reset_one(i, chosen)
         self._done[:] = False
         obs, rep = self.engine.report()
         return obs.copy(), self._infos(rep, np.zeros(n, dtype=np.int64))
@@ -138,12 +149,7 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
     def step(self, actions):
         if self._rngs is None:
             raise ResetNeeded("call reset() before step()")
-        a = np.ascontiguousarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape {(self.num_envs, 2)}, got {a.shape}")
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()
-            raise ValueError(f"actions must be finite; envs {bad} got {a[bad].tolist()}")
+        a = V.check_action(actions, self.num_envs, clip=False)  # the kernel clips
         # Next-step autoreset: the envs that ended last step restart now instead of stepping.
         restarted = self._done.copy()
         for i in np.flatnonzero(restarted):

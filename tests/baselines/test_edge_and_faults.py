@@ -9,6 +9,7 @@ import pytest
 
 import usv_gym
 from baselines import ANNC, MBC
+from baselines.policy import NO_ENV
 from tests.baselines.helpers import ENV_ID
 from usv_gym.core import ControllerInput, time_functions
 from usv_gym.scenarios import get_scenario
@@ -52,7 +53,7 @@ def test_error_on_or_past_the_bound_is_saturated_and_flagged(cls, axis, side, fa
     low, up = _bounds()
     e = np.zeros(3)
     e[axis] = factor * (up[axis] if side > 0 else -low[axis])
-    ctrl = cls(None)
+    ctrl = cls(NO_ENV)
     tau = ctrl.step(_ci(e), [SCEN])
     assert tau.shape == (1, 2) and np.all(np.isfinite(tau))
     expected = np.zeros(3, dtype=bool)
@@ -66,7 +67,7 @@ def test_error_just_inside_the_edge_is_not_flagged(cls):
     """Control case: at 0.99 of every bound (inside (1 − edge) = 0.999) nothing is flagged and τ is finite."""
     low, up = _bounds()
     for e in (0.99 * up, -0.99 * low):
-        ctrl = cls(None)
+        ctrl = cls(NO_ENV)
         tau = ctrl.step(_ci(e), [SCEN])
         assert np.all(np.isfinite(tau))
         assert not ctrl.diagnostics["edge_saturated"].any()
@@ -82,7 +83,7 @@ def test_position_error_past_the_edge_is_clipped_to_the_edge(cls, axis):
     for factor in (1.0, 1.5, 10.0):
         e = np.zeros(3)
         e[axis] = factor * up[axis]
-        taus.append(cls(None).step(_ci(e), [SCEN]))
+        taus.append(cls(NO_ENV).step(_ci(e), [SCEN]))
     np.testing.assert_array_equal(taus[0], taus[1])
     np.testing.assert_array_equal(taus[0], taus[2])
 
@@ -93,19 +94,19 @@ def test_saturated_vehicle_does_not_affect_the_rest_of_the_batch(cls):
     single-vehicle controller gives them."""
     low, up = _bounds()
     es = np.array([_inside([0.3, -0.4, -0.2]), [2.0 * up[0], 0.0, 0.0], _inside([-0.5, 0.6, 0.3])])
-    ctrl = cls(None)
+    ctrl = cls(NO_ENV)
     tau = ctrl.step(_ci(es), [SCEN] * 3)
     flags = ctrl.diagnostics["edge_saturated"]
     np.testing.assert_array_equal(flags, [[False] * 3, [True, False, False], [False] * 3])
     for i in (0, 2):
-        np.testing.assert_array_equal(tau[i], cls(None).step(_ci(es[i]), [SCEN])[0])
+        np.testing.assert_array_equal(tau[i], cls(NO_ENV).step(_ci(es[i]), [SCEN])[0])
 
 
 @CONTROLLERS
 def test_nan_in_controller_state_does_not_propagate(cls):
     """A NaN in the controller state (β, observer, weights) is caught after the RK4 advance: the vehicle's
     state is re-initialised, τ is finite and diagnostics['non_finite'] says so; the next step is clean."""
-    ctrl = cls(None)
+    ctrl = cls(NO_ENV)
     e = _inside([0.3, -0.4, -0.2])
     ctrl.step(_ci(e, t=5.0), [SCEN])
     assert not ctrl.diagnostics["edge_saturated"].any()
@@ -123,7 +124,7 @@ def test_nan_in_one_vehicle_leaves_the_other_untouched(cls):
     """Batch of 2 with NaN injected in vehicle 0's state: vehicle 0 is flagged and restarted, and vehicle 1's
     τ and flags equal, bit for bit, those of a controller that never saw the NaN, over several steps."""
     es = np.array([_inside([0.3, -0.4, -0.2]), _inside([-0.5, 0.6, 0.3])])
-    batch, alone = cls(None), cls(None)
+    batch, alone = cls(NO_ENV), cls(NO_ENV)
     tb, ta = np.zeros((2, 2)), np.zeros((1, 2))
     for k in range(5):
         t = 5.0 + 0.02 * k
@@ -146,7 +147,7 @@ def test_nan_in_one_vehicle_leaves_the_other_untouched(cls):
 def test_nan_measurement_gives_zero_finite_command(cls):
     """A NaN in the measured η gives τ = 0 (finite) flagged non_finite; the controller recovers at the
     next finite measurement (its state is restarted rather than poisoned)."""
-    ctrl = cls(None)
+    ctrl = cls(NO_ENV)
     e = _inside([0.3, -0.4, -0.2])
     ctrl.step(_ci(e, t=5.0), [SCEN])
     bad = _ci(e, t=5.02)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from baselines import ANNC, MBC, ANNCParams, MBCParams
+from baselines.policy import NO_ENV
 from baselines.rbf import grid_centres, rbf_features
 
 NAN, INF = math.nan, math.inf
@@ -25,7 +26,7 @@ def test_mbc_defaults_are_section_5():
     assert p.kd2 == (2.0, 2.0)
     assert (p.eps1, p.eps2) == (6.0, 4.0)
     assert (p.beta0, p.xi1_0, p.xi2_0) == (0.0, 0.0, (9.0, 2.0))
-    ctrl = MBC(None)
+    ctrl = MBC(NO_ENV)
     assert ctrl.params == p
     np.testing.assert_array_equal(ctrl.initial_state(2), [[0.0, 0.0, 9.0, 2.0]] * 2)
 
@@ -47,7 +48,7 @@ def test_annc_defaults_are_section_5():
     assert (p.eps1, p.eps2) == (6.0, 4.0)
     assert (p.u_width, p.vr_width, p.width_factor) == (0.4, 0.6, 1.0)
     assert (p.beta0, p.xi3_0, p.xi4_0) == (0.0, -2.0, (6.0, 9.0))
-    x0 = ANNC(None).initial_state(1)[0]
+    x0 = ANNC(NO_ENV).initial_state(1)[0]
     assert x0.shape == (4 + 9 + 60 + 60,)
     np.testing.assert_array_equal(x0[:4], [0.0, -2.0, 6.0, 9.0])
     np.testing.assert_array_equal(x0[4:], 0.0)
@@ -56,7 +57,7 @@ def test_annc_defaults_are_section_5():
 def test_annc_network_layout_is_section_5():
     """S_1: 9 centres evenly spaced on [−2.4, 0] with both endpoints; S_2 = S_3: 60 centres on the 6 × 10
     grid of [0, 1.5] × [−3, 4] (the default reading), endpoints included: 9 + 60 + 60 weights."""
-    ctrl = ANNC(None)
+    ctrl = ANNC(NO_ENV)
     assert ctrl.n_state == 133
     np.testing.assert_allclose(ctrl.c1[:, 0], np.linspace(-2.4, 0.0, 9), atol=1e-15)
     assert ctrl.c1.shape == (9, 1)
@@ -118,7 +119,7 @@ def test_valid_alternatives_are_accepted():
     other grids, numpy inputs (stored as float tuples)."""
     p = ANNCParams(width_factor=2.0, v_nodes=3, r_nodes=4, gamma=np.array([1.0, 2.0, 3.0]))
     assert p.gamma == (1.0, 2.0, 3.0) and isinstance(p.gamma[0], float)
-    ctrl = ANNC(None, p)
+    ctrl = ANNC(NO_ENV, p)
     assert ctrl.n_state == 4 + 9 + 2 * 12
     assert MBCParams(k1=np.array([1, 2, 3])).k1 == (1.0, 2.0, 3.0)
 
@@ -127,7 +128,7 @@ def test_valid_alternatives_are_accepted():
 def test_controllers_reject_foreign_params_and_bad_substeps(cls, other):
     """A controller refuses the other controller's params and substeps that are not ints ≥ 1."""
     with pytest.raises(ValueError, match="params"):
-        cls(None, other)
+        cls(NO_ENV, other)
     for bad in (0, -1, 2.0, True):
         with pytest.raises(ValueError, match="substeps"):
-            cls(None, substeps=bad)
+            cls(NO_ENV, substeps=bad)
