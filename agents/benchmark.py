@@ -20,6 +20,11 @@ the first report outside the bounds (over the episodes that violate); *RMS e_i* 
 *effort* = ∫(τ_u² + τ_r²)dt of the applied force; *min margin* = smallest per-axis margin (1 mid-band,
 0 on a bound, < 0 outside); *return* = Σ of the env's own reward.
 
+Each finished cell is appended to ``DIR/cells.jsonl`` (flushed and fsynced) as it finishes;
+``--resume`` keeps the cells already there (the seeds, step cap and steady-state start must be
+the same) and runs only the rest.  An agent whose files do not verify (:mod:`agents.io`) is
+skipped with one line saying why; the other policies run.
+
 ``--ray``: run each (policy, scenario) cell as a Ray task (``ray.init()`` locally, or at ADDRESS);
 needs ``pip install 'usv-gym[ray]'``.  The default is local and sequential.
 """
@@ -32,7 +37,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +45,7 @@ import numpy as np
 
 from agents import seeds as seeding
 from agents.evaluate import METRICS, PolicySpec, baseline_policy, evaluate, trained_policy
-from agents.io import read_meta
+from agents.io import AgentFileError, read_meta, verify_agent
 from usv_gym.scenarios import get_scenario
 
 __all__ = ["SUITES", "DEGRADED", "TRAINED_DIR", "find_agents", "run", "summarise", "target_check", "main"]
@@ -109,13 +114,38 @@ def run(
     ray_address: str | None = None,
     use_ray: bool = False,
     progress: bool = True,
+    done: dict[tuple[str, str], list[dict[str, Any]]] | None = None,
+    on_cell: Callable[[str, str, list[dict[str, Any]]], None] | None = None,
+    report: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every (policy, scenario) cell; rows of per-episode metrics."""
+    """Every (policy, scenario) cell; rows of per-episode metrics, in cell order.
+
+    ``done`` holds cells already finished (a resumed run): they are not run again.  ``on_cell``
+    is called with each cell as soon as it finishes (the CLI appends it to ``cells.jsonl``).  A
+    trained policy that fails to load (:class:`agents.io.AgentFileError`) is skipped with a line
+    to ``report`` (default stderr), and the other cells go on.
+    """
     from tqdm.auto import tqdm
 
+    from agents.io import AgentFileError
+
+    report = report or (lambda msg: print(msg, file=sys.stderr))
     cells = [(spec, scen) for scen in scenarios for spec in specs]
-    rows: list[dict[str, Any]] = []
-    if use_ray:
+    results: dict[tuple[str, str], list[dict[str, Any]]] = dict(done or {})
+    todo = [(spec, scen) for spec, scen in cells if (spec.name, scen) not in results]
+    failed: set[str] = set()
+
+    def finish(spec: PolicySpec, scen: str, rows: list[dict[str, Any]]) -> None:
+        results[(spec.name, scen)] = rows
+        if on_cell is not None:
+            on_cell(spec.name, scen, rows)
+
+    def skip(spec: PolicySpec, exc: BaseException) -> None:
+        if spec.name not in failed:
+            failed.add(spec.name)
+            report(f"skipping policy {spec.name}: it cannot be loaded: {' '.join(str(exc).split())}")
+
+    if use_ray and todo:
         try:
             import ray
         except ImportError:
@@ -124,26 +154,76 @@ def run(
         ray.init(address=ray_address, ignore_reinit_error=True)
         try:
             task = ray.remote(_cell)
-            pending = [task.remote(spec, scen, seeds, max_steps, t_steady) for spec, scen in cells]
+            pending = {task.remote(spec, scen, seeds, max_steps, t_steady): (spec, scen) for spec, scen in todo}
             with tqdm(total=len(pending), desc="cells", unit="cell", disable=not progress) as bar:
                 while pending:
-                    done, pending = ray.wait(pending, num_returns=1)
-                    rows.extend(ray.get(done[0]))
+                    ready, _ = ray.wait(list(pending), num_returns=1)
+                    spec, scen = pending.pop(ready[0])
+                    try:
+                        finish(spec, scen, ray.get(ready[0]))
+                    except AgentFileError as exc:  # Ray re-raises the task's error as an instance of its class
+                        skip(spec, exc)
                     bar.update(1)
         finally:
             if started_here:  # leave a cluster we did not start alone
                 ray.shutdown()
-        order = {(s.name, c): i for i, (s, c) in enumerate(cells)}
-        rows.sort(key=lambda r: (order[(r["policy"], r["scenario"])], r["seed"]))
-        return rows
-    total = sum(_steps(scen, max_steps) for _, scen in cells)
-    with tqdm(total=total, desc="benchmark", unit="step", disable=not progress) as bar:
-        for spec, scen in cells:
-            bar.set_postfix_str(f"{spec.name} on {scen}")
-            before = bar.n
-            rows.extend(_cell(spec, scen, seeds, max_steps, t_steady, bar))
-            bar.update(before + _steps(scen, max_steps) - bar.n)  # a faulted batch may end early
-    return rows
+    elif todo:
+        total = sum(_steps(scen, max_steps) for _, scen in todo)
+        with tqdm(total=total, desc="benchmark", unit="step", disable=not progress) as bar:
+            for spec, scen in todo:
+                bar.set_postfix_str(f"{spec.name} on {scen}")
+                before = bar.n
+                if spec.name not in failed:
+                    try:
+                        finish(spec, scen, _cell(spec, scen, seeds, max_steps, t_steady, bar))
+                    except AgentFileError as exc:
+                        skip(spec, exc)
+                bar.update(before + _steps(scen, max_steps) - bar.n)  # a faulted batch may end early
+    return [row for spec, scen in cells for row in results.get((spec.name, scen), [])]
+
+
+CELLS_FILE = "cells.jsonl"
+
+
+def _open_cells(out: Path, config: dict[str, Any], *, resume: bool) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """The cells already in ``out/cells.jsonl`` (``resume``), after checking they were run with the
+    same settings; without ``resume`` a fresh file is started."""
+    path = out / CELLS_FILE
+    if not resume or not path.exists():
+        if path.exists() and path.stat().st_size and not resume:
+            raise SystemExit(f"{path} holds the cells of an earlier run: add --resume to continue it, or use "
+                             "another --out")  # fmt: skip
+        _append(path, {"config": config}, fresh=True)
+        return {}
+    done: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    lines = path.read_text(encoding="utf-8").splitlines()
+    try:
+        head = json.loads(lines[0])["config"]
+    except (IndexError, KeyError, TypeError, json.JSONDecodeError):
+        raise SystemExit(
+            f"{path}: no settings line; not written by agents.benchmark (remove it to start afresh)"
+        ) from None
+    if head != config:
+        diff = sorted(k for k in set(head) | set(config) if head.get(k) != config.get(k))
+        raise SystemExit(f"--resume: {path} was run with other settings ({', '.join(diff)}); use the same "
+                         "arguments or another --out")  # fmt: skip
+    for k, line in enumerate(lines[1:], start=2):
+        try:
+            cell = json.loads(line)
+            done[(cell["policy"], cell["scenario"])] = cell["rows"]
+        except (json.JSONDecodeError, KeyError, TypeError):  # a line cut short by a crash: that cell runs again
+            print(f"{path}: line {k} is incomplete; its cell runs again", file=sys.stderr)
+    return done
+
+
+def _append(path: Path, obj: dict[str, Any], *, fresh: bool = False) -> None:
+    """One JSON line, flushed and fsynced, so a finished cell survives a crash."""
+    import os
+
+    with open(path, "w" if fresh else "a", encoding="utf-8") as fh:
+        fh.write(json.dumps(obj, default=str) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def _stats(values: list[float]) -> dict[str, float]:
@@ -372,6 +452,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--t-steady", type=float, default=30.0, help="steady state starts here (s)")
     p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                    help="run the cells as Ray tasks (local ray.init(), or at ADDRESS)")  # fmt: skip
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out: the cells in its cells.jsonl are kept")  # fmt: skip
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -387,19 +469,39 @@ def main(argv: list[str] | None = None) -> int:
             import ray  # noqa: F401
         except ImportError:
             raise SystemExit("--ray needs Ray, which is not installed: pip install 'usv-gym[ray]'") from None
-    agent_dirs = find_agents() if args.agents is None else [Path(a) for a in args.agents]
+    candidates = find_agents() if args.agents is None else [Path(a) for a in args.agents]
+    agent_dirs, trained = [], []
+    for d in candidates:  # every file and field checked before anything runs; a bad agent is skipped, said aloud
+        try:
+            verify_agent(d)
+            trained.append(trained_policy(d))
+            agent_dirs.append(d)
+        except AgentFileError as exc:
+            print(f"skipping agent {d}: {' '.join(str(exc).split())}", file=sys.stderr)
     seeds = seeding.eval_seeds(args.episodes)
     _check_seeds(agent_dirs, seeds)
     specs = [] if args.no_baselines else [baseline_policy("mbc"), baseline_policy("annc")]
-    specs += [trained_policy(d) for d in agent_dirs]
+    specs += trained
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise SystemExit(f"policy names must be unique, got {names}")
     scenarios = SUITES[args.suite]
     args.out.mkdir(parents=True, exist_ok=True)
+    settings = {"seeds": seeds, "max_steps": args.max_steps, "t_steady": args.t_steady}
+    done = _open_cells(args.out, settings, resume=args.resume)
+    if done:
+        print(f"--resume: {len(done)} finished cell(s) in {args.out / CELLS_FILE} are kept", file=sys.stderr)
+    cells_path = args.out / CELLS_FILE
+
+    def on_cell(policy: str, scenario: str, cell_rows: list[dict[str, Any]]) -> None:
+        _append(cells_path, {"policy": policy, "scenario": scenario, "rows": cell_rows})
+
     t0 = time.perf_counter()
     rows = run(specs, scenarios, seeds, max_steps=args.max_steps, t_steady=args.t_steady,
-               use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.no_progress)  # fmt: skip
+               use_ray=args.ray is not None, ray_address=args.ray or None, progress=not args.no_progress,
+               done=done, on_cell=on_cell)  # fmt: skip
+    if not rows:
+        raise SystemExit("no cell could be run (see the lines above)")
     wall = time.perf_counter() - t0
     cols = ["policy", "scenario", "seed", *METRICS, "wall_time_s"]
     with open(args.out / "episodes.csv", "w", newline="", encoding="utf-8") as fh:
@@ -425,5 +527,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def cli() -> int:
+    """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
+    from usv_gym.cli import run_cli
+
+    return run_cli(main, prog="python -m agents.benchmark")
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli())

@@ -9,7 +9,6 @@ reward terms.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -131,8 +130,10 @@ def baseline_policy(name: str) -> PolicySpec:
 
 
 def trained_policy(path: str | Path) -> PolicySpec:
+    from agents.io import read_meta
+
     path = Path(path)
-    meta = json.loads((path / "meta.json").read_text())
+    meta = read_meta(path)  # a clear AgentFileError for a missing or unreadable file
     return PolicySpec(
         name=meta.get("name", path.name), kind="trained", controller=meta.get("controller"), path=str(path)
     )

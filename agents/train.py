@@ -3,13 +3,16 @@
     python -m agents.train --algo sac --env UnderactuatedUSV-ResidualMBC-v0 --timesteps N --seed S --out DIR
     python -m agents.train --resume DIR [--timesteps TOTAL]
 
-``DIR`` receives ``model.zip``, ``vecnormalize.pkl``, ``meta.json`` (command lines, seed, algo, env
-id, timesteps, wall time, package versions, the resolved config), ``monitor/<rank>.monitor.csv``
-(the env's own return and episode cost, for learning curves), ``progress*.csv`` and ``tb/``
-(TensorBoard), and ``checkpoints/`` (model, ``VecNormalize`` statistics and, off-policy, the
-latest replay buffer).  ``--resume DIR`` continues from the last checkpoint with the saved run
-settings, keeping ``num_timesteps`` (``reset_num_timesteps=False``); ``--timesteps`` is then the
-new total.
+``DIR`` receives the agent in the pickle-free format of :mod:`agents.io` (``manifest.json``,
+``policy.npz``, ``vecnormalize.npz``, ``reference_actions.npz``, ``meta.json``: command lines,
+seed, algo, env id, timesteps, wall time, package versions, the resolved config),
+``monitor/<rank>.monitor.csv`` (the env's own return and episode cost, for learning curves),
+``progress*.csv`` and ``tb/`` (TensorBoard), and ``checkpoints/`` (SB3's model zip,
+``VecNormalize`` statistics and, off-policy, the latest replay buffer; each written to a
+temporary file, fsynced and renamed, the model last).  ``--resume DIR`` continues from the newest
+intact checkpoint (saying which it skipped and why) with the saved run settings, keeping
+``num_timesteps`` (``reset_num_timesteps=False``); ``--timesteps`` is then the new total.
+Checkpoints are SB3 pickles: ``--resume`` is for your own run directories only.
 """
 
 from __future__ import annotations
@@ -29,10 +32,10 @@ import numpy as np
 from agents import seeds as seeding
 from agents.config import ALGOS, ENV_IDS, AgentConfig, load_config
 from agents.envs import VecShaping, make_vec
-from agents.io import ALGO_CLASSES, META_FILE, VECNORM_FILE, save_agent
+from agents.io import ALGO_CLASSES, META_FILE, atomic_write, save_agent
 from agents.residual import ResidualVecEnv
 
-__all__ = ["build_env", "build_model", "train", "main", "versions", "latest_checkpoint"]
+__all__ = ["build_env", "build_model", "train", "main", "versions", "latest_checkpoint", "intact_checkpoint"]
 
 RUN_FILE = "run.json"
 
@@ -131,25 +134,82 @@ def _logger(out: Path, session: int):
 
 
 def _checkpoint_callback(cfg: AgentConfig, out: Path):
+    import pickle
+
     from stable_baselines3.common.callbacks import CheckpointCallback
 
-    class LatestBufferCheckpoint(CheckpointCallback):
-        """CheckpointCallback that keeps only the newest replay buffer (they are large)."""
+    class AtomicCheckpoint(CheckpointCallback):
+        """SB3's checkpoint names, each file written atomically (temporary file, fsync, rename),
+        the statistics and replay buffer before the model (a model file marks a complete
+        checkpoint), and only the newest replay buffer kept (they are large)."""
 
         def _on_step(self) -> bool:
-            ok = super()._on_step()
-            if self.save_replay_buffer and self.n_calls % self.save_freq == 0:
-                buffers = sorted(
-                    Path(self.save_path).glob("model_replay_buffer_*_steps.pkl"), key=lambda p: p.stat().st_mtime
-                )
-                for old in buffers[:-1]:
-                    old.unlink()
-            return ok
+            if self.n_calls % self.save_freq != 0:
+                return True
+            ck = Path(self.save_path)
+            ck.mkdir(parents=True, exist_ok=True)
+            n = self.num_timesteps
+            vn = self.model.get_vec_normalize_env()
+            if self.save_vecnormalize and vn is not None:
+                atomic_write(ck / f"model_vecnormalize_{n}_steps.pkl", lambda fh: pickle.dump(vn, fh))
+            buffer = getattr(self.model, "replay_buffer", None)
+            if self.save_replay_buffer and buffer is not None:
+                path = ck / f"model_replay_buffer_{n}_steps.pkl"
+                atomic_write(path, lambda fh: pickle.dump(buffer, fh, protocol=pickle.HIGHEST_PROTOCOL))
+                for old in ck.glob("model_replay_buffer_*_steps.pkl"):
+                    if old != path:
+                        old.unlink()
+            atomic_write(ck / f"model_{n}_steps.zip", lambda fh: self.model.save(fh))
+            return True
 
-    return LatestBufferCheckpoint(
+    return AtomicCheckpoint(
         save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1), save_path=str(out / "checkpoints"), name_prefix="model",
         save_replay_buffer=cfg.algo in ("sac", "td3"), save_vecnormalize=cfg.normalize is not None,
     )  # fmt: skip
+
+
+def _checkpoint_problem(out: Path, steps: int, path: Path, cfg: AgentConfig, cls) -> str | None:
+    """Why the checkpoint at ``steps`` cannot be resumed from (None: it is intact)."""
+    import pickle
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if cfg.normalize is not None:
+        vn = out / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
+        if not vn.exists():
+            return f"{vn.name} is missing (the run normalises observations; fresh statistics would change the policy)"
+        try:
+            with open(vn, "rb") as fh:
+                stats = pickle.load(fh)  # noqa: S301 - the run's own checkpoint (see the module docstring)
+        except Exception as exc:  # noqa: BLE001 - any failure means unreadable
+            return f"{vn.name} cannot be read ({type(exc).__name__}: {exc})"
+        if not isinstance(stats, VecNormalize):
+            return f"{vn.name} does not hold VecNormalize statistics"
+    try:
+        cls.load(path, device="cpu")
+    except Exception as exc:  # noqa: BLE001
+        return f"{path.name} cannot be read ({type(exc).__name__}: {exc or 'truncated or empty'})"
+    return None
+
+
+def intact_checkpoint(out: Path, cfg: AgentConfig, cls, *, report=None) -> tuple[int, Path]:
+    """``(num_timesteps, path)`` of the newest checkpoint that can be resumed from; each skipped
+    one is reported (``report``, default stderr) with the reason.  ``ValueError`` if none."""
+    report = report or (lambda msg: print(msg, file=sys.stderr))
+    ck = out / "checkpoints"
+    found = sorted(((int(m.group(1)), p) for p in ck.glob("model_*_steps.zip") if (m := _CKPT.match(p.name))),
+                   reverse=True)  # fmt: skip
+    if not found:
+        raise ValueError(f"{out}: --resume needs a checkpoint in {ck}, found none")
+    for k, (steps, path) in enumerate(found):
+        problem = _checkpoint_problem(out, steps, path, cfg, cls)
+        if problem is None:
+            if k:
+                report(f"{out}: resuming from the checkpoint at {steps} steps, the newest intact one")
+            return steps, path
+        report(f"{out}: skipping the checkpoint at {steps} steps: {problem}")
+    raise ValueError(f"{out}: none of the {len(found)} checkpoints in {ck} is intact (see above); "
+                     "start a new run with another --out")  # fmt: skip
 
 
 def train(
@@ -177,18 +237,19 @@ def train(
     sessions: list[dict[str, Any]] = []
     cls = algo_class or ALGO_CLASSES[cfg.algo]
     if resume:
-        run = json.loads(run_path.read_text())
+        run = _read_run(run_path)
         sessions = run["sessions"]
-        ck = latest_checkpoint(out)
-        if ck is None:
-            raise ValueError(f"{out}: --resume needs a checkpoint in {out / 'checkpoints'}, found none")
-        steps, ck_path = ck
+        steps, ck_path = intact_checkpoint(out, cfg, cls)
         vn = out / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
-        venv = build_env(cfg, seed=seed, out=out, resume=True, vecnormalize=vn if vn.exists() else None)
+        venv = build_env(cfg, seed=seed, out=out, resume=True, vecnormalize=vn if cfg.normalize is not None else None)
         model = cls.load(ck_path, env=venv, device="cpu")
         rb = out / "checkpoints" / f"model_replay_buffer_{steps}_steps.pkl"
-        if rb.exists() and hasattr(model, "load_replay_buffer"):
-            model.load_replay_buffer(rb)
+        if hasattr(model, "load_replay_buffer"):
+            try:
+                model.load_replay_buffer(rb)
+            except Exception as exc:  # noqa: BLE001 - a missing or unreadable buffer: said, then an empty one
+                print(f"{out}: no usable replay buffer for the checkpoint at {steps} steps ({type(exc).__name__}); "
+                      "continuing with an empty buffer", file=sys.stderr)  # fmt: skip
     else:
         venv = build_env(cfg, seed=seed, out=out)
         model = build_model(cfg, venv, seed=seed, algo_class=algo_class, algo_kwargs=algo_kwargs)
@@ -237,8 +298,6 @@ def train(
         "config_path": config_path,
         "config": cfg.to_dict(),
         "training_distribution": ek.mix or ek.scenario,
-        "model_file": "model.zip",
-        "vecnormalize_file": VECNORM_FILE,
         "torch_threads": 1,
     }
     save_agent(model, out, meta=meta)
@@ -274,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
         run_file = args.resume / RUN_FILE
         if not run_file.exists():
             raise SystemExit(f"--resume {args.resume}: no {RUN_FILE} there (not a directory written by agents.train)")
-        run = json.loads(run_file.read_text())
+        run = _read_run(run_file)
         algo, env_id, seed = run["algo"], run["env_id"], run["seed"]
         for flag, given, saved in (("--algo", args.algo, algo), ("--env", args.env, env_id)):
             if given is not None and given != saved:
@@ -300,6 +359,18 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _read_run(path: Path) -> dict[str, Any]:
+    """``run.json``, or a ``ValueError`` naming the file and what is wrong with it."""
+    try:
+        run = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: cannot be read as JSON ({exc})") from None
+    missing = [k for k in ("algo", "env_id", "seed", "sessions", "config") if not isinstance(run, dict) or k not in run]
+    if missing:
+        raise ValueError(f"{path}: fields {missing} are missing (not a run written by agents.train?)")
+    return run
+
+
 def _with_timesteps(cfg: AgentConfig, n: int) -> AgentConfig:
     import dataclasses
 
@@ -308,5 +379,12 @@ def _with_timesteps(cfg: AgentConfig, n: int) -> AgentConfig:
     return dataclasses.replace(cfg, n_timesteps=n)
 
 
+def cli() -> int:
+    """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
+    from usv_gym.cli import run_cli
+
+    return run_cli(main, prog="python -m agents.train")
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli())

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
+from usv_gym._numba_cache import NUMBA_CACHE_DIR  # first: before any kernel is decorated
 from usv_gym.bounds import PAPER_BOUNDS, PerformanceBounds
 from usv_gym.core import OBS_LAYOUT, ControllerInput, RewardWeights
 from usv_gym.disturbances import (
@@ -58,6 +59,7 @@ def make_sb3_vec(num_envs: int, *, seed: int | None = None, **kwargs):
 
 
 __all__ = [
+    "NUMBA_CACHE_DIR",
     "make_sb3_vec",
     "ENV_ID", "MAX_EPISODE_STEPS", "make", "VesselParams", "PAPER_TABLE1", "SKJETNE_2004",
     "PerformanceBounds", "PAPER_BOUNDS", "Scenario", "ScenarioSampler", "SensorNoise", "Actuator",

@@ -278,7 +278,25 @@ def main(argv: list[str] | None = None) -> int:
         metavar="STEPS",
         help="also train residual PPO for STEPS on 16 native envs and report the env's share of the time",
     )
+    ap.add_argument("--soak", type=int, default=0, metavar="STEPS",
+                    help="instead: a soak run of STEPS vector steps (NaNs, faults, memory growth)")  # fmt: skip
+    ap.add_argument("--soak-envs", type=int, default=64, metavar="N", help="envs in the soak run")
     args = ap.parse_args(argv)
+    if args.soak:
+        from usv_gym.soak import report, soak
+
+        result = soak(args.soak, num_envs=args.soak_envs)
+        print(report(result))
+        if args.json:
+            args.json.write_text(json.dumps({"soak": result}, indent=1) + "\n")
+        bad = (
+            "non_finite_obs",
+            "non_finite_reward",
+            "non_finite_info",
+            "bad_actions_accepted",
+            "state_changed_by_refusal",
+        )
+        return 1 if any(result[k] for k in bad) else 0
     quick = args.quick
     R = 1 if quick else args.repeats
     steps = 200 if quick else 20000
@@ -353,5 +371,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def cli() -> int:
+    """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
+    from usv_gym.cli import run_cli
+
+    return run_cli(main, prog="python -m usv_gym.bench")
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import textwrap
 from pathlib import Path
 
@@ -36,6 +37,22 @@ TINY_SAC = textwrap.dedent(f"""
       batch_size: 32
       use_sde: true
 """)
+
+
+def rewrite_agent(path: Path, *, manifest: dict | None = None, meta: dict | None = None) -> None:
+    """Change fields of an agent's manifest and meta.json and re-hash, as a consistent forger would."""
+    from agents.io import MANIFEST_FILE, META_FILE, sha256
+
+    man = json.loads((path / MANIFEST_FILE).read_text())
+    man.update(manifest or {})
+    if meta:
+        m = json.loads((path / META_FILE).read_text())
+        m.update(meta)
+        (path / META_FILE).write_text(json.dumps(m))
+    for name in man["files"]:
+        if (path / name).exists():
+            man["files"][name] = {"sha256": sha256(path / name), "bytes": (path / name).stat().st_size}
+    (path / MANIFEST_FILE).write_text(json.dumps(man))
 
 
 def write_config(tmp: Path, text: str, name: str) -> Path:

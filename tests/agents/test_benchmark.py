@@ -127,3 +127,34 @@ def test_an_episode_does_not_depend_on_the_rest_of_the_batch(tiny_agent):
     alone = evaluate(spec, "paper-noisy", [1_000_000_001], max_steps=60)
     keys = ("episode_cost", "effort", "min_margin", "env_return")
     assert {k: batch[1][k] for k in keys} == {k: alone[0][k] for k in keys}
+
+
+def test_benchmark_writes_cells_as_it_goes_resumes_and_skips_a_broken_agent(tmp_path, tiny_agent, capsys):
+    """A corrupt agent is skipped with one line naming its file while the others run; each finished cell is in
+    cells.jsonl; after a crash (cells.jsonl cut to two cells and half a line) --resume keeps those cells as they
+    were and runs only the rest; without --resume an existing run is not overwritten."""
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(tiny_agent, broken)
+    (broken / "policy.npz").write_bytes((broken / "policy.npz").read_bytes()[:50])
+    out = tmp_path / "bench"
+    args = ["--out", str(out), "--suite", "tiny", "--episodes", "1", "--max-steps", "20", "--t-steady", "0.2",
+            "--agents", str(tiny_agent), str(broken), "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert f"skipping agent {broken}" in err and "policy.npz" in err
+    lines = (out / "cells.jsonl").read_text().splitlines()
+    assert len(lines) == 1 + 6  # settings, then 3 policies x 2 scenarios
+    kept = [json.loads(x) for x in lines[1:3]]
+    (out / "cells.jsonl").write_text("\n".join(lines[:3]) + "\n" + lines[3][:25])
+    with pytest.raises(SystemExit, match="--resume"):
+        main(args)
+    assert main([*args, "--resume"]) == 0
+    rows = json.loads((out / "episodes.json").read_text())
+    assert len(rows) == 6
+    for cell in kept:  # the kept cells are the recorded ones, not recomputed (wall times equal)
+        got = [r for r in rows if (r["policy"], r["scenario"]) == (cell["policy"], cell["scenario"])]
+        assert [r["wall_time_s"] for r in got] == [r["wall_time_s"] for r in cell["rows"]]
+    with pytest.raises(SystemExit, match="other settings"):
+        main([*args[:-1], "--max-steps", "21", "--no-progress", "--resume"])

@@ -71,7 +71,7 @@ def test_sweep_trains_evaluates_aggregates_and_skips_finished_runs(tmp_path):
     assert set(agg["sweep"]["wall_times_s"]["ppo-tiny"]) == {"11", "12"}
     done = json.loads((out / "runs" / "ppo-tiny" / "seed-11" / sw.DONE_FILE).read_text())
     assert done["num_timesteps"] == 128 and done["cpu_time_s"] > 0 and not done["resumed"]
-    model = out / "runs" / "ppo-tiny" / "seed-11" / "model.zip"
+    model = out / "runs" / "ppo-tiny" / "seed-11" / "policy.npz"
     mtime = model.stat().st_mtime_ns
     s2 = sw.run_sweep(spec, out, use_ray=False, report=lambda _: None)
     assert [r["status"] for r in s2["trained"]] == ["skipped", "skipped"]

@@ -15,7 +15,7 @@ from agents.io import load_agent, save_agent
 from agents.seeds import EVAL_SEEDS, TRAIN_SEEDS, assert_disjoint, check_train_seed, eval_seeds
 from agents.train import build_env, build_model, latest_checkpoint, main
 
-from .conftest import MBC_ID, TINY_PPO, TINY_SAC, write_config
+from .conftest import MBC_ID, TINY_PPO, TINY_SAC, rewrite_agent, write_config
 
 
 def _tiny_cfg(tmp_path):
@@ -48,34 +48,33 @@ def test_seeded_tiny_training_is_reproducible_bit_for_bit(tmp_path):
     assert not all(torch.equal(p1[k], v) for k, v in _params(m3).items())
 
 
-def test_save_load_round_trip_restores_weights_predictions_stats_and_timesteps(tmp_path):
-    """Saved and loaded: equal parameters, deterministic actions, VecNormalize stats; training continues the count."""
+def test_save_load_round_trip_restores_weights_predictions_and_stats(tmp_path):
+    """Saved pickle-free and loaded: equal parameters, equal deterministic actions, equal VecNormalize stats."""
     cfg = _tiny_cfg(tmp_path)
     model, venv = _train(cfg, 8)
-    save_agent(model, tmp_path / "a", meta={"algo": "ppo", "controller": "mbc", "residual_kwargs": {}})
+    save_agent(model, tmp_path / "a", meta={"algo": "ppo", "env_id": MBC_ID, "controller": "mbc",
+                                            "residual_kwargs": {}})  # fmt: skip
     bare = make_vec(2, scenario="paper")
-    loaded, env = load_agent(tmp_path / "a", bare, training=True, attach=True)
-    p0, p1 = _params(model), _params(loaded)
+    loaded, env = load_agent(tmp_path / "a", bare, training=True)
+    p0, p1 = _params(model), {k: v.clone() for k, v in loaded.state_dict().items()}
     assert p0.keys() == p1.keys() and all(torch.equal(p0[k], p1[k]) for k in p0)
     assert np.array_equal(env.obs_rms.mean, venv.obs_rms.mean) and np.array_equal(env.obs_rms.var, venv.obs_rms.var)
     assert env.ret_rms.var == pytest.approx(venv.ret_rms.var, rel=0, abs=0)
+    assert env.obs_rms.count == venv.obs_rms.count
     obs = np.random.default_rng(0).normal(size=(16, 23)).astype(np.float32)
     a0, _ = model.predict(obs, deterministic=True)
     a1, _ = loaded.predict(obs, deterministic=True)
     assert np.array_equal(a0, a1)
-    n0 = loaded.num_timesteps
-    assert n0 == model.num_timesteps
-    loaded.learn(128, reset_num_timesteps=False)
-    assert loaded.num_timesteps == n0 + 128
+    assert not list((tmp_path / "a").glob("*.pkl")) and not list((tmp_path / "a").glob("*.zip"))  # nothing pickled
 
 
 def test_loading_into_an_env_with_other_spaces_names_both(tmp_path, tiny_agent):
-    """A residual agent (23 observations) loaded as a bare-env agent (21) fails with both spaces in the message."""
+    """A residual agent (23 observations) whose manifest is rewritten consistently as a bare-env agent fails
+    against the bare env (21) with both spaces in the message."""
     bad = tmp_path / "bad"
     shutil.copytree(tiny_agent, bad)
-    meta = json.loads((bad / "meta.json").read_text())
-    meta["controller"] = None
-    (bad / "meta.json").write_text(json.dumps(meta))
+    rewrite_agent(bad, manifest={"env_id": "UnderactuatedUSV-v0", "controller": None, "residual_kwargs": {}},
+                  meta={"env_id": "UnderactuatedUSV-v0", "controller": None})  # fmt: skip
     with pytest.raises(ValueError) as exc:
         load_agent(bad, make_vec(1, scenario="paper"))
     msg = str(exc.value)
@@ -99,8 +98,9 @@ def test_training_cli_runs_end_to_end_and_resumes_from_the_last_checkpoint(tmp_p
     out = tmp_path / "sac-run"
     assert main(["--algo", "sac", "--env", MBC_ID, "--timesteps", "200", "--seed", "9", "--out", str(out),
                  "--config", str(cfg)]) == 0  # fmt: skip
-    for f in ("model.zip", "vecnormalize.pkl", "meta.json", "progress.csv"):
+    for f in ("manifest.json", "policy.npz", "vecnormalize.npz", "reference_actions.npz", "meta.json", "progress.csv"):
         assert (out / f).exists(), f
+    assert not (out / "model.zip").exists() and not (out / "vecnormalize.pkl").exists()
     assert list((out / "monitor").glob("*.monitor.csv")) and list((out / "tb").iterdir())
     steps, _ = latest_checkpoint(out)
     assert steps == 200

@@ -184,7 +184,7 @@ def test_reset_refuses_options_that_are_not_a_dict_or_name_no_scenario(options):
 
 
 def test_step_after_any_episode_end_raises():
-    """usv_gym.make refuses step() after a truncation and after a termination, until reset()."""
+    """step() after a truncation (a time limit, or the env's own horizon) or a termination raises, until reset()."""
     env = usv_gym.make("paper", max_episode_steps=3)
     env.reset(seed=0)
     for _ in range(2):
@@ -194,6 +194,11 @@ def test_step_after_any_episode_end_raises():
         env.step(np.zeros(2, np.float32))
     env.reset()
     env.step(np.zeros(2, np.float32))  # allowed again
+    own = UnderactuatedUSVEnv("paper", horizon=0.1)  # the env's own truncation at its horizon (5 steps)
+    own.reset(seed=0)
+    assert [own.step(np.zeros(2, np.float32))[3] for _ in range(5)] == [False] * 4 + [True]
+    with pytest.raises(ResetNeeded):
+        own.step(np.zeros(2, np.float32))
     raw = UnderactuatedUSVEnv("paper-saturated")
     raw.reset(seed=0)
     terminated = False

@@ -1,0 +1,244 @@
+"""Agent files: nothing in an agent directory is executed, every file and field is checked, and any
+corruption (truncation, flipped bytes, a deleted file, a forged field) gives an AgentFileError
+naming the file; the shipped agents are in the safe format and act as they did."""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from agents.benchmark import TRAINED_DIR, find_agents
+from agents.envs import make_vec
+from agents.io import (
+    MANIFEST_FILE,
+    META_FILE,
+    POLICY_FILE,
+    REFERENCE_FILE,
+    SB3_MODEL_FILE,
+    SB3_VECNORM_FILE,
+    VECNORM_FILE,
+    AgentFileError,
+    convert_sb3_agent,
+    load_agent,
+    verify_agent,
+)
+from agents.train import intact_checkpoint
+
+from .conftest import rewrite_agent
+
+FILES = (MANIFEST_FILE, POLICY_FILE, VECNORM_FILE, REFERENCE_FILE, META_FILE)
+SHIPPED = find_agents(TRAINED_DIR)
+
+
+class _Payload:
+    """A pickle that, when loaded, creates a marker file (standing in for any shell command)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_the_shipped_agents_are_pickle_free_and_verify():
+    """Every shipped agent has a manifest whose hashes, fields, weights and statistics verify, and no pickle."""
+    assert [d.name for d in SHIPPED] == ["ppo-residual-annc", "ppo-residual-mbc", "sac-residual-mbc", "td3-scratch"]
+    for d in SHIPPED:
+        m = verify_agent(d)
+        assert not list(d.glob("*.pkl")) and not list(d.glob("*.zip")), d
+        assert m["controller"] == json.loads((d / META_FILE).read_text())["controller"]
+        assert m["normalization"] is not None and (d / VECNORM_FILE).exists()
+
+
+@pytest.mark.parametrize("agent", SHIPPED, ids=lambda d: d.name)
+def test_converted_agents_give_the_actions_of_the_original_sb3_models(agent):
+    """reference_actions.npz holds what the original SB3 model (model.zip, before conversion) answered on fixed
+    inputs; the pickle-free policy gives exactly those actions."""
+    policy, _ = load_agent(agent, make_vec(1, scenario="paper"))
+    with np.load(agent / REFERENCE_FILE, allow_pickle=False) as ref:
+        obs, actions = ref["observations"], ref["actions"]
+    np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], actions)
+
+
+def test_loading_never_opens_a_pickle_even_a_hostile_one(tmp_path):
+    """A crafted vecnormalize.pkl / model.zip beside a safe agent is ignored (the marker is never created); an
+    SB3-only directory is refused by default with the risk and the way out in the message."""
+    marker = tmp_path / "pwned"
+    agent = tmp_path / "agent"
+    shutil.copytree(SHIPPED[0], agent)
+    for name in (SB3_VECNORM_FILE, SB3_MODEL_FILE):
+        (agent / name).write_bytes(pickle.dumps(_Payload(marker)))
+    load_agent(agent, make_vec(1, scenario="paper"))
+    assert not marker.exists()
+    sb3_only = tmp_path / "sb3"
+    sb3_only.mkdir()
+    shutil.copy(agent / META_FILE, sb3_only / META_FILE)
+    shutil.copy(agent / SB3_MODEL_FILE, sb3_only / SB3_MODEL_FILE)
+    with pytest.raises(AgentFileError, match="pickle and runs code"):
+        load_agent(sb3_only, make_vec(1, scenario="paper"))
+    assert not marker.exists()
+    with pytest.raises(ValueError, match="trust=True"):
+        convert_sb3_agent(sb3_only)
+    assert not marker.exists()
+
+
+def _state():
+    return torch.random.get_rng_state().clone(), np.random.get_state()[1].copy()  # noqa: NPY002 - the legacy global must stay untouched
+
+
+FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                HealthCheck.function_scoped_fixture])  # fmt: skip
+
+
+@FUZZ
+@given(name=st.sampled_from(FILES), how=st.sampled_from(["truncate", "flip", "delete", "append"]), data=st.data())
+def test_any_corruption_of_any_file_is_refused_naming_a_file(tmp_path_factory, name, how, data):
+    """Truncating, flipping a byte of, appending to or deleting any file of an agent raises AgentFileError naming
+    the damaged file (or, for a manifest edit, the file or field it now contradicts); the env handed in and the
+    global RNGs are untouched."""
+    agent = tmp_path_factory.mktemp("agent") / "a"
+    shutil.copytree(SHIPPED[1], agent)
+    path = agent / name
+    raw = path.read_bytes()
+    if how == "truncate":
+        path.write_bytes(raw[: data.draw(st.integers(0, len(raw) - 1))])
+    elif how == "flip":
+        i = data.draw(st.integers(0, len(raw) - 1))
+        bit = data.draw(st.integers(0, 7))
+        path.write_bytes(raw[:i] + bytes([raw[i] ^ (1 << bit)]) + raw[i + 1 :])
+    elif how == "append":
+        path.write_bytes(raw + data.draw(st.binary(min_size=1, max_size=16)))
+    else:
+        path.unlink()
+    venv = make_vec(1, scenario="paper")
+    before = _state()
+    try:
+        load_agent(agent, venv)
+    except AgentFileError as exc:
+        msg = str(exc)
+    else:  # a flip inside the manifest's JSON whitespace-insensitive text can leave it equivalent
+        assert how == "flip" and name == MANIFEST_FILE
+        return
+    assert torch.equal(before[0], _state()[0]) and np.array_equal(before[1], _state()[1])
+    if name == MANIFEST_FILE:
+        assert any(f in msg for f in FILES), msg
+    else:
+        assert name in msg, msg
+
+
+@pytest.mark.parametrize(
+    "manifest, meta, needle",
+    [
+        ({"env_id": "CartPole-v1"}, None, "'env_id'"),
+        ({"controller": "annc"}, None, "'controller'"),
+        (None, {"controller": "annc"}, "'controller'"),
+        ({"algo": "a2c"}, None, "'algo'"),
+        ({"format_version": 2}, None, "'format_version'"),
+        ({"normalization": None}, None, "'normalization'"),
+        ({"policy_kwargs": {"activation_fn": {"class": "os.system"}}}, None, "os.system"),
+        ({"policy_kwargs": {"net_arch": {"pi": [8], "vf": [8]}}}, None, "array"),
+        ({"observation_space": {"type": "Discrete"}}, None, "'observation_space.type'"),
+        ({"action_space": {"type": "Box", "low": [-2, -2], "high": [2, 2], "shape": [2], "dtype": "float32"}},
+         None, "'action_space'"),
+        ({"residual_kwargs": {"gain": 3}}, None, "'residual_kwargs'"),
+        ({"residual_kwargs": {"scale": [-1, 1]}}, None, "'residual_kwargs'"),
+    ],
+)  # fmt: skip
+def test_forged_fields_are_refused_naming_the_field(tmp_path, manifest, meta, needle):
+    """A consistent forgery (fields changed, hashes recomputed) still fails the field checks: wrong env id
+    (CartPole), a controller other than the env id's, an unknown algo or format, dropped normalisation, a class
+    outside the allowlist, another architecture than the weights, wrong spaces, bad residual settings."""
+    agent = tmp_path / "a"
+    shutil.copytree(SHIPPED[1], agent)
+    if manifest and "policy_kwargs" in manifest:
+        full = json.loads((agent / MANIFEST_FILE).read_text())["policy_kwargs"]
+        manifest = {"policy_kwargs": {**full, **manifest["policy_kwargs"]}}
+    rewrite_agent(agent, manifest=manifest, meta=meta)
+    with pytest.raises(AgentFileError, match=needle.replace("(", r"\(")):
+        load_agent(agent, make_vec(1, scenario="paper"))
+
+
+def test_a_file_outside_the_format_or_a_path_is_refused(tmp_path):
+    """The manifest cannot point at another path: only the format's fixed file names are accepted."""
+    agent = tmp_path / "a"
+    shutil.copytree(SHIPPED[1], agent)
+    man = json.loads((agent / MANIFEST_FILE).read_text())
+    man["files"]["../../etc/passwd"] = man["files"][POLICY_FILE]
+    (agent / MANIFEST_FILE).write_text(json.dumps(man))
+    with pytest.raises(AgentFileError, match="no paths"):
+        load_agent(agent, make_vec(1, scenario="paper"))
+
+
+def test_missing_normalisation_is_an_error_not_a_different_policy(tmp_path):
+    """Deleting vecnormalize.npz (or its manifest entry, re-hashed) fails loudly, never loads an unnormalised policy."""
+    agent = tmp_path / "a"
+    shutil.copytree(SHIPPED[1], agent)
+    (agent / VECNORM_FILE).unlink()
+    with pytest.raises(AgentFileError, match="vecnormalize.npz: file is missing"):
+        load_agent(agent, make_vec(1, scenario="paper"))
+
+
+def test_trusted_sb3_agents_load_and_convert_to_the_same_actions(tmp_path, tiny_agent):
+    """With trust=True an SB3 model.zip + vecnormalize.pkl loads (a missing pkl is an error when the run
+    normalised), and its conversion acts identically."""
+    ck = tiny_agent / "checkpoints"
+    steps = max(int(p.stem.split("_")[1]) for p in ck.glob("model_*_steps.zip"))
+    sb3 = tmp_path / "sb3"
+    sb3.mkdir()
+    shutil.copy(ck / f"model_{steps}_steps.zip", sb3 / SB3_MODEL_FILE)
+    shutil.copy(tiny_agent / META_FILE, sb3 / META_FILE)
+    with pytest.raises(AgentFileError, match="vecnormalize.pkl: file is missing"):
+        load_agent(sb3, make_vec(1, scenario="paper"), trust=True)
+    shutil.copy(ck / f"model_vecnormalize_{steps}_steps.pkl", sb3 / SB3_VECNORM_FILE)
+    model, env = load_agent(sb3, make_vec(1, scenario="paper"), trust=True)
+    out = convert_sb3_agent(sb3, tmp_path / "safe", trust=True)
+    policy, env2 = load_agent(out, make_vec(1, scenario="paper"))
+    obs = np.random.default_rng(2).normal(size=(64, 23)).astype(np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], policy.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(env.obs_rms.mean, env2.obs_rms.mean)
+
+
+def _resume_dir(tmp_path, tiny_agent) -> Path:
+    run = tmp_path / "run"
+    shutil.copytree(tiny_agent, run)
+    return run
+
+
+def test_resume_falls_back_to_the_newest_intact_checkpoint_and_says_so(tmp_path, tiny_agent):
+    """A truncated newest model zip, or a missing newest normalisation file, is skipped with the reason; the
+    previous checkpoint is used and named; with none intact the error names the directory."""
+    from agents.config import load_config
+
+    run = _resume_dir(tmp_path, tiny_agent)
+    ck = run / "checkpoints"
+    steps = sorted(int(p.stem.split("_")[1]) for p in ck.glob("model_*_steps.zip"))
+    assert len(steps) >= 2
+    meta = json.loads((run / META_FILE).read_text())
+    cfg = load_config("ppo", meta["env_id"], meta["config_path"])
+    from agents.io import ALGO_CLASSES
+
+    cls = ALGO_CLASSES["ppo"]
+    newest = ck / f"model_{steps[-1]}_steps.zip"
+    newest.write_bytes(newest.read_bytes()[:100])
+    said: list[str] = []
+    assert intact_checkpoint(run, cfg, cls, report=said.append)[0] == steps[-2]
+    assert "skipping the checkpoint at" in said[0] and newest.name in said[0]
+    assert f"resuming from the checkpoint at {steps[-2]} steps" in said[-1]
+    (ck / f"model_vecnormalize_{steps[-2]}_steps.pkl").unlink()
+    said.clear()
+    if len(steps) > 2:
+        assert intact_checkpoint(run, cfg, cls, report=said.append)[0] == steps[-3]
+    for p in ck.glob("model_*_steps.zip"):
+        p.write_bytes(b"")
+    with pytest.raises(ValueError, match="is intact"):
+        intact_checkpoint(run, cfg, cls, report=said.append)
+    assert any("is missing" in s for s in said)
