@@ -5,8 +5,9 @@
 #   bash scripts/train_all.sh [RUNS_DIR] [BENCH_DIR]
 #
 # Full runs (checkpoints, TensorBoard, replay buffers) stay in RUNS_DIR (default runs/, ignored by
-# git); agents/trained/<name>/ receives model.zip, vecnormalize.pkl, meta.json, <rank>.monitor.csv
-# and progress*.csv (flat, so the package data pattern trained/*/* ships them).  Seeds are training seeds (agents.seeds.TRAIN_SEEDS); the benchmark uses the
+# git); agents/trained/<name>/ receives the pickle-free agent (manifest.json, policy.npz,
+# vecnormalize.npz, reference_actions.npz, meta.json), <rank>.monitor.csv and progress*.csv
+# (flat, so the package data pattern trained/*/* ships them).  Seeds are training seeds (agents.seeds.TRAIN_SEEDS); the benchmark uses the
 # evaluation seeds 1e9 + k.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,7 +24,8 @@ ship() {  # name
   local src="$RUNS/$1" dst="agents/trained/$1"
   rm -rf "$dst"
   mkdir -p "$dst"
-  cp "$src/model.zip" "$src/vecnormalize.pkl" "$src/meta.json" "$src"/progress*.csv "$src"/monitor/*.monitor.csv "$dst/"
+  cp "$src/manifest.json" "$src/policy.npz" "$src/vecnormalize.npz" "$src/reference_actions.npz" \
+     "$src/meta.json" "$src"/progress*.csv "$src"/monitor/*.monitor.csv "$dst/"
 }
 
 train sac-residual-mbc sac UnderactuatedUSV-ResidualMBC-v0 101 &

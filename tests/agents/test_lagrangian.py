@@ -136,7 +136,9 @@ def test_residual_lagppo_through_the_sweep_trains_saves_and_evaluates(tmp_path):
 
     run = tmp_path / "o" / "runs" / "lag-tiny" / "seed-41"
     assert json.loads((run / "meta.json").read_text())["algo_class"] == "agents.lagrangian.LagrangianPPO"
-    back = LagrangianPPO.load(run / "model.zip", device="cpu")
+    from agents.train import latest_checkpoint
+
+    back = LagrangianPPO.load(latest_checkpoint(run)[1], device="cpu")  # the SB3 checkpoint keeps the class's settings
     assert back.cost_budget == 1.0 and back.lambda_lr == 0.05
     agg = json.loads((tmp_path / "o" / "aggregate.json").read_text())
     assert agg["families"]["lag-tiny"]["paper-saturated"]["n_episodes"] == 1
