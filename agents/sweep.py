@@ -391,7 +391,17 @@ def _wall_times(out: Path) -> dict[str, dict[str, float]]:
 
 
 #: What :func:`collect` copies of a finished run (small: no checkpoints, no TensorBoard logs).
-SHIPPED = ("model.zip", "vecnormalize.pkl", "meta.json", "run.json", DONE_FILE, "progress*.csv", "monitor/*.csv")
+SHIPPED = (
+    "manifest.json",
+    "policy.npz",
+    "vecnormalize.npz",
+    "reference_actions.npz",
+    "meta.json",
+    "run.json",
+    DONE_FILE,
+    "progress*.csv",
+    "monitor/*.csv",
+)  # the pickle-free agent of agents.io, and its records
 
 
 def collect(out: str | Path, dest: str | Path) -> list[Path]:

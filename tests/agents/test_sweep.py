@@ -82,8 +82,9 @@ def test_sweep_trains_evaluates_aggregates_and_skips_finished_runs(tmp_path):
     assert sw.main([str(tmp_path / "none.yml"), "--out", str(out), "--collect", str(dest)]) == 0
     got = {p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file()}
     assert {
-        "runs/ppo-tiny/seed-11/model.zip",
-        "runs/ppo-tiny/seed-12/vecnormalize.pkl",
+        "runs/ppo-tiny/seed-11/policy.npz",
+        "runs/ppo-tiny/seed-11/manifest.json",
+        "runs/ppo-tiny/seed-12/vecnormalize.npz",
         "runs/ppo-tiny/seed-11/DONE",
         "runs/ppo-tiny/seed-11/monitor/0.monitor.csv",
         "eval/MBC/baseline/paper.csv",
