@@ -418,6 +418,12 @@ class Engine:
         Returns ``(obs, rep)``: float32 observations (N, 21) and the report rows (N, 34) (see
         ``R_*``); both are fresh arrays (inactive rows keep their last values).
         """
+        if self._any_gm or self._any_noise or self._any_user:
+            # Refused before any draw: a refused action leaves every generator as it was.  (Without
+            # draws the kernel refuses it before changing anything, at no cost here.)
+            mask = slice(None) if active is None else np.asarray(active, dtype=np.bool_)
+            if not np.isfinite(action[mask]).all():
+                raise ValueError(f"action must be finite, got {action!r}")
         act, obs, rep = self.prepare_step(rngs, active)
         ok = engine_step_packed(action, self.S, self.F, self.I, self.W, self.G, self.bnd, self.X, self.misc, act, obs,
                                 rep)  # fmt: skip
@@ -438,10 +444,6 @@ class Engine:
         """
         act = self._all_active if active is None else np.asarray(active, dtype=np.bool_)
         d = self.dist
-        if (self._any_gm or self._any_noise or self._any_user) and not np.isfinite(action[act]).all():
-            # Refused before any draw: a refused action leaves every generator as it was.  (Without
-            # draws the kernel refuses it before changing anything, at no cost here.)
-            raise ValueError(f"action must be finite, got {action!r}")
         # Random numbers in a fixed order per vehicle: the Gauss-Markov forcing (when due), then
         # the measurement noise, each from that vehicle's generator.  The flags skip the
         # bookkeeping entirely when no vehicle needs it (the common, fast case).
