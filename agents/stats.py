@@ -15,7 +15,7 @@ resampled matrix; the interval is the percentile interval of the replicates.  Wi
 seed (the deterministic baselines) there is nothing to resample within a column, so the episodes
 are resampled instead (one stratum); the method used is recorded with every cell.
 
-    python -m agents.stats EPISODES.csv --out agents/results   # aggregate.json and aggregate.png
+    python -m agents.stats EPISODES.csv --out agents/results   # aggregate.json, .md and .png
 
 ``EPISODES.csv`` has one row per episode with at least ``family``, ``train_seed``, ``scenario``,
 ``seed`` (evaluation seed), ``episode_cost`` and ``violated``.
@@ -43,6 +43,7 @@ __all__ = [
     "aggregate_rows",
     "write_aggregate",
     "plot_intervals",
+    "markdown",
     "main",
 ]
 
@@ -224,7 +225,29 @@ def write_aggregate(agg: Mapping[str, Any], out: str | Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     path = out / "aggregate.json"
     path.write_text(json.dumps(agg, indent=2) + "\n")
+    (out / "aggregate.md").write_text(markdown(agg))
     return path
+
+
+def markdown(agg: Mapping[str, Any]) -> str:
+    """A table per scenario: each family's IQM cost [95 % CI], violation rate [95 % CI], seeds x
+    episodes."""
+    fams = sorted(agg["families"])
+    scens = sorted({s for f in fams for s in agg["families"][f]})
+    lines = [f"Interval estimates: {agg['method']['interval']}; strata: {agg['method']['strata']}.", ""]
+    lines += ["| scenario | family | IQM cost [95 % CI] | violation rate [95 % CI] | seeds x episodes |",
+              "|---|---|---|---|---|"]  # fmt: skip
+    for scen in scens:
+        for fam in fams:
+            c = agg["families"][fam].get(scen)
+            if c is None:
+                continue
+            lines.append(
+                f"| {scen} | {fam} | {c['iqm_cost']:.1f} [{c['ci_cost'][0]:.1f}, {c['ci_cost'][1]:.1f}] | "
+                f"{c['violation_rate']:.2f} [{c['ci_violation'][0]:.2f}, {c['ci_violation'][1]:.2f}] | "
+                f"{c['n_seeds']} x {c['n_episodes']} |"
+            )
+    return "\n".join(lines) + "\n"
 
 
 def plot_intervals(agg: Mapping[str, Any], path: str | Path) -> Path:

@@ -108,6 +108,8 @@ def test_aggregate_cells_and_violation_rate(tmp_path):
     assert zero["ci_cost"] == [0.0, 0.0] and zero["ci_violation"] == [0.0, 0.0]
     path = stats.write_aggregate(agg, tmp_path)
     assert json.loads(path.read_text())["families"]["lag-ppo"]["paper"]["n_seeds"] == 2
+    table = (tmp_path / "aggregate.md").read_text()
+    assert "| paper | lag-ppo |" in table and "| 0.30 [" in table and "| 2 x 5 |" in table
     png = stats.plot_intervals(agg, tmp_path / "aggregate.png")
     assert png.stat().st_size > 1000
 
