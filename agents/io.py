@@ -96,7 +96,7 @@ CONTROLLER_OF: dict[str, str | None] = {
     "UnderactuatedUSV-ResidualMBC-v0": "mbc",
     "UnderactuatedUSV-ResidualANNC-v0": "annc",
 }
-RESIDUAL_KEYS = ("scale", "saturation", "scale_fraction")
+RESIDUAL_KEYS = ("scale", "saturation", "scale_fraction", "presaturate")
 #: Tolerance on the replayed reference actions (the policy's output is in [-1, 1]).
 REFERENCE_ATOL = 1e-5
 _N_REFERENCE = 32

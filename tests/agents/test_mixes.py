@@ -97,3 +97,24 @@ def test_presaturated_residual_keeps_authority_when_the_base_saturates():
                                [0.5 * np.array(paper_sat.actuator.cap)])  # fmt: skip
     with pytest.raises(ValueError, match="presaturate"):
         ResidualCore(presaturate="yes")
+
+
+def test_presaturated_agent_round_trips_through_the_agent_format(tmp_path):
+    # an agent trained with the presaturated composition is saved with it and loads back into the
+    # same composition (agents.io replays its reference actions on load)
+    from agents.io import load_agent
+    from agents.train import main
+
+    from .conftest import MBC_ID, TINY_PPO
+
+    cfg = tmp_path / "ppo.yml"
+    on = "terminate_on_violation: true, presaturate: true}"
+    cfg.write_text(TINY_PPO.replace("terminate_on_violation: true}", on))
+    assert "presaturate: true" in cfg.read_text()
+    out = tmp_path / "a"
+    assert main(["--algo", "ppo", "--env", MBC_ID, "--seed", "9", "--out", str(out), "--config", str(cfg),
+                 "--no-progress"]) == 0  # fmt: skip
+    from agents.envs import make_vec
+
+    model, env = load_agent(out, make_vec(1, scenario="paper"))
+    assert env.venv.core.presaturate is True
