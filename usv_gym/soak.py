@@ -1,9 +1,9 @@
 """A soak run: a long rollout that counts what must never happen and what may.
 
 ``python -m usv_gym.bench --soak STEPS [--soak-envs N]`` steps ``N`` native vector envs
-(random scenario draws at every reset, terminating on violations, so episodes end and restart
-all the time) with random actions (half of them beyond the box, clipped; half nearly idle, so episodes also
-run to the time limit), and every ``refuse_every`` steps
+(random scenario draws at every reset; half terminate on violations, so episodes end and
+restart all the time, half never do and run to a 400-step time limit) with random actions
+beyond the box (clipped), and every ``refuse_every`` steps
 offers a bad action (NaN, a wrong shape, booleans) that must be refused with a ``ValueError``
 and leave the state bit-equal.  Reported: vehicle-steps, episodes, terminations and
 truncations, faults (``info["fault"]``), non-finite values in observations, rewards and infos
@@ -53,10 +53,16 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
 
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 10:
         raise ValueError(f"soak steps must be an int >= 10, got {steps!r}")
-    venv = UnderactuatedUSVVectorEnv(num_envs, "paper", sampler=True, terminate_on_violation=True,
-                                     max_episode_steps=4000)  # fmt: skip
+    half = max(num_envs // 2, 1)
+    # One half terminates on violations (short episodes, constant resets), the other never does
+    # and runs to a 400-step time limit (truncations, long episodes far outside the bounds).
+    venvs = [
+        UnderactuatedUSVVectorEnv(half, "paper", sampler=True, terminate_on_violation=True, max_episode_steps=4000),
+        UnderactuatedUSVVectorEnv(half, "paper", sampler=True, terminate_on_violation=False, max_episode_steps=400),
+    ]
     rng = np.random.default_rng(seed)
-    obs, _ = venv.reset(seed=seed)
+    for j, venv in enumerate(venvs):
+        venv.reset(seed=seed + j * half)
     counts = {"vehicle_steps": 0, "episodes_ended": 0, "terminated": 0, "truncated": 0, "faults": 0,
               "non_finite_obs": 0, "non_finite_reward": 0, "non_finite_info": 0, "bad_actions_refused": 0,
               "bad_actions_accepted": 0, "state_changed_by_refusal": 0}  # fmt: skip
@@ -68,32 +74,32 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
     for k in range(steps):
         if k == mark:  # after warm-up: the reference point for memory growth
             heap0, rss0 = tracemalloc.get_traced_memory()[0], _rss_kib()
-        if k % refuse_every == refuse_every - 1:
-            before = (venv.engine.S.copy(), [r.bit_generator.state for r in venv._rngs])
-            bad = _BAD_ACTIONS[(k // refuse_every) % len(_BAD_ACTIONS)](num_envs)
-            try:
-                venv.step(bad)
-                counts["bad_actions_accepted"] += 1
-            except ValueError:
-                counts["bad_actions_refused"] += 1
-            after = (venv.engine.S, [r.bit_generator.state for r in venv._rngs])
-            if not (np.array_equal(before[0], after[0], equal_nan=True) and before[1] == after[1]):
-                counts["state_changed_by_refusal"] += 1
-        actions = rng.uniform(-1.5, 1.5, (num_envs, 2))
-        actions[: num_envs // 2] *= 0.01  # half the envs nearly idle: long episodes, truncations too
-        obs, reward, term, trunc, info = venv.step(actions)
-        counts["vehicle_steps"] += num_envs
-        counts["terminated"] += int(term.sum())
-        counts["truncated"] += int(trunc.sum())
-        counts["episodes_ended"] += int((term | trunc).sum())
-        counts["non_finite_obs"] += int((~np.isfinite(obs)).any(axis=1).sum())
-        counts["non_finite_reward"] += int((~np.isfinite(reward)).sum())
-        for key in ("margin", "z", "error", "tau"):
-            counts["non_finite_info"] += int((~np.isfinite(info[key])).any(axis=1).sum())
-        for f in info["fault"]:
-            if f is not None:
-                counts["faults"] += 1
-                fault_kinds[f] = fault_kinds.get(f, 0) + 1
+        for venv in venvs:
+            if k % refuse_every == refuse_every - 1:
+                before = (venv.engine.S.copy(), [r.bit_generator.state for r in venv._rngs])
+                bad = _BAD_ACTIONS[(k // refuse_every) % len(_BAD_ACTIONS)](half)
+                try:
+                    venv.step(bad)
+                    counts["bad_actions_accepted"] += 1
+                except ValueError:
+                    counts["bad_actions_refused"] += 1
+                after = (venv.engine.S, [r.bit_generator.state for r in venv._rngs])
+                if not (np.array_equal(before[0], after[0], equal_nan=True) and before[1] == after[1]):
+                    counts["state_changed_by_refusal"] += 1
+            actions = rng.uniform(-1.5, 1.5, (half, 2))  # beyond the box: clipped
+            obs, reward, term, trunc, info = venv.step(actions)
+            counts["vehicle_steps"] += half
+            counts["terminated"] += int(term.sum())
+            counts["truncated"] += int(trunc.sum())
+            counts["episodes_ended"] += int((term | trunc).sum())
+            counts["non_finite_obs"] += int((~np.isfinite(obs)).any(axis=1).sum())
+            counts["non_finite_reward"] += int((~np.isfinite(reward)).sum())
+            for key in ("margin", "z", "error", "tau"):
+                counts["non_finite_info"] += int((~np.isfinite(info[key])).any(axis=1).sum())
+            for f in info["fault"]:
+                if f is not None:
+                    counts["faults"] += 1
+                    fault_kinds[f] = fault_kinds.get(f, 0) + 1
     wall = time.perf_counter() - t0
     heap1, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
@@ -101,7 +107,7 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
     return {
         **counts,
         "steps": steps,
-        "num_envs": num_envs,
+        "num_envs": 2 * half,
         "fault_kinds": fault_kinds,
         "heap_growth_bytes": int(heap1 - (heap0 or 0)),
         "heap_peak_bytes": int(peak),
