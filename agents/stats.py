@@ -44,6 +44,7 @@ __all__ = [
     "write_aggregate",
     "plot_intervals",
     "markdown",
+    "median_seed",
     "main",
 ]
 
@@ -209,6 +210,20 @@ def aggregate_rows(
         },
         "families": families,
     }
+
+
+def median_seed(rows: Sequence[Mapping[str, Any]], family: str) -> int:
+    """The training seed of ``family`` whose mean episode cost over all its evaluated episodes
+    (every scenario) is the median of its seeds' (the lower median for an even count): the run
+    to ship as the family's representative."""
+    per: dict[int, list[float]] = {}
+    for r in rows:
+        if str(r["family"]) == family:
+            per.setdefault(int(r["train_seed"]), []).append(float(r["episode_cost"]))
+    if not per:
+        raise ValueError(f"no episodes of family {family!r}")
+    ranked = sorted(per, key=lambda s: (float(np.mean(per[s])), s))
+    return ranked[(len(ranked) - 1) // 2]
 
 
 def read_episodes(path: str | Path) -> list[dict[str, str]]:

@@ -135,3 +135,16 @@ def test_cli_writes_aggregate(tmp_path):
     agg = json.loads((tmp_path / "o" / "aggregate.json").read_text())
     assert agg["families"]["f"]["paper"]["iqm_cost"] == pytest.approx(stats.iqm(np.arange(12.0)))
     assert (tmp_path / "o" / "aggregate.png").exists()
+
+
+def test_median_seed_is_the_middle_run():
+    # seeds with mean costs 30, 10, 20 (over two scenarios): the median run is the one at 20
+    rows = []
+    for seed, c in ((1, 30.0), (2, 10.0), (3, 20.0)):
+        for scen in ("a", "b"):
+            rows.append({"family": "f", "train_seed": seed, "scenario": scen, "seed": 0, "episode_cost": c})
+    rows.append({"family": "g", "train_seed": 9, "scenario": "a", "seed": 0, "episode_cost": 0.0})
+    assert stats.median_seed(rows, "f") == 3
+    assert stats.median_seed(rows[:4], "f") == 2  # two seeds (30, 10): the lower median
+    with pytest.raises(ValueError, match="no episodes"):
+        stats.median_seed(rows, "h")
