@@ -13,7 +13,7 @@ The student is an SB3 ``ActorCriticPolicy`` (its deterministic action is the mea
 PPO model, with a ``VecNormalize`` observation normaliser, saved by :func:`agents.io.save_agent`:
 it loads, evaluates and benchmarks like any trained agent (bare env, no reference controller).
 
-    python -m agents.imitation bench DIR [--steps N] [--repeats R]   # inference time per step
+    python -m agents.imitation bench DIR [--reference mbc] [--steps N] [--repeats R]   # time per step
 """
 
 from __future__ import annotations
@@ -316,19 +316,23 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
     venv.close()
 
 
-def bench(agent_dir: str | Path, *, scenario: str | None = None, steps: int = 2000, repeats: int = 5) -> dict:
-    """Inference time per control step of the student beside MBC's ``predict`` on the same env
-    (one env, interleaved repeats): min/median/max of each and the ratio per repeat."""
+def bench(
+    agent_dir: str | Path, *, scenario: str | None = None, steps: int = 2000, repeats: int = 5, reference: str = "mbc"
+) -> dict:
+    """Inference time per control step of the student beside ``reference``'s ``predict`` (an
+    expert of :data:`EXPERTS`; an MPC's time includes its solves) on the same scenario, one env,
+    interleaved repeats: min/median/max of each and of their ratio per repeat."""
     from agents.evaluate import make_eval_venv
     from agents.io import load_agent, read_meta
-    from baselines import MBC
 
+    if reference not in EXPERTS:
+        raise ValueError(f"reference = {reference!r} is invalid: expected one of {sorted(EXPERTS)}")
     th.set_num_threads(1)
     meta = read_meta(agent_dir)
     scen = scenario or meta["config"]["env_kwargs"]["scenario"]
-    times: dict[str, list[float]] = {"student": [], "mbc": []}
+    times: dict[str, list[float]] = {"student": [], reference: []}
     for _ in range(repeats):
-        for who in ("student", "mbc"):
+        for who in ("student", reference):
             base = make_eval_venv([scen])
             if who == "student":
                 model, env = load_agent(agent_dir, base)
@@ -337,7 +341,7 @@ def bench(agent_dir: str | Path, *, scenario: str | None = None, steps: int = 20
                     return model.predict(o, deterministic=True)[0]
             else:
                 env = base
-                ctrl = MBC(base)
+                ctrl = EXPERTS[reference](base)
 
                 def act(o, s, ctrl=ctrl):
                     return ctrl.predict(o, episode_start=s)[0]
@@ -353,10 +357,11 @@ def bench(agent_dir: str | Path, *, scenario: str | None = None, steps: int = 20
                 start = d
             times[who].append(spent / steps)
             env.close()
-    ratio = [s / m for s, m in zip(times["student"], times["mbc"])]
+    ratio = [s / m for s, m in zip(times["student"], times[reference])]
     stat = {k: {"min": min(v), "median": float(np.median(v)), "max": max(v)} for k, v in times.items()}
     ratios = {"min": min(ratio), "median": float(np.median(ratio)), "max": max(ratio)}
-    return {"scenario": scen, "steps": steps, "repeats": repeats, "per_step_s": stat, "ratio_student_over_mbc": ratios}
+    return {"scenario": scen, "steps": steps, "repeats": repeats, "per_step_s": stat,
+            f"ratio_student_over_{reference}": ratios}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -367,10 +372,12 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--scenario")
     b.add_argument("--steps", type=int, default=2000)
     b.add_argument("--repeats", type=int, default=5)
+    b.add_argument("--reference", default="mbc", choices=sorted(EXPERTS), help="the policy timed beside it")
     args = p.parse_args(argv)
     if args.steps < 1 or args.repeats < 1:
         raise SystemExit("--steps and --repeats must be >= 1")
-    print(json.dumps(bench(args.agent, scenario=args.scenario, steps=args.steps, repeats=args.repeats), indent=2))
+    res = bench(args.agent, scenario=args.scenario, steps=args.steps, repeats=args.repeats, reference=args.reference)
+    print(json.dumps(res, indent=2))
     return 0
 
 
