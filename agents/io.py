@@ -696,7 +696,11 @@ def load_agent(
     m = read_manifest(path)
     policy = _build_policy(path, m)
     env = _wrap(path, m, venv)
-    check_spaces(str(path), m["observation_space"], m["action_space"], env)
+    try:
+        check_spaces(f"{path / MANIFEST_FILE}: fields 'observation_space'/'action_space'", m["observation_space"],
+                     m["action_space"], env)  # fmt: skip
+    except ValueError as exc:
+        raise AgentFileError(str(exc)) from None
     return policy, _normalize(path, m, env, training)
 
 

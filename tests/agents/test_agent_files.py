@@ -95,7 +95,7 @@ def _state():
     return torch.random.get_rng_state().clone(), np.random.get_state()[1].copy()  # noqa: NPY002 - the legacy global must stay untouched
 
 
-FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+FUZZ = settings(max_examples=120, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow,
                 HealthCheck.function_scoped_fixture])  # fmt: skip
 
 
@@ -150,13 +150,16 @@ def test_any_corruption_of_any_file_is_refused_naming_a_file(tmp_path_factory, n
         ({"action_space": {"type": "Box", "low": [-2, -2], "high": [2, 2], "shape": [2], "dtype": "float32"}},
          None, "'action_space'"),
         ({"residual_kwargs": {"gain": 3}}, None, "'residual_kwargs'"),
+        ({"observation_space": {"type": "Box", "low": [-3000.0] * 23, "high": [1000.0] * 23, "shape": [23],
+                                "dtype": "float32"}}, None, "'observation_space'"),
         ({"residual_kwargs": {"scale": [-1, 1]}}, None, "'residual_kwargs'"),
     ],
 )  # fmt: skip
 def test_forged_fields_are_refused_naming_the_field(tmp_path, manifest, meta, needle):
     """A consistent forgery (fields changed, hashes recomputed) still fails the field checks: wrong env id
     (CartPole), a controller other than the env id's, an unknown algo or format, dropped normalisation, a class
-    outside the allowlist, another architecture than the weights, wrong spaces, bad residual settings."""
+    outside the allowlist, another architecture than the weights, wrong spaces (also bounds other than the env's),
+    bad residual settings."""
     agent = tmp_path / "a"
     shutil.copytree(SHIPPED[1], agent)
     if manifest and "policy_kwargs" in manifest:

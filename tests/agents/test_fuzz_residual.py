@@ -15,7 +15,7 @@ from agents.residual import ResidualVecEnv, ResidualWrapper
 
 from ..usv_gym.test_fuzz_entry_points import N, _kind, bad_action
 
-FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(max_examples=100, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _single():

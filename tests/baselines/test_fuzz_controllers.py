@@ -24,7 +24,7 @@ from usv_gym.core import OBS_DIM
 from usv_gym.sb3_vec import make_sb3_vec
 from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
-FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(max_examples=100, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
 @pytest.mark.parametrize("cls", [MBC, ANNC])

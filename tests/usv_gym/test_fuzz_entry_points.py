@@ -21,7 +21,7 @@ from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
 NAN, INF = float("nan"), float("inf")
 N = 3
-FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FUZZ = settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 #: Scenarios whose step draws random numbers: measurement noise, and a Gauss-Markov current.
 RANDOM_SCENARIOS = ("paper-noisy", "cybership-lab")
 
