@@ -44,9 +44,10 @@ from typing import Any
 import numpy as np
 
 from agents import seeds as seeding
-from agents.evaluate import METRICS, PolicySpec, baseline_policy, evaluate, trained_policy
+from agents.custom import load_scenario
+from agents.evaluate import METRICS, PolicySpec, baseline_policy, custom_policy, evaluate, trained_policy
 from agents.io import AgentFileError, read_meta, verify_agent
-from usv_gym.scenarios import get_scenario
+from usv_gym.scenarios import Scenario, get_scenario
 
 __all__ = ["SUITES", "DEGRADED", "TRAINED_DIR", "find_agents", "run", "summarise", "target_check", "main"]
 
@@ -99,14 +100,14 @@ def _cell(spec: PolicySpec, scenario: str, seeds: list[int], max_steps: int | No
     return evaluate(spec, scenario, seeds, max_steps=max_steps, t_steady=t_steady, progress=bar)
 
 
-def _steps(scenario: str, max_steps: int | None) -> int:
+def _steps(scenario: str | Scenario, max_steps: int | None) -> int:
     h = get_scenario(scenario).horizon_steps
     return h if max_steps is None else min(h, max_steps)
 
 
 def run(
     specs: Sequence[PolicySpec],
-    scenarios: Sequence[str],
+    scenarios: Sequence[str | Scenario],
     seeds: list[int],
     *,
     max_steps: int | None = None,
@@ -130,7 +131,9 @@ def run(
     from agents.io import AgentFileError
 
     report = report or (lambda msg: print(msg, file=sys.stderr))
-    cells = [(spec, scen) for scen in scenarios for spec in specs]
+    # Cells are keyed by scenario name; a Scenario object (your own) runs as itself.
+    lookup = {(s if isinstance(s, str) else s.name): s for s in scenarios}
+    cells = [(spec, scen) for scen in lookup for spec in specs]
     results: dict[tuple[str, str], list[dict[str, Any]]] = dict(done or {})
     todo = [(spec, scen) for spec, scen in cells if (spec.name, scen) not in results]
     failed: set[str] = set()
@@ -154,7 +157,7 @@ def run(
         ray.init(address=ray_address, ignore_reinit_error=True)
         try:
             task = ray.remote(_cell)
-            pending = {task.remote(spec, scen, seeds, max_steps, t_steady): (spec, scen) for spec, scen in todo}
+            pending = {task.remote(spec, lookup[scen], seeds, max_steps, t_steady): (spec, scen) for spec, scen in todo}
             with tqdm(total=len(pending), desc="cells", unit="cell", disable=not progress) as bar:
                 while pending:
                     ready, _ = ray.wait(list(pending), num_returns=1)
@@ -168,17 +171,17 @@ def run(
             if started_here:  # leave a cluster we did not start alone
                 ray.shutdown()
     elif todo:
-        total = sum(_steps(scen, max_steps) for _, scen in todo)
+        total = sum(_steps(lookup[scen], max_steps) for _, scen in todo)
         with tqdm(total=total, desc="benchmark", unit="step", disable=not progress) as bar:
             for spec, scen in todo:
                 bar.set_postfix_str(f"{spec.name} on {scen}")
                 before = bar.n
                 if spec.name not in failed:
                     try:
-                        finish(spec, scen, _cell(spec, scen, seeds, max_steps, t_steady, bar))
+                        finish(spec, scen, _cell(spec, lookup[scen], seeds, max_steps, t_steady, bar))
                     except AgentFileError as exc:
                         skip(spec, exc)
-                bar.update(before + _steps(scen, max_steps) - bar.n)  # a faulted batch may end early
+                bar.update(before + _steps(lookup[scen], max_steps) - bar.n)  # a faulted batch may end early
     return [row for spec, scen in cells for row in results.get((spec.name, scen), [])]
 
 
@@ -352,6 +355,13 @@ def markdown(summary: list[dict[str, Any]], targets: list[dict[str, Any]], *, se
     return "\n".join(lines) + "\n"
 
 
+def cost_error_bars(mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """``(2, K)`` lower and upper bar lengths: ± std, the lower one cut at zero (a cost, a count
+    of steps, is never negative)."""
+    mean, std = np.nan_to_num(np.asarray(mean, float)), np.nan_to_num(np.asarray(std, float))
+    return np.vstack([np.minimum(std, mean), std])
+
+
 def plot_costs(summary: list[dict[str, Any]], path: Path) -> Path:
     import matplotlib
 
@@ -363,20 +373,34 @@ def plot_costs(summary: list[dict[str, Any]], path: Path) -> Path:
     by = {(s["policy"], s["scenario"]): s for s in summary}
     x = np.arange(len(scenarios))
     w = 0.8 / max(len(policies), 1)
-    fig, axes = plt.subplots(2, 1, figsize=(max(8, 1.4 * len(scenarios)), 7.5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(max(8, 1.4 * len(scenarios)), 7.5), sharex=True, layout="constrained")
+    top = 0.0
     for k, pol in enumerate(policies):
-        cost = [by[(pol, s)]["episode_cost"]["mean"] if (pol, s) in by else np.nan for s in scenarios]
-        err = [by[(pol, s)]["episode_cost"]["std"] if (pol, s) in by else 0 for s in scenarios]
-        rate = [by[(pol, s)]["violation_rate"] if (pol, s) in by else np.nan for s in scenarios]
-        axes[0].bar(x + (k - (len(policies) - 1) / 2) * w, cost, w, yerr=err, label=pol, capsize=2)
-        axes[1].bar(x + (k - (len(policies) - 1) / 2) * w, rate, w, label=pol)
+        pos = x + (k - (len(policies) - 1) / 2) * w
+        color = f"C{k % 10}"
+        cost = np.array([by[(pol, s)]["episode_cost"]["mean"] if (pol, s) in by else np.nan for s in scenarios])
+        std = np.array([by[(pol, s)]["episode_cost"]["std"] if (pol, s) in by else 0.0 for s in scenarios])
+        std = np.nan_to_num(std)
+        rate = np.array([by[(pol, s)]["violation_rate"] if (pol, s) in by else np.nan for s in scenarios])
+        yerr = cost_error_bars(cost, std)
+        axes[0].bar(pos, cost, w, yerr=yerr, label=pol, capsize=2, color=color, error_kw={"lw": 0.8})
+        axes[1].bar(pos, rate, w, label=pol, color=color)
+        top = max(top, float(np.nanmax(cost + std, initial=0.0)))
+        for ax, values in ((axes[0], cost), (axes[1], rate)):
+            zero = np.flatnonzero(values == 0)  # a zero-height bar is invisible: mark it on the axis
+            if zero.size:  # (an empty unclipped line would still claim a place in the layout)
+                ax.plot(pos[zero], np.zeros(zero.size), "o", ms=4, color=color, mec="k", mew=0.5, clip_on=False,
+                        zorder=3)  # fmt: skip
     axes[0].set_ylabel("episode cost (steps outside bounds)")
-    axes[0].set_title("Mean episode cost per scenario (± std over seeds)")
-    axes[0].legend(fontsize=8, ncol=min(len(policies), 3))
+    axes[0].set_ylim(0, 1.05 * top if top > 0 else 1.0)
+    axes[0].set_title("Mean episode cost per scenario (± std over seeds, cut at 0); ● = 0", fontsize=10)
     axes[1].set_ylabel("violation rate (episodes)")
     axes[1].set_ylim(0, 1.05)
+    axes[1].set_title("Share of episodes with a violation; ● = 0", fontsize=10)
     axes[1].set_xticks(x, scenarios, rotation=25, ha="right")
-    fig.tight_layout()
+    # The legend goes above the plots, never over a bar.
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside upper center", ncol=min(len(policies), 6), fontsize=8, frameon=False)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -447,6 +471,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--agents", type=Path, nargs="*", default=None,
                    help="trained agent directories (default: every one in agents/trained/)")  # fmt: skip
     p.add_argument("--no-baselines", action="store_true", help="skip MBC and ANNC")
+    p.add_argument("--policy", action="append", default=[], metavar="PKG.MODULE:FACTORY",
+                   help="your own policy: factory(venv) returns an object with SB3's predict (repeatable)")  # fmt: skip
+    p.add_argument("--scenario", action="append", default=[], metavar="NAME|PKG.MODULE:FACTORY|FILE.yml",
+                   help="run these scenarios instead of --suite: a name, a factory returning a usv_gym.Scenario, "
+                   "or a scenario YAML file (repeatable)")  # fmt: skip
     p.add_argument("--max-steps", "--horizon", dest="max_steps", type=int, default=None,
                    help="cap on the steps per episode (default: each scenario's horizon)")  # fmt: skip
     p.add_argument("--t-steady", type=float, default=30.0, help="steady state starts here (s)")
@@ -482,10 +511,11 @@ def main(argv: list[str] | None = None) -> int:
     _check_seeds(agent_dirs, seeds)
     specs = [] if args.no_baselines else [baseline_policy("mbc"), baseline_policy("annc")]
     specs += trained
+    specs += [custom_policy(p) for p in args.policy]
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise SystemExit(f"policy names must be unique, got {names}")
-    scenarios = SUITES[args.suite]
+    scenarios = tuple(load_scenario(s) for s in args.scenario) if args.scenario else SUITES[args.suite]
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {"seeds": seeds, "max_steps": args.max_steps, "t_steady": args.t_steady}
     done = _open_cells(args.out, settings, resume=args.resume)
@@ -515,7 +545,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     targets = target_check(summary, bases)
     meta = {"horizon": "scenario's" if args.max_steps is None else f"{args.max_steps} steps", "t_steady": args.t_steady,
-            "seeds": seeds, "suite": args.suite, "scenarios": list(scenarios), "policies": names,
+            "seeds": seeds, "suite": args.suite, "policies": names,
+            "scenarios": [s if isinstance(s, str) else s.name for s in scenarios],
             "agents": [str(d) for d in agent_dirs], "wall_time_s": wall, "argv": sys.argv}  # fmt: skip
     (args.out / "summary.json").write_text(
         json.dumps({"meta": meta, "summary": summary, "targets": targets}, indent=1, default=str) + "\n"

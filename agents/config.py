@@ -1,20 +1,34 @@
-"""Hyperparameters: plain YAML per algorithm keyed by env id (rl-zoo's layout), loaded with
-``yaml.safe_load`` into frozen, validated dataclasses.  No string is ever evaluated: schedules are
-written ``lin_<float>``, activations are names from a whitelist, network shapes are YAML lists.
+"""Hyperparameters: YAML per algorithm keyed by env id, in RL Baselines3 Zoo's layout, parsed with
+pydantic into frozen, validated dataclasses.  The same file trains with ``python -m agents.train``
+and with ``python -m rl_zoo3.train --conf-file agents/hyperparams/<algo>.yml``.
 
-A file ``agents/hyperparams/<algo>.yml`` maps env ids to entries::
+A file ``agents/hyperparams/<algo>.yml`` maps env ids to entries that both read::
 
     UnderactuatedUSV-ResidualMBC-v0:
       n_timesteps: 150000
       policy: MlpPolicy
       n_envs: 2
-      checkpoint_freq: 25000
-      env_kwargs: {scenario: paper, mix: degraded, max_episode_steps: 2500, scale: [100, 100]}
+      env_kwargs: {scenario: paper, max_episode_steps: 2500, scale: [100, 100]}
       normalize: {norm_obs: true, norm_reward: true}
-      shaping: {margin_threshold: 0.2, margin_weight: 0.5, action_weight: 0.02}
-      policy_kwargs: {net_arch: [64, 64], activation_fn: relu}
+      policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
       learning_rate: 3.0e-4     # every other key: a keyword of the SB3 algorithm
       batch_size: 256
+
+plus one section that only ``agents.train`` reads (rl_zoo3 looks up env ids and ignores it),
+for what rl_zoo3 has no key for: the training distribution, reward shaping, checkpoints::
+
+    agents.train:
+      UnderactuatedUSV-ResidualMBC-v0:
+        checkpoint_freq: 25000
+        env_kwargs: {mix: degraded}
+        shaping: {margin_threshold: 0.2, margin_weight: 0.5, action_weight: 0.02}
+
+(These keys may also sit in the entry itself; rl_zoo3 then cannot read that entry.)
+
+Nothing is ever evaluated.  rl_zoo3 writes ``policy_kwargs`` and ``normalize`` as Python
+expressions, which it ``eval``\\ s; here they are parsed (:func:`parse_python_value`): literals,
+``dict(...)`` and ``nn.<activation>`` only.  ``policy_kwargs`` may also be a plain mapping with
+``activation_fn`` a name (``relu``).  Schedules are ``lin_<float>``, as in rl_zoo3.
 
 Every bad entry raises ``ValueError`` naming the file, the env id, the key and the value.
 
@@ -25,13 +39,16 @@ Every bad entry raises ``ValueError`` naming the file, the env id, the key and t
 
 from __future__ import annotations
 
+import ast
+import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import yaml
+from pydantic import AfterValidator, ConfigDict, Field, ValidationError
+from pydantic.dataclasses import dataclass
 
 from agents.mixes import MIXES
 from usv_gym.scenarios import SCENARIOS
@@ -40,6 +57,7 @@ __all__ = [
     "ALGOS",
     "ACTIVATIONS",
     "HYPERPARAMS_DIR",
+    "TRAIN_SECTION",
     "LinearSchedule",
     "PolicyKwargs",
     "NormalizeConfig",
@@ -49,12 +67,18 @@ __all__ = [
     "load_file",
     "load_config",
     "parse_entry",
+    "parse_python_value",
 ]
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
-ALGOS = ("sac", "ppo", "td3")
+#: Algorithms by rl_zoo3's names: Stable-Baselines3's and sb3-contrib's.
+ALGOS = ("sac", "ppo", "td3", "tqc", "crossq", "ppo_lstm", "trpo")
+ON_POLICY = ("ppo", "ppo_lstm", "trpo")
+#: The top-level key of the section only ``agents.train`` reads.
+TRAIN_SECTION = "agents.train"
 #: Activation names allowed in ``policy_kwargs.activation_fn`` (torch.nn class names).
 ACTIVATIONS = {"relu": "ReLU", "tanh": "Tanh", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU", "silu": "SiLU"}
+_CONFIG = ConfigDict(extra="forbid", strict=True)
 
 
 class LinearSchedule:
@@ -70,175 +94,70 @@ class LinearSchedule:
         return f"lin_{self.initial!r}"
 
 
-# -- value checkers: each returns the clean value or raises ValueError(msg) ----------------------
-class _Bad(Exception):
-    pass
+# -- value types ------------------------------------------------------------------------------------
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError("expected a finite number")
+    return float(v)
 
 
-def _int(lo: int | None = None, *, allow: tuple = ()):
-    def check(v):
-        if v in allow and not isinstance(v, bool):
-            return v
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise _Bad(f"an integer{'' if lo is None else f' >= {lo}'}")
-        if lo is not None and v < lo:
-            raise _Bad(f"an integer >= {lo}" + (f" or one of {list(allow)}" if allow else ""))
-        return v
-
-    return check
-
-
-def _float(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, hi_open: bool = False):
-    def desc() -> str:
-        parts = []
-        if lo is not None:
-            parts.append(f"{'>' if lo_open else '>='} {lo}")
-        if hi is not None:
-            parts.append(f"{'<' if hi_open else '<='} {hi}")
-        return "a finite number" + (" " + " and ".join(parts) if parts else "")
-
-    def check(v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise _Bad(desc())
-        v = float(v)
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            raise _Bad(desc())
-        if hi is not None and (v > hi or (hi_open and v == hi)):
-            raise _Bad(desc())
-        return v
-
-    return check
-
-
-def _bool(v):
-    if not isinstance(v, bool):
-        raise _Bad("true or false")
+def _lin(v: str) -> str:
+    try:
+        x = float(v[4:]) if v.startswith("lin_") else math.nan
+    except ValueError:
+        x = math.nan
+    if not (math.isfinite(x) and x > 0):
+        raise ValueError("expected a positive number or 'lin_<positive number>'")
     return v
 
 
-def _optional(check):
-    def wrapped(v):
-        return None if v is None else check(v)
-
-    return wrapped
-
-
-def _schedule(v):
-    """A positive number or the string ``lin_<positive number>``."""
-    if isinstance(v, str):
-        if not v.startswith("lin_"):
-            raise _Bad("a positive number or 'lin_<number>'")
-        try:
-            x = float(v[4:])
-        except ValueError:
-            raise _Bad("a positive number or 'lin_<number>'") from None
-        if not math.isfinite(x) or x <= 0:
-            raise _Bad("a positive number or 'lin_<number>'")
-        return v
-    try:
-        return _float(0.0, lo_open=True)(v)
-    except _Bad:
-        raise _Bad("a positive number or 'lin_<number>'") from None
-
-
-def _ent_coef(v):
-    if isinstance(v, str):
-        if v == "auto":
-            return v
-        if v.startswith("auto_"):
-            try:
-                x = float(v[5:])
-            except ValueError:
-                raise _Bad("a positive number, 'auto' or 'auto_<number>'") from None
-            if math.isfinite(x) and x > 0:
-                return v
-        raise _Bad("a positive number, 'auto' or 'auto_<number>'")
-    try:
-        return _float(0.0)(v)
-    except _Bad:
-        raise _Bad("a number >= 0, 'auto' or 'auto_<number>'") from None
-
-
-def _target_entropy(v):
+def _auto(v: str) -> str:
     if v == "auto":
         return v
     try:
-        return _float()(v)
-    except _Bad:
-        raise _Bad("a number or 'auto'") from None
+        x = float(v[5:]) if v.startswith("auto_") else math.nan
+    except ValueError:
+        x = math.nan
+    if not (math.isfinite(x) and x > 0):
+        raise ValueError("expected a number >= 0, 'auto' or 'auto_<positive number>'")
+    return v
 
 
-def _choice(*options):
-    def check(v):
-        if v not in options:
-            raise _Bad(f"one of {list(options)}")
-        return v
-
-    return check
-
-
-def _pair(v):
-    if isinstance(v, (list, tuple)) and len(v) == 2:
-        try:
-            return tuple(_float(0.0, lo_open=True)(x) for x in v)
-        except _Bad:
-            pass
-    raise _Bad("a list of two positive numbers [N, N·m]")
+Num = Annotated[float, AfterValidator(_finite)]
+PosNum = Annotated[float, Field(gt=0), AfterValidator(_finite)]
+NonNeg = Annotated[float, Field(ge=0), AfterValidator(_finite)]
+Unit = Annotated[float, Field(gt=0, le=1)]
+PosInt = Annotated[int, Field(ge=1)]
+NonNegInt = Annotated[int, Field(ge=0)]
+Schedule = PosNum | Annotated[str, AfterValidator(_lin)]
+Widths = Annotated[list[PosInt], Field(min_length=1)]
+Pair = Annotated[list[PosNum], Field(min_length=2, max_length=2)]
 
 
-_COMMON = {"learning_rate": _schedule, "gamma": _float(0.0, 1.0, lo_open=True), "use_sde": _bool,
-           "sde_sample_freq": _int(-1)}  # fmt: skip
-_OFF_POLICY = {
-    "buffer_size": _int(1), "learning_starts": _int(0), "batch_size": _int(1),
-    "tau": _float(0.0, 1.0, lo_open=True), "train_freq": _int(1), "gradient_steps": _int(1, allow=(-1,)),
-}  # fmt: skip
-#: SB3 keyword arguments accepted per algorithm, with their checkers.
-ALGO_KEYS: dict[str, dict[str, Any]] = {
-    "sac": {
-        **_COMMON,
-        **_OFF_POLICY,
-        "ent_coef": _ent_coef,
-        "target_update_interval": _int(1),
-        "target_entropy": _target_entropy,
-    },  # fmt: skip
-    "td3": {
-        **{k: v for k, v in _COMMON.items() if k not in ("use_sde", "sde_sample_freq")},
-        **_OFF_POLICY,
-        "policy_delay": _int(1),
-        "target_policy_noise": _float(0.0),
-        "target_noise_clip": _float(0.0),
-        "noise_type": _optional(_choice("normal", "ornstein-uhlenbeck")),
-        "noise_std": _float(0.0),
-    },  # fmt: skip
-    "ppo": {
-        **_COMMON,
-        "n_steps": _int(2),
-        "batch_size": _int(2),
-        "n_epochs": _int(1),
-        "gae_lambda": _float(0.0, 1.0, lo_open=True),
-        "clip_range": _schedule,
-        "ent_coef": _float(0.0),
-        "vf_coef": _float(0.0),
-        "max_grad_norm": _float(0.0, lo_open=True),
-        "target_kl": _optional(_float(0.0, lo_open=True)),
-        "normalize_advantage": _bool,
-    },  # fmt: skip
-}
-#: The env ids an entry may be keyed by: the bare env and the residual ids.
-ENV_IDS = ("UnderactuatedUSV-v0", "UnderactuatedUSV-ResidualMBC-v0", "UnderactuatedUSV-ResidualANNC-v0")
-RESIDUAL_IDS = ENV_IDS[1:]
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=_CONFIG)
 class PolicyKwargs:
     """``policy_kwargs``: ``net_arch`` a list of layer widths (shared shape) or a mapping
     ``{pi: [...], qf: [...]}`` / ``{pi: [...], vf: [...]}``; ``activation_fn`` a name of
-    :data:`ACTIVATIONS`; ``log_std_init`` and ``ortho_init`` passed through when given."""
+    :data:`ACTIVATIONS`; the other keys passed through when given (``n_critics``, ``n_quantiles``
+    for TQC, ``lstm_hidden_size``, ``n_lstm_layers`` for ``ppo_lstm``)."""
 
-    net_arch: tuple[int, ...] | tuple[tuple[str, tuple[int, ...]], ...] = (64, 64)
-    activation_fn: str = "relu"
-    log_std_init: float | None = None
+    net_arch: Widths | dict[Literal["pi", "qf", "vf"], Widths] = (64, 64)
+    activation_fn: Literal["relu", "tanh", "elu", "leaky_relu", "gelu", "silu"] = "relu"
+    log_std_init: Num | None = None
     ortho_init: bool | None = None
+    n_critics: PosInt | None = None
+    n_quantiles: PosInt | None = None
+    lstm_hidden_size: PosInt | None = None
+    n_lstm_layers: PosInt | None = None
+
+    def __post_init__(self) -> None:
+        # YAML gives lists and mappings; the config holds tuples (hashable, frozen).
+        if isinstance(self.net_arch, dict):
+            if not self.net_arch:
+                raise ValueError("net_arch: expected a non-empty mapping with keys among pi, qf, vf")
+            object.__setattr__(self, "net_arch", tuple((k, tuple(v)) for k, v in self.net_arch.items()))
+        else:
+            object.__setattr__(self, "net_arch", tuple(self.net_arch))
 
     def to_sb3(self) -> dict[str, Any]:
         import torch.nn as nn
@@ -249,40 +168,60 @@ class PolicyKwargs:
             else {k: list(v) for k, v in self.net_arch}
         )
         out: dict[str, Any] = {"net_arch": arch, "activation_fn": getattr(nn, ACTIVATIONS[self.activation_fn])}
-        if self.log_std_init is not None:
-            out["log_std_init"] = self.log_std_init
-        if self.ortho_init is not None:
-            out["ortho_init"] = self.ortho_init
+        for k in ("log_std_init", "ortho_init", "n_critics", "n_quantiles", "lstm_hidden_size", "n_lstm_layers"):
+            if getattr(self, k) is not None:
+                out[k] = getattr(self, k)
         return out
 
 
-@dataclass(frozen=True)
+#: Policy keys each algorithm's policy accepts beyond net_arch, activation_fn.
+_POLICY_EXTRAS = {
+    "sac": {"log_std_init", "n_critics"},
+    "td3": {"n_critics"},
+    "tqc": {"log_std_init", "n_critics", "n_quantiles"},
+    "crossq": {"log_std_init", "n_critics"},
+    "ppo": {"log_std_init", "ortho_init"},
+    "trpo": {"log_std_init", "ortho_init"},
+    "ppo_lstm": {"log_std_init", "ortho_init", "lstm_hidden_size", "n_lstm_layers"},
+}
+
+
+@dataclass(frozen=True, config=_CONFIG)
 class NormalizeConfig:
     """``VecNormalize`` settings (saved beside the model as ``vecnormalize.pkl``)."""
 
     norm_obs: bool = True
     norm_reward: bool = True
-    clip_obs: float = 10.0
-    clip_reward: float = 10.0
+    clip_obs: PosNum = 10.0
+    clip_reward: PosNum = 10.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=_CONFIG)
 class EnvKwargs:
     """How the training env is built.  ``scenario`` a name of ``usv_gym.SCENARIOS``; ``mix``
     ``None`` (that scenario only), ``"degraded"`` (:mod:`agents.envs`) or a mix of
-    :data:`agents.mixes.MIXES`; ``max_episode_steps``
-    the training time limit (``None``: the scenario's horizon).  Residual ids only: ``scale``
-    (N, N·m) or ``None`` for ``scale_fraction`` of the actuator scale, ``saturation`` or ``None``,
-    ``presaturate`` (see :class:`agents.residual.ResidualCore`)."""
+    :data:`agents.mixes.MIXES`; ``max_episode_steps`` the training time limit (``None``: the
+    scenario's horizon).  Residual ids only: ``scale`` (N, N·m) or ``None`` for ``scale_fraction``
+    of the actuator scale, ``saturation`` or ``None``, ``presaturate`` (see
+    :class:`agents.residual.ResidualCore`)."""
 
     scenario: str = "paper"
     mix: str | None = None
-    max_episode_steps: int | None = None
+    max_episode_steps: PosInt | None = None
     terminate_on_violation: bool = False
-    scale: tuple[float, float] | None = None
-    scale_fraction: float | None = None
-    saturation: tuple[float, float] | None = None
+    scale: Pair | None = None
+    scale_fraction: PosNum | None = None
+    saturation: Pair | None = None
     presaturate: bool = False
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"scenario: expected one of {sorted(SCENARIOS)}")
+        if self.mix is not None and self.mix not in ("degraded", *MIXES):
+            raise ValueError(f"mix: expected None or one of {['degraded', *MIXES]}")
+        for k in ("scale", "saturation"):
+            if getattr(self, k) is not None:
+                object.__setattr__(self, k, tuple(getattr(self, k)))
 
     def residual_kwargs(self) -> dict[str, Any]:
         out: dict[str, Any] = {"scale": self.scale, "saturation": self.saturation}
@@ -293,30 +232,133 @@ class EnvKwargs:
         return out
 
 
-@dataclass(frozen=True)
+_RESIDUAL_ENV_KEYS = ("scale", "scale_fraction", "saturation", "presaturate")
+
+
+@dataclass(frozen=True, config=_CONFIG)
 class ShapingConfig:
     """Training-only reward shaping of :class:`agents.envs.VecShaping`."""
 
-    margin_threshold: float = 0.2
-    margin_weight: float = 0.0
-    action_weight: float = 0.0
-    alive_bonus: float = 0.0
+    margin_threshold: Unit = 0.2
+    margin_weight: NonNeg = 0.0
+    action_weight: NonNeg = 0.0
+    alive_bonus: NonNeg = 0.0
 
 
-@dataclass(frozen=True)
+# -- the algorithms' own keywords (a value given is passed to the SB3 constructor) -----------------
+@dataclass(frozen=True, config=_CONFIG)
+class _Common:
+    learning_rate: Schedule | None = None
+    gamma: Unit | None = None
+
+
+@dataclass(frozen=True, config=_CONFIG)
+class _OffPolicy(_Common):
+    buffer_size: PosInt | None = None
+    learning_starts: NonNegInt | None = None
+    batch_size: PosInt | None = None
+    train_freq: PosInt | None = None
+    gradient_steps: Annotated[int, Field(ge=-1), AfterValidator(lambda v: _nonzero(v))] | None = None
+
+
+def _nonzero(v: int) -> int:
+    if v == 0:
+        raise ValueError("expected an integer >= 1 or -1")
+    return v
+
+
+EntCoef = NonNeg | Annotated[str, AfterValidator(_auto)]
+TargetEntropy = Num | Literal["auto"]
+
+
+@dataclass(frozen=True, config=_CONFIG)
+class SACKeys(_OffPolicy):
+    use_sde: bool | None = None
+    sde_sample_freq: Annotated[int, Field(ge=-1)] | None = None
+    tau: Unit | None = None
+    ent_coef: EntCoef | None = None
+    target_update_interval: PosInt | None = None
+    target_entropy: TargetEntropy | None = None
+
+
+@dataclass(frozen=True, config=_CONFIG)
+class TQCKeys(SACKeys):
+    top_quantiles_to_drop_per_net: NonNegInt | None = None
+
+
+@dataclass(frozen=True, config=_CONFIG)
+class CrossQKeys(_OffPolicy):
+    use_sde: bool | None = None
+    sde_sample_freq: Annotated[int, Field(ge=-1)] | None = None
+    ent_coef: EntCoef | None = None
+    target_entropy: TargetEntropy | None = None
+    policy_delay: PosInt | None = None
+
+
+@dataclass(frozen=True, config=_CONFIG)
+class TD3Keys(_OffPolicy):
+    tau: Unit | None = None
+    policy_delay: PosInt | None = None
+    target_policy_noise: NonNeg | None = None
+    target_noise_clip: NonNeg | None = None
+    noise_type: Literal["normal", "ornstein-uhlenbeck"] | None = None
+    noise_std: NonNeg | None = None
+
+
+@dataclass(frozen=True, config=_CONFIG)
+class _OnPolicy(_Common):
+    use_sde: bool | None = None
+    sde_sample_freq: Annotated[int, Field(ge=-1)] | None = None
+    n_steps: Annotated[int, Field(ge=2)] | None = None
+    batch_size: Annotated[int, Field(ge=2)] | None = None
+    gae_lambda: Unit | None = None
+    normalize_advantage: bool | None = None
+    target_kl: PosNum | None = None
+
+
+@dataclass(frozen=True, config=_CONFIG)
+class PPOKeys(_OnPolicy):
+    n_epochs: PosInt | None = None
+    clip_range: Schedule | None = None
+    ent_coef: NonNeg | None = None
+    vf_coef: NonNeg | None = None
+    max_grad_norm: PosNum | None = None
+
+
+@dataclass(frozen=True, config=_CONFIG)
+class TRPOKeys(_OnPolicy):
+    cg_max_steps: PosInt | None = None
+    cg_damping: PosNum | None = None
+    line_search_shrinking_factor: Unit | None = None
+    line_search_max_iter: PosInt | None = None
+    n_critic_updates: PosInt | None = None
+    sub_sampling_factor: PosInt | None = None
+
+
+#: Each algorithm's keyword model.
+ALGO_KEYS: dict[str, type] = {"sac": SACKeys, "tqc": TQCKeys, "crossq": CrossQKeys, "td3": TD3Keys, "ppo": PPOKeys,
+                              "ppo_lstm": PPOKeys, "trpo": TRPOKeys}  # fmt: skip
+#: The policy each algorithm trains with (rl_zoo3's name).
+POLICIES = {a: ("MlpLstmPolicy" if a == "ppo_lstm" else "MlpPolicy") for a in ALGOS}
+#: The env ids an entry may be keyed by: the bare env and the residual ids.
+ENV_IDS = ("UnderactuatedUSV-v0", "UnderactuatedUSV-ResidualMBC-v0", "UnderactuatedUSV-ResidualANNC-v0")
+RESIDUAL_IDS = ENV_IDS[1:]
+
+
+@dataclass(frozen=True, config=ConfigDict(extra="forbid", arbitrary_types_allowed=True))
 class AgentConfig:
     """One validated entry: what to train, on what, for how long, with which SB3 keywords."""
 
-    algo: str
+    algo: Literal["sac", "ppo", "td3", "tqc", "crossq", "ppo_lstm", "trpo"]
     env_id: str
-    n_timesteps: int
+    n_timesteps: PosInt
     policy: str = "MlpPolicy"
-    n_envs: int = 1
-    checkpoint_freq: int = 10_000
-    env_kwargs: EnvKwargs = field(default_factory=EnvKwargs)
-    normalize: NormalizeConfig | None = field(default_factory=NormalizeConfig)
+    n_envs: PosInt = 1
+    checkpoint_freq: PosInt = 10_000
+    env_kwargs: EnvKwargs = dataclasses.field(default_factory=EnvKwargs)
+    normalize: NormalizeConfig | None = dataclasses.field(default_factory=NormalizeConfig)
     shaping: ShapingConfig | None = None
-    policy_kwargs: PolicyKwargs = field(default_factory=PolicyKwargs)
+    policy_kwargs: PolicyKwargs = dataclasses.field(default_factory=PolicyKwargs)
     hyperparams: tuple[tuple[str, Any], ...] = ()
 
     @property
@@ -342,59 +384,96 @@ class AgentConfig:
         return kw
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        d = dataclasses.asdict(self)
         d["hyperparams"] = dict(self.hyperparams)
         return d
 
 
-def _fail(where: str, key: str, value: Any, expected: str) -> ValueError:
-    return ValueError(f"{where}: {key} = {value!r} is invalid: expected {expected}")
+# -- rl_zoo3's Python-expression values, parsed without evaluation ----------------------------------
+_NN_NAMES = {v: k for k, v in ACTIVATIONS.items()}
 
 
-def _section(where: str, name: str, raw: Any, checkers: dict[str, Any]) -> dict[str, Any]:
+def parse_python_value(text: str) -> Any:
+    """A value rl_zoo3 would ``eval`` (``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``,
+    ``"{'norm_obs': True}"``), read without evaluating anything: numbers, strings, booleans,
+    ``None``, lists, tuples, ``{...}`` and ``dict(key=...)`` mappings, and ``nn.<activation>``
+    (returned as its name in :data:`ACTIVATIONS`).  Anything else raises ``ValueError``."""
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError:
+        raise ValueError(f"expected a Python literal or dict(...), got {text!r}") from None
+
+    def conv(node: ast.AST) -> Any:
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float, str, bool, type(None))):
+            return node.value
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            v = conv(node.operand)
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                return -v
+        elif isinstance(node, (ast.List, ast.Tuple)):
+            return [conv(e) for e in node.elts]
+        elif isinstance(node, ast.Dict) and None not in node.keys:
+            return {conv(k): conv(v) for k, v in zip(node.keys, node.values)}
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict"
+              and not node.args and all(kw.arg for kw in node.keywords)):  # fmt: skip
+            return {kw.arg: conv(kw.value) for kw in node.keywords}
+        elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "nn"
+              and node.attr in _NN_NAMES):  # fmt: skip
+            return _NN_NAMES[node.attr]
+        raise ValueError(f"{ast.unparse(node)!r} is not allowed (only literals, dict(...) and nn.<activation>)")
+
+    return conv(tree.body)
+
+
+# -- parsing ----------------------------------------------------------------------------------------
+def _walk(raw: Any, loc: tuple) -> tuple[str, Any]:
+    """The user's key path and value at pydantic's error location (union branches and list
+    indices dropped: the message names the key and shows its whole value)."""
+    path, value = [], raw
+    for part in loc:
+        if isinstance(value, Mapping) and part in value:
+            path.append(str(part))
+            value = value[part]
+        elif isinstance(value, Mapping) and isinstance(part, str) and not path:
+            continue
+        else:
+            break
+    return ".".join(path), value
+
+
+def _validate(where: str, cls: type, raw: Any, *, prefix: str = "", allowed_extra: tuple = ()) -> Any:
+    """``cls`` built from the mapping ``raw``, or a ``ValueError`` naming the key and the value."""
     if not isinstance(raw, Mapping):
-        raise _fail(where, name, raw, "a mapping")
-    out = {}
-    for k, v in raw.items():
-        if k not in checkers:
-            raise ValueError(f"{where}: unknown key {name}.{k} (value {v!r}); allowed: {sorted(checkers)}")
-        try:
-            out[k] = checkers[k](v)
-        except _Bad as exc:
-            raise _fail(where, f"{name}.{k}", v, str(exc)) from None
+        raise ValueError(f"{where}: {prefix.rstrip('.') or 'entry'} = {raw!r} is invalid: expected a mapping")
+    try:
+        return cls(**{str(k): v for k, v in raw.items()})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        if err["type"] == "unexpected_keyword_argument" or err["type"] == "extra_forbidden":
+            key = str(err["loc"][-1])
+            allowed = sorted([f.name for f in dataclasses.fields(cls)] + list(allowed_extra))
+            raise ValueError(f"{where}: unknown key {prefix}{key} (value {raw[key]!r}); allowed: {allowed}") from None
+        path, value = _walk(raw, err["loc"])
+        if not path and err["type"] == "value_error":  # a __post_init__ check names its field
+            path, _, _ = err["msg"].removeprefix("Value error, ").partition(":")
+            value = raw.get(path)
+        msg = err["msg"].removeprefix("Value error, ")
+        raise ValueError(f"{where}: {prefix}{path} = {value!r} is invalid: {msg}") from None
+
+
+def _python_values(where: str, raw: dict[str, Any]) -> dict[str, Any]:
+    out = dict(raw)
+    for key in ("policy_kwargs", "normalize"):
+        if isinstance(out.get(key), str):
+            try:
+                out[key] = parse_python_value(out[key])
+            except ValueError as exc:
+                raise ValueError(f"{where}: {key} = {raw[key]!r} is invalid: {exc}") from None
     return out
 
 
-def _net_arch(v):
-    def widths(x):
-        if (
-            not isinstance(x, list)
-            or not x
-            or not all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in x)
-        ):
-            raise _Bad("a non-empty list of positive integers, or a mapping {pi: [...], qf|vf: [...]}")
-        return tuple(x)
-
-    if isinstance(v, Mapping):
-        if not v or not set(v) <= {"pi", "qf", "vf"}:
-            raise _Bad("a list of positive integers, or a mapping with keys among pi, qf, vf")
-        return tuple((k, widths(x)) for k, x in v.items())
-    return widths(v)
-
-
-_POLICY_KEYS = {"net_arch": _net_arch, "activation_fn": _choice(*ACTIVATIONS), "log_std_init": _float(),
-                "ortho_init": _bool}  # fmt: skip
-_NORMALIZE_KEYS = {"norm_obs": _bool, "norm_reward": _bool, "clip_obs": _float(0.0, lo_open=True),
-                   "clip_reward": _float(0.0, lo_open=True)}  # fmt: skip
-_SHAPING_KEYS = {"margin_threshold": _float(0.0, 1.0, lo_open=True), "margin_weight": _float(0.0),
-                 "action_weight": _float(0.0), "alive_bonus": _float(0.0)}  # fmt: skip
-_ENV_KEYS = {
-    "scenario": _choice(*SCENARIOS), "mix": _optional(_choice("degraded", *MIXES)),
-    "max_episode_steps": _optional(_int(1)), "terminate_on_violation": _bool,
-}  # fmt: skip
-_RESIDUAL_ENV_KEYS = {"scale": _optional(_pair), "scale_fraction": _optional(_float(0.0, lo_open=True)),
-                      "saturation": _optional(_pair), "presaturate": _bool}  # fmt: skip
-_TOP = {"n_timesteps": _int(1), "policy": _choice("MlpPolicy"), "n_envs": _int(1), "checkpoint_freq": _int(1)}
+_SECTIONS = ("env_kwargs", "normalize", "shaping", "policy_kwargs")
+_TOP = ("n_timesteps", "policy", "n_envs", "checkpoint_freq")
 
 
 def parse_entry(algo: str, env_id: str, raw: Any, *, source: str = "<config>") -> AgentConfig:
@@ -405,57 +484,88 @@ def parse_entry(algo: str, env_id: str, raw: Any, *, source: str = "<config>") -
     if env_id not in ENV_IDS:
         raise ValueError(f"{source}: env id {env_id!r} is invalid: expected one of {list(ENV_IDS)}")
     if not isinstance(raw, Mapping):
-        raise _fail(source, env_id, raw, "a mapping of hyperparameters")
+        raise ValueError(f"{source}: {env_id} = {raw!r} is invalid: expected a mapping of hyperparameters")
     if "n_timesteps" not in raw:
         raise ValueError(f"{where}: missing key n_timesteps")
-    top: dict[str, Any] = {}
-    hyper: dict[str, Any] = {}
-    sections: dict[str, Any] = {}
-    algo_keys = ALGO_KEYS[algo]
+    raw = _python_values(where, raw)
+    keys_cls = ALGO_KEYS[algo]
+    algo_names = {f.name for f in dataclasses.fields(keys_cls)}
     for k, v in raw.items():
-        if k in _TOP:
-            try:
-                top[k] = _TOP[k](v)
-            except _Bad as exc:
-                raise _fail(where, k, v, str(exc)) from None
-        elif k in ("env_kwargs", "normalize", "shaping", "policy_kwargs"):
-            sections[k] = v
-        elif k in algo_keys:
-            try:
-                hyper[k] = algo_keys[k](v)
-            except _Bad as exc:
-                raise _fail(where, k, v, str(exc)) from None
-        else:
-            allowed = sorted([*_TOP, "env_kwargs", "normalize", "shaping", "policy_kwargs", *algo_keys])
+        if k not in (*_TOP, *_SECTIONS) and k not in algo_names:
+            allowed = sorted([*_TOP, *_SECTIONS, *algo_names])
             raise ValueError(f"{where}: unknown key {k} (value {v!r}) for {algo}; allowed: {allowed}")
-    env_keys = {**_ENV_KEYS, **(_RESIDUAL_ENV_KEYS if env_id in RESIDUAL_IDS else {})}
-    env_kwargs = EnvKwargs(**_section(where, "env_kwargs", sections.get("env_kwargs", {}), env_keys))
-    norm_raw = sections.get("normalize", True)
+    hyper_raw = {k: v for k, v in raw.items() if k in algo_names}
+    hyper_obj = _validate(where, keys_cls, hyper_raw)
+    hyper = {k: getattr(hyper_obj, k) for k in hyper_raw}
+    env_raw = raw.get("env_kwargs", {})
+    if env_id not in RESIDUAL_IDS and isinstance(env_raw, Mapping):
+        for k in _RESIDUAL_ENV_KEYS:
+            if k in env_raw:
+                raise ValueError(f"{where}: unknown key env_kwargs.{k} (value {env_raw[k]!r}): the bare env has no "
+                                 "residual")  # fmt: skip
+    env_kwargs = _validate(where, EnvKwargs, env_raw, prefix="env_kwargs.")
+    norm_raw = raw.get("normalize", True)
     if isinstance(norm_raw, bool):
         normalize = NormalizeConfig() if norm_raw else None
     else:
-        normalize = NormalizeConfig(**_section(where, "normalize", norm_raw, _NORMALIZE_KEYS))
-    shaping_raw = sections.get("shaping")
-    shaping = None if shaping_raw is None else ShapingConfig(**_section(where, "shaping", shaping_raw, _SHAPING_KEYS))
-    policy_kwargs = PolicyKwargs(**_section(where, "policy_kwargs", sections.get("policy_kwargs", {}), _POLICY_KEYS))
-    if algo == "ppo" and "batch_size" in hyper:
+        normalize = _validate(where, NormalizeConfig, norm_raw, prefix="normalize.")
+    shaping_raw = raw.get("shaping")
+    shaping = None if shaping_raw is None else _validate(where, ShapingConfig, shaping_raw, prefix="shaping.")
+    pk_raw = raw.get("policy_kwargs", {})
+    policy_kwargs = _validate(where, PolicyKwargs, pk_raw, prefix="policy_kwargs.")
+    for k in ("log_std_init", "ortho_init", "n_critics", "n_quantiles", "lstm_hidden_size", "n_lstm_layers"):
+        if getattr(policy_kwargs, k) is not None and k not in _POLICY_EXTRAS[algo]:
+            raise ValueError(f"{where}: unknown key policy_kwargs.{k} (value {pk_raw[k]!r}) for {algo}")
+    top = {k: raw[k] for k in _TOP if k in raw}
+    policy = top.get("policy", POLICIES[algo])
+    if policy != POLICIES[algo]:
+        raise ValueError(f"{where}: policy = {policy!r} is invalid: expected {POLICIES[algo]!r} for {algo}")
+    if algo in ON_POLICY and "batch_size" in hyper:
         n_steps = hyper.get("n_steps", 2048) * top.get("n_envs", 1)
         if n_steps % hyper["batch_size"]:
-            raise _fail(where, "batch_size", hyper["batch_size"], f"a divisor of n_steps * n_envs = {n_steps}")
-    return AgentConfig(
-        algo=algo, env_id=env_id, env_kwargs=env_kwargs, normalize=normalize, shaping=shaping,
-        policy_kwargs=policy_kwargs, hyperparams=tuple(sorted(hyper.items())), **top,
-    )  # fmt: skip
+            raise ValueError(
+                f"{where}: batch_size = {hyper['batch_size']!r} is invalid: expected a divisor of n_steps * n_envs "
+                f"= {n_steps}"
+            )
+    try:
+        return AgentConfig(
+            algo=algo, env_id=env_id, env_kwargs=env_kwargs, normalize=normalize, shaping=shaping,
+            policy_kwargs=policy_kwargs, hyperparams=tuple(sorted(hyper.items())), **top,
+        )  # fmt: skip
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = str(err["loc"][0]) if err["loc"] else "entry"
+        raise ValueError(f"{where}: {key} = {raw.get(key)!r} is invalid: {err['msg']}") from None
+
+
+def _merge(entry: Any, extra: Any) -> Any:
+    """``entry`` with the ``agents.train`` keys of the same env id (mappings merged one level)."""
+    if not isinstance(entry, Mapping) or not isinstance(extra, Mapping):
+        return entry
+    out = dict(entry)
+    for k, v in extra.items():
+        out[k] = {**out[k], **v} if isinstance(out.get(k), Mapping) and isinstance(v, Mapping) else v
+    return out
 
 
 def load_file(path: str | Path, algo: str) -> dict[str, AgentConfig]:
-    """Every entry of one YAML file, validated."""
+    """Every entry of one YAML file, validated (with its ``agents.train`` keys merged in)."""
     path = Path(path)
     with open(path, encoding="utf-8") as fh:
         raw = yaml.safe_load(fh)
     if not isinstance(raw, Mapping):
         raise ValueError(f"{path}: the file must map env ids to hyperparameters, got {type(raw).__name__}")
-    return {env_id: parse_entry(algo, env_id, entry, source=str(path)) for env_id, entry in raw.items()}
+    section = raw.get(TRAIN_SECTION, {})
+    if not isinstance(section, Mapping):
+        raise ValueError(f"{path}: {TRAIN_SECTION} = {section!r} is invalid: expected a mapping of env ids")
+    for env_id in section:
+        if env_id not in raw:
+            raise ValueError(f"{path}: {TRAIN_SECTION} names env id {env_id!r}, which has no entry")
+    return {
+        env_id: parse_entry(algo, env_id, _merge(entry, section.get(env_id, {})), source=str(path))
+        for env_id, entry in raw.items()
+        if env_id != TRAIN_SECTION
+    }
 
 
 def load_config(algo: str, env_id: str, path: str | Path | None = None) -> AgentConfig:
@@ -463,6 +573,8 @@ def load_config(algo: str, env_id: str, path: str | Path | None = None) -> Agent
     if algo not in ALGOS:
         raise ValueError(f"algo = {algo!r} is invalid: expected one of {list(ALGOS)}")
     path = HYPERPARAMS_DIR / f"{algo}.yml" if path is None else Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such hyperparameter file (write one with an entry for {env_id!r})")
     entries = load_file(path, algo)
     if env_id not in entries:
         raise ValueError(f"{path}: no entry for env id {env_id!r}; entries: {sorted(entries)}")

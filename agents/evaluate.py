@@ -28,6 +28,8 @@ __all__ = [
     "EpisodeRecord",
     "episode_metrics",
     "PolicySpec",
+    "as_policy_spec",
+    "custom_policy",
     "baseline_policy",
     "trained_policy",
     "evaluate",
@@ -114,12 +116,49 @@ def make_eval_venv(scenarios: Sequence[str | Scenario], *, max_steps: int | None
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """A named policy: ``kind`` ``"baseline"`` (``controller``) or ``"trained"`` (``path``)."""
+    """A named policy: ``kind`` ``"baseline"`` (``controller``: ``"mbc"`` or ``"annc"``),
+    ``"trained"`` (``path``: an agent directory of ``agents.train``) or ``"custom"`` (``factory``:
+    ``"package.module:factory"``, a factory ``venv -> policy``, or a policy object; see
+    :mod:`agents.custom`).  An import string keeps the spec picklable for Ray."""
 
     name: str
     kind: str
     controller: str | None = None
     path: str | None = None
+    factory: Any = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"PolicySpec.name must be a non-empty string, got {self.name!r}")
+        need = {"baseline": "controller", "trained": "path", "custom": "factory"}
+        if self.kind not in need:
+            raise ValueError(f"PolicySpec.kind must be one of {sorted(need)}, got {self.kind!r}")
+        if getattr(self, need[self.kind]) is None:
+            raise ValueError(f"PolicySpec.{need[self.kind]} is required for kind {self.kind!r}")
+
+
+def custom_policy(policy: Any, name: str | None = None) -> PolicySpec:
+    """A spec for your own policy: an object with SB3's ``predict``, a factory ``venv -> policy``
+    (or ``() -> policy``), or the import string ``"package.module:factory"``."""
+    if name is None:
+        name = policy.split(":")[-1] if isinstance(policy, str) else getattr(policy, "name", None)
+        name = name if isinstance(name, str) else getattr(policy, "__name__", type(policy).__name__)
+    return PolicySpec(name=name, kind="custom", factory=policy)
+
+
+def as_policy_spec(policy: Any) -> PolicySpec:
+    """``policy`` as a :class:`PolicySpec`: a spec as it is, ``"mbc"``/``"annc"``, an agent
+    directory, or anything :func:`custom_policy` takes."""
+    if isinstance(policy, PolicySpec):
+        return policy
+    if isinstance(policy, str) and policy.lower() in CONTROLLERS:
+        return baseline_policy(policy)
+    if isinstance(policy, (str, Path)) and ":" not in str(policy) and (Path(policy) / "meta.json").exists():
+        return trained_policy(policy)
+    if isinstance(policy, str) and ":" not in policy:
+        raise ValueError(f"policy = {policy!r} is invalid: expected 'mbc', 'annc', an agent directory, "
+                         "'package.module:factory' or a policy object")  # fmt: skip
+    return custom_policy(policy)
 
 
 def baseline_policy(name: str) -> PolicySpec:
@@ -144,21 +183,39 @@ def _bind(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
     if spec.kind == "baseline":
         ctrl = CONTROLLERS[spec.controller](venv)
         return venv, lambda obs, start: ctrl.predict(obs, episode_start=start)[0]
+    if spec.kind == "custom":
+        from agents.custom import policy_factory
+
+        policy = policy_factory(spec.factory)(venv)
+        state: Any = None
+
+        def predict_custom(obs, start):
+            nonlocal state  # a recurrent policy's state is carried, episode_start resets it
+            actions, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+            return np.asarray(actions)
+
+        return venv, predict_custom
     from agents.io import load_agent
 
     model, env = load_agent(spec.path, venv)
+    states: list[Any] = [None] * venv.num_envs
 
     def predict(obs, start):
         # Row by row: a batched matmul rounds a row differently depending on the batch (by ~1e-7),
         # and near a failure the closed loop amplifies that; one row at a time, each episode is
-        # exactly what a single env would give, whatever else is in the batch.
-        return np.stack([model.predict(o, deterministic=True)[0] for o in obs])
+        # exactly what a single env would give, whatever else is in the batch.  A recurrent
+        # policy (ppo_lstm) keeps one state per row.
+        out = []
+        for i, o in enumerate(obs):
+            a, states[i] = model.predict(o, state=states[i], episode_start=start[i : i + 1], deterministic=True)
+            out.append(a)
+        return np.stack(out)
 
     return env, predict
 
 
 def evaluate(
-    spec: PolicySpec,
+    policy: Any,
     scenario: str | Scenario | Sequence[str | Scenario],
     seeds: Sequence[int],
     *,
@@ -166,8 +223,25 @@ def evaluate(
     t_steady: float = 30.0,
     progress: Any = None,
 ) -> list[dict[str, Any]]:
-    """One episode per seed of ``spec`` on ``scenario`` (or one scenario per seed), all as one
-    batch; a list of metric rows."""
+    """One episode per seed of ``policy`` on ``scenario`` (or one scenario per seed), all as one
+    batch on a ``DummyVecEnv`` of bare envs; a list of metric rows (:data:`METRICS`).
+
+    ``policy``: a :class:`PolicySpec`, ``"mbc"``/``"annc"``, an agent directory, any object with
+    SB3's ``predict`` (an SB3 model trained on the bare env, your controller), a factory
+    ``venv -> policy`` or ``"package.module:factory"``.  ``scenario``: a name or any ``Scenario``.
+    Seeds must be consecutive (env ``i`` is reset with ``seeds[0] + i``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> class Idle:  # any object with SB3's predict
+    ...     def predict(self, obs, state=None, episode_start=None, deterministic=True):
+    ...         return np.zeros((len(obs), 2), np.float32), state
+    >>> rows = evaluate(Idle(), "paper", seeds=[0, 1], max_steps=5)
+    >>> [(r["policy"], r["seed"], r["steps"]) for r in rows]
+    [('Idle', 0, 5), ('Idle', 1, 5)]
+    """
+    spec = as_policy_spec(policy)
     seeds = [int(s) for s in seeds]
     if isinstance(scenario, (str, Scenario)):
         scens = [get_scenario(scenario)] * len(seeds)

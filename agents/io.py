@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from sb3_contrib import TQC, TRPO, CrossQ, RecurrentPPO
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import BasePolicy
@@ -79,7 +80,9 @@ __all__ = [
     "sha256",
 ]
 
-ALGO_CLASSES: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "td3": TD3}
+#: Algorithms by rl_zoo3's names: Stable-Baselines3's and sb3-contrib's.
+ALGO_CLASSES: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "td3": TD3, "tqc": TQC, "crossq": CrossQ,
+                                                "ppo_lstm": RecurrentPPO, "trpo": TRPO}  # fmt: skip
 FORMAT = "usv-gym-agent"
 FORMAT_VERSION = 1
 MANIFEST_FILE = "manifest.json"
@@ -145,7 +148,8 @@ def _allowed_classes() -> dict[str, type]:
 
 
 def _policy_class(algo: str) -> type[BasePolicy]:
-    return ALGO_CLASSES[algo].policy_aliases["MlpPolicy"]
+    aliases = ALGO_CLASSES[algo].policy_aliases
+    return aliases["MlpLstmPolicy" if "MlpLstmPolicy" in aliases else "MlpPolicy"]
 
 
 # -- small file helpers ---------------------------------------------------------------------------

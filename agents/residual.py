@@ -71,19 +71,51 @@ def _pair(name: str, value: Any) -> tuple[float, float]:
     return float(arr[0]), float(arr[1])
 
 
-def _controller(controller: str | type[ReferenceController], env: Any, kwargs: dict | None) -> ReferenceController:
+class _CheckedController:
+    """A user controller behind the wrapper: its ``τ`` is checked (shape ``(N, 2)``, finite)
+    before it reaches the plant, so a faulty controller fails with its name, not as NaN."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.name = getattr(inner, "name", type(inner).__name__)
+
+    def step(self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None = None):
+        tau = np.asarray(self.inner.step(ci, scenarios, episode_start), dtype=float)
+        n = ci.t.shape[0]
+        if tau.shape != (n, 2) or not np.isfinite(tau).all():
+            raise ValueError(f"controller {self.name}: step() must return finite τ of shape ({n}, 2) in N, N·m, "
+                             f"got {tau!r}")  # fmt: skip
+        return tau
+
+
+def _controller(controller: Any, env: Any, kwargs: dict | None) -> Any:
+    """``"mbc"``, ``"annc"``, ``"package.module:Factory"``, a class or factory called as
+    ``controller(env, **kwargs)``, or a controller object; anything but the paper's controllers
+    must follow the reference-controller protocol (``step(ci, scenarios, episode_start=None)``
+    returning ``τ`` of shape ``(N, 2)``, reading the env only through ``baselines.read_env``)."""
     if isinstance(controller, str):
         key = controller.lower()
-        if key not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {sorted(CONTROLLERS)}, got {controller!r}")
-        cls = CONTROLLERS[key]
-    elif isinstance(controller, type) and issubclass(controller, ReferenceController):
-        cls = controller
-    else:
+        if key in CONTROLLERS:
+            return CONTROLLERS[key](env, **(kwargs or {}))
+        if ":" not in controller:
+            raise ValueError(
+                f"controller must be one of {sorted(CONTROLLERS)} or 'package.module:Factory', got {controller!r}"
+            )
+        from agents.custom import load_object
+
+        controller = load_object(controller, what="controller")
+    if isinstance(controller, type) and issubclass(controller, ReferenceController):
+        return controller(env, **(kwargs or {}))
+    build = isinstance(controller, type) or (callable(controller) and not hasattr(controller, "step"))
+    obj = controller(env, **(kwargs or {})) if build else controller
+    if not callable(getattr(obj, "step", None)):
         raise ValueError(
-            f"controller must be a name in {sorted(CONTROLLERS)} or a ReferenceController class, got {controller!r}"
+            f"controller must be a name in {sorted(CONTROLLERS)}, a ReferenceController, or follow its protocol "
+            f"(a step(ci, scenarios, episode_start=None) method returning τ (N, 2)); got {controller!r}"
         )
-    return cls(env, **(kwargs or {}))
+    if kwargs and obj is controller:
+        raise ValueError(f"controller_kwargs {kwargs!r} given with a controller object {controller!r}")
+    return _CheckedController(obj)
 
 
 def residual_observation_space(base: spaces.Box) -> spaces.Box:
@@ -178,14 +210,17 @@ class ResidualWrapper(gym.Wrapper):
     units of ``scale``.  Reward, termination, truncation and every info key are the env's,
     untouched; ``info["tau_ref"]`` is the controller's force for the period just taken (at reset:
     for the first period) and ``info["residual"]`` the requested correction ``scale ∘ a``
-    (N, N·m; zeros at reset).  ``controller`` is ``"mbc"``, ``"annc"`` or a
-    ``ReferenceController`` class, built on this env with ``controller_kwargs``.
+    (N, N·m; zeros at reset).  ``controller`` is ``"mbc"``, ``"annc"``, a ``ReferenceController``
+    class, or your own controller following its protocol: a class or factory (or
+    ``"package.module:Factory"``) called as ``controller(env, **controller_kwargs)``, or an object,
+    with ``step(ci, scenarios, episode_start=None) -> τ`` (N, 2) in N, N·m, where
+    ``ci, scenarios = baselines.read_env(env)``.
     """
 
     def __init__(
         self,
         env: gym.Env,
-        controller: str | type[ReferenceController] = "mbc",
+        controller: Any = "mbc",
         *,
         scale: Sequence[float] | None = None,
         saturation: Sequence[float] | None = None,
@@ -247,7 +282,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def __init__(
         self,
         venv: VecEnv,
-        controller: str | type[ReferenceController] = "mbc",
+        controller: Any = "mbc",
         *,
         scale: Sequence[float] | None = None,
         saturation: Sequence[float] | None = None,

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from agents import seeds as seeding
-from agents.config import ALGOS, ENV_IDS, AgentConfig, load_config
+from agents.config import ALGOS, ENV_IDS, ON_POLICY, AgentConfig, load_config
 from agents.envs import VecShaping, make_vec
 from agents.io import ALGO_CLASSES, META_FILE, atomic_write, save_agent
 from agents.residual import ResidualVecEnv
@@ -164,7 +164,7 @@ def _checkpoint_callback(cfg: AgentConfig, out: Path):
 
     return AtomicCheckpoint(
         save_freq=max(cfg.checkpoint_freq // cfg.n_envs, 1), save_path=str(out / "checkpoints"), name_prefix="model",
-        save_replay_buffer=cfg.algo in ("sac", "td3"), save_vecnormalize=cfg.normalize is not None,
+        save_replay_buffer=cfg.algo not in ON_POLICY, save_vecnormalize=cfg.normalize is not None,
     )  # fmt: skip
 
 
@@ -309,7 +309,7 @@ def train(
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0])
-    p.add_argument("--algo", choices=ALGOS, help="SB3 algorithm")
+    p.add_argument("--algo", choices=ALGOS, help="algorithm (rl_zoo3's names: SB3's and sb3-contrib's)")
     p.add_argument("--env", choices=ENV_IDS, help="env id (the key of the hyperparameter entry)")
     p.add_argument("--timesteps", type=int, help="total timesteps (default: the entry's n_timesteps)")
     p.add_argument(

@@ -21,6 +21,7 @@ import operator
 from collections.abc import Callable
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from baselines import kernels as BK
@@ -65,6 +66,13 @@ class _Reader:
         direct = getattr(env, "controller_input", None)  # the native vector env and its SB3 adapter
         if hasattr(env, "env_method") and hasattr(env, "get_attr") and direct is None:  # SB3 VecEnv
             self.mode, self.target = "sb3", env
+        elif isinstance(env, gym.vector.VectorEnv) and direct is None:  # Gymnasium's Sync/AsyncVectorEnv
+            if not (hasattr(env, "call") and hasattr(env, "get_attr")):
+                raise ValueError(
+                    f"{type(env).__name__} gives no access to its envs (call, get_attr); use the native vector "
+                    "env: gym.make_vec('UnderactuatedUSV-v0', num_envs=N, vectorization_mode='vector_entry_point')"
+                )
+            self.mode, self.target = "gym-vector", env
         elif direct is not None and hasattr(env, "scenarios"):
             self.mode, self.target = "many", env
         else:
@@ -73,7 +81,8 @@ class _Reader:
             self.target = base
         self.n = self._check(env)
         # The project's own envs hand out fresh C-contiguous float64 copies; others are converted.
-        self.trusted = self.mode == "sb3" or isinstance(self.target, (UnderactuatedUSVEnv, UnderactuatedUSVVectorEnv))
+        own = (UnderactuatedUSVEnv, UnderactuatedUSVVectorEnv)
+        self.trusted = self.mode in ("sb3", "gym-vector") or isinstance(self.target, own)
 
     def _check(self, env: Any) -> int:
         """The number of vehicles of ``env``, or a ``ValueError`` when ``env`` does not speak the
@@ -109,10 +118,14 @@ class _Reader:
             ci, scenarios = env.controller_input(), [env.scenario]
         elif self.mode == "many":
             ci, scenarios = env.controller_input(), env.scenarios
-        else:
+        elif self.mode == "sb3":
             cis = env.env_method("controller_input")
             fields = (np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)
             ci, scenarios = ControllerInput(*fields), env.get_attr("scenario")
+        else:  # each sub-env answers through Gymnasium's call / get_attr (over pipes when async)
+            cis = env.call("controller_input")
+            fields = (np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)
+            ci, scenarios = ControllerInput(*fields), list(env.get_attr("scenario"))
         if not self.trusted:  # another implementation of the protocol: make the arrays kernel-ready
             ci = ControllerInput(*(_f64(a) for a in ci))
         return ci, scenarios
@@ -131,8 +144,9 @@ def make_reader(env: Any) -> Callable[[], tuple[ControllerInput, list[Scenario]]
 
 def read_env(env: Any) -> tuple[ControllerInput, list[Scenario]]:
     """The measured state and scenarios of ``env``: a Gymnasium env (possibly wrapped), an SB3
-    ``VecEnv`` of them, or the native vector env (anything with ``controller_input()`` and
-    ``scenario`` or ``scenarios``).  This is the one path by which controllers see an env."""
+    ``VecEnv`` of them, Gymnasium's ``SyncVectorEnv``/``AsyncVectorEnv`` of them, or the native
+    vector env (anything with ``controller_input()`` and ``scenario`` or ``scenarios``).  This is
+    the one path by which controllers see an env."""
     return make_reader(env)()
 
 

@@ -38,25 +38,39 @@ def plot_figures(trajs: dict[str, Trajectory], out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    style = {"MBC": dict(ls="-.", color="C3", lw=1.3), "ANNC": dict(ls="-", color="C0", lw=1.1)}
+    # On the ellipse the three curves lie within millimetres of each other: the reference is drawn
+    # as a wide light band underneath, the controllers as interleaved dashes and dots on top, and
+    # an inset magnifies the transient where they part.
+    style = {"MBC": dict(ls=(0, (6, 3)), color="C3", lw=1.4), "ANNC": dict(ls=(3, (1.5, 4.5)), color="C0", lw=1.8)}
+    ref_style = dict(color="0.55", lw=5.0, alpha=0.45, solid_capstyle="round")
     paths = []
     ref = next(iter(trajs.values()))
     # Figure 1: the path in the plane.
-    fig, ax = plt.subplots(figsize=(6, 5))
-    ax.plot(ref.eta_d[:, 0], ref.eta_d[:, 1], "k--", lw=1.0, label="reference $(x_d, y_d)$")
+    fig, ax = plt.subplots(figsize=(6.2, 5.6), layout="constrained")
+    ax.plot(ref.eta_d[:, 0], ref.eta_d[:, 1], label="reference $(x_d, y_d)$", **ref_style)
     for name, tr in trajs.items():
         ax.plot(tr.eta[:, 0], tr.eta[:, 1], label=name, **style[name])
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend()
+    # The inset sits inside the ellipse, where no path runs; the legend below the axes.
+    ins = ax.inset_axes([0.2, 0.34, 0.6, 0.36])
+    ins.plot(ref.eta_d[:, 0], ref.eta_d[:, 1], **ref_style)
+    for name, tr in trajs.items():
+        ins.plot(tr.eta[:, 0], tr.eta[:, 1], **style[name])
+    ins.set_xlim(-0.5, 16.0)
+    ins.set_ylim(-0.6, 3.4)
+    ins.tick_params(labelsize=7)
+    ins.set_title("first 5 s (m)", fontsize=8)
+    ax.indicate_inset_zoom(ins, edgecolor="0.3")
+    fig.legend(loc="outside lower center", ncol=3, fontsize=9, frameon=False)
     ax.set_title("Figure 1: position output follows the reference")
     paths.append(out / "figure1.png")
-    fig.savefig(paths[-1], dpi=120, bbox_inches="tight")
+    fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     labels = ("$e_1$ (m)", "$e_2$ (m)", "$e_3$ (rad)")
     for i in range(3):
-        fig, ax = plt.subplots(figsize=(7, 3.6))
+        fig, ax = plt.subplots(figsize=(7, 3.9), layout="constrained")
         ax.plot(ref.t, ref.up[:, i], "k", lw=0.9, label="bounds (63)")
         ax.plot(ref.t, -ref.low[:, i], "k", lw=0.9)
         for name, tr in trajs.items():
@@ -64,22 +78,22 @@ def plot_figures(trajs: dict[str, Trajectory], out: Path) -> list[Path]:
         ax.set_xlabel("t (s)")
         ax.set_ylabel(labels[i])
         ax.set_title(f"Figure {i + 2}: tracking error {labels[i].split(' ')[0]}")
-        ax.legend(loc="upper right")
+        fig.legend(loc="outside lower center", ncol=3, fontsize=9, frameon=False)  # never over a curve
         ax.grid(alpha=0.3)
         paths.append(out / f"figure{i + 2}.png")
-        fig.savefig(paths[-1], dpi=120, bbox_inches="tight")
+        fig.savefig(paths[-1], dpi=120)
         plt.close(fig)
     for j, lab in enumerate(("$\\tau_u$ (N)", "$\\tau_r$ (N m)")):
-        fig, ax = plt.subplots(figsize=(7, 3.6))
+        fig, ax = plt.subplots(figsize=(7, 3.9), layout="constrained")
         for name, tr in trajs.items():
             ax.plot(tr.t, tr.tau[:, j], label=name, **style[name])
         ax.set_xlabel("t (s)")
         ax.set_ylabel(lab)
         ax.set_title(f"Figure {j + 5}: control input {lab.split(' ')[0]}")
-        ax.legend(loc="upper right")
+        fig.legend(loc="outside lower center", ncol=2, fontsize=9, frameon=False)
         ax.grid(alpha=0.3)
         paths.append(out / f"figure{j + 5}.png")
-        fig.savefig(paths[-1], dpi=120, bbox_inches="tight")
+        fig.savefig(paths[-1], dpi=120)
         plt.close(fig)
     return paths
 

@@ -20,6 +20,7 @@ from usv_gym.disturbances import (
 )
 from usv_gym.params import PAPER_TABLE1, SKJETNE_2004, VesselParams
 from usv_gym.references import Circle, FigureEight, FixedPoint, PaperLineEllipse, StraightLine, UserReference
+from usv_gym.safety import SafetyGymnasiumEnv, SafetyGymnasiumVectorEnv
 from usv_gym.scenarios import SCENARIOS, Actuator, Scenario, ScenarioSampler, SensorNoise, get_scenario
 
 __version__ = "0.1.0"
@@ -66,5 +67,5 @@ __all__ = [
     "get_scenario", "SCENARIOS", "RewardWeights", "ControllerInput", "OBS_LAYOUT",
     "NoDisturbance", "PaperDisturbance", "ConstantDisturbance", "GaussMarkovDisturbance",
     "WaveDisturbance", "PaperLineEllipse", "StraightLine", "Circle", "FigureEight", "FixedPoint",
-    "UserReference",
+    "UserReference", "SafetyGymnasiumEnv", "SafetyGymnasiumVectorEnv",
 ]  # fmt: skip

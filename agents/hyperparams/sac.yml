@@ -1,22 +1,22 @@
-# SAC hyperparameters keyed by env id (rl-zoo layout); loaded by agents.config.
-# Training distribution of every entry: the degraded paper mix of agents.envs (draws of the
-# saturated / noisy / mismatch / heavier-load stresses with random severity, and the nominal case).
+# SAC hyperparameters keyed by env id, in RL Baselines3 Zoo's layout: read as they are by
+# `python -m agents.train` and by `python -m rl_zoo3.train --conf-file agents/hyperparams/sac.yml`.
+# The `agents.train` section holds what only agents.train knows (rl_zoo3 ignores it): the
+# training distribution (the degraded paper mix of agents.envs: draws of the saturated / noisy /
+# mismatch / heavier-load stresses with random severity, and the nominal case), reward shaping
+# and checkpoints.
 
 UnderactuatedUSV-ResidualMBC-v0:
   n_timesteps: 220000
   policy: MlpPolicy
   n_envs: 2
-  checkpoint_freq: 25000
   env_kwargs:
     scenario: paper
-    mix: degraded
     max_episode_steps: 2500      # 50 s: the failures of the base controllers come at 13-25 s
     terminate_on_violation: false
     scale: null                  # 5 % of the actuator scale: 100 N, 100 N·m on the paper family
     saturation: null             # what the actuator can produce
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 10.0}
-  shaping: {margin_threshold: 0.2, margin_weight: 0.5, action_weight: 0.05}
-  policy_kwargs: {net_arch: [64, 64], activation_fn: relu, log_std_init: -3.0}
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU, log_std_init=-3.0)"
   learning_rate: 3.0e-4
   buffer_size: 200000
   learning_starts: 2000
@@ -28,3 +28,9 @@ UnderactuatedUSV-ResidualMBC-v0:
   ent_coef: auto_0.01
   use_sde: true
   sde_sample_freq: 8
+
+agents.train:
+  UnderactuatedUSV-ResidualMBC-v0:
+    checkpoint_freq: 25000
+    env_kwargs: {mix: degraded}
+    shaping: {margin_threshold: 0.2, margin_weight: 0.5, action_weight: 0.05}

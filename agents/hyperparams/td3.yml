@@ -1,18 +1,18 @@
-# TD3 hyperparameters keyed by env id (rl-zoo layout); loaded by agents.config.
+# TD3 hyperparameters keyed by env id, in RL Baselines3 Zoo's layout: read as they are by
+# `python -m agents.train` and by `python -m rl_zoo3.train --conf-file agents/hyperparams/td3.yml`
+# (rl_zoo3 takes `noise_type` and `noise_std` as its own keys too). The `agents.train` section
+# holds what only agents.train knows (rl_zoo3 ignores it).
 
 UnderactuatedUSV-v0:               # from scratch: the agent's action is the whole force
   n_timesteps: 220000
   policy: MlpPolicy
   n_envs: 2
-  checkpoint_freq: 25000
   env_kwargs:
     scenario: paper
-    mix: degraded
     max_episode_steps: 2500
     terminate_on_violation: false
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 10.0}
-  shaping: {margin_threshold: 0.2, margin_weight: 0.5, action_weight: 0.0}
-  policy_kwargs: {net_arch: [64, 64], activation_fn: relu}
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
   learning_rate: 1.0e-3
   buffer_size: 200000
   learning_starts: 5000
@@ -26,3 +26,9 @@ UnderactuatedUSV-v0:               # from scratch: the agent's action is the who
   target_noise_clip: 0.5
   noise_type: normal
   noise_std: 0.1
+
+agents.train:
+  UnderactuatedUSV-v0:
+    checkpoint_freq: 25000
+    env_kwargs: {mix: degraded}
+    shaping: {margin_threshold: 0.2, margin_weight: 0.5, action_weight: 0.0}

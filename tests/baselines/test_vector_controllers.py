@@ -58,3 +58,38 @@ def test_controller_on_sb3_adapter_matches_native_vector_env():
         oa, *_ = a.step(aa)
         ob, *_ = b.step(ab)
         np.testing.assert_array_equal(oa, ob)
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+@pytest.mark.parametrize("cls", [MBC, ANNC], ids=lambda c: c.name)
+def test_controller_on_gymnasium_sync_and_async_vector_envs_equals_single_envs(cls, mode):
+    """On Gymnasium's SyncVectorEnv and AsyncVectorEnv (read through call/get_attr), MBC and ANNC
+    give exactly the actions of one controller per single env."""
+    n, seed, steps = 2, 3, 40
+    venv = gym.make_vec(usv_gym.ENV_ID, num_envs=n, vectorization_mode=mode, vector_kwargs={})
+    try:
+        vctrl = cls(venv)
+        obs, _ = venv.reset(seed=seed)
+        singles = [gym.make(usv_gym.ENV_ID) for _ in range(n)]
+        sctrl = [cls(e) for e in singles]
+        sobs = [e.reset(seed=seed + i)[0] for i, e in enumerate(singles)]
+        for _ in range(steps):
+            a, _ = vctrl.predict(obs)
+            for i in range(n):
+                np.testing.assert_array_equal(a[i], sctrl[i].predict(sobs[i])[0])
+                sobs[i] = singles[i].step(a[i])[0]
+            obs, *_ = venv.step(a)
+    finally:
+        venv.close()
+
+
+def test_a_vector_env_without_access_to_its_envs_gets_a_clear_error():
+    """A VectorEnv that cannot reach its sub-envs is refused with a message pointing to the native vector env."""
+    from baselines.policy import read_env
+
+    class Opaque(gym.vector.VectorEnv):
+        num_envs = 2
+
+    env = Opaque()
+    with pytest.raises(ValueError, match="vector_entry_point"):
+        read_env(env)
