@@ -329,9 +329,12 @@ def main(argv: list[str] | None = None) -> int:
         env.close()
         if rep:
             rates.append(args.frames / elapsed)
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"rgb_array rendering, {args.scenario}, {args.frames} frames x {args.repeats} repeats, "
           f"frame {frame.shape[1]}x{frame.shape[0]}: min {min(rates):.1f} / median {statistics.median(rates):.1f} "
-          f"/ max {max(rates):.1f} frames/s")  # fmt: skip
+          f"/ max {max(rates):.1f} frames/s (render() alone; load {load:.1f}, {os.cpu_count()} CPUs)")  # fmt: skip
     if args.save:
         import matplotlib.pyplot as plt
 
