@@ -561,7 +561,9 @@ def _build_policy(path: Path, m: dict[str, Any]) -> BasePolicy:
                 f"{path / MANIFEST_FILE}: field 'policy_kwargs' does not build a {cls.__name__} ({exc})"
             ) from None
     state = policy.state_dict()
-    expected = {k: (tuple(v.shape), "f") for k, v in state.items()}
+    # Weights are floats; some layers keep integer counters (CrossQ's batch renormalisation).
+    expected = {k: (tuple(v.shape), "f" if v.is_floating_point() else "b" if v.dtype == torch.bool else "i")
+                for k, v in state.items()}  # fmt: skip
     weights = _load_npz(path / POLICY_FILE, expected)
     policy.load_state_dict({k: torch.as_tensor(weights[k], dtype=state[k].dtype) for k in state}, strict=True)
     policy.set_training_mode(False)

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch.nn as nn
 import yaml
@@ -58,9 +59,10 @@ def test_python_values_are_parsed_never_evaluated():
 @pytest.mark.parametrize("algo", ["tqc", "crossq", "ppo_lstm", "trpo"])
 def test_sb3_contrib_algorithms_train_and_save_through_the_cli(algo, tmp_path):
     """A few dozen steps of each sb3-contrib algorithm on the residual env, from a YAML entry,
-    through `python -m agents.train`, leave a loadable model of the right class."""
+    through `python -m agents.train`, leave an agent that loads (pickle-free, its reference
+    actions replayed) as that algorithm's policy and acts in [-1, 1]."""
     from agents.envs import make_vec
-    from agents.io import load_agent
+    from agents.io import _policy_class, load_agent, read_meta
     from agents.train import main
 
     on_policy = algo in ("ppo_lstm", "trpo")
@@ -88,8 +90,10 @@ def test_sb3_contrib_algorithms_train_and_save_through_the_cli(algo, tmp_path):
     out = tmp_path / "run"
     assert main(["--algo", algo, "--env", MBC_ID, "--seed", "7", "--out", str(out), "--config", str(cfg),
                  "--no-progress"]) == 0  # fmt: skip
-    model, _ = load_agent(out, make_vec(1, scenario="paper"))
-    assert isinstance(model, ALGO_CLASSES[algo]) and model.num_timesteps >= 32
+    policy, env = load_agent(out, make_vec(1, scenario="paper"))  # the pickle-free format, verified on load
+    assert isinstance(policy, _policy_class(algo)) and read_meta(out)["num_timesteps"] >= 32
+    actions, _ = policy.predict(env.reset(), deterministic=True)
+    assert actions.shape == (1, 2) and np.all(np.abs(actions) <= 1)
 
 
 def test_rl_zoo3_trains_the_bare_env_from_the_shipped_file(tmp_path):
