@@ -88,13 +88,13 @@ class _Reader:
         """The number of vehicles of ``env``, or a ``ValueError`` when ``env`` does not speak the
         protocol (checked at construction, so a wrong env never reaches a step)."""
         what = (
-            "a controller needs an UnderactuatedUSV-v0 env (possibly wrapped), an SB3 VecEnv of them or the "
-            "native vector env"
+            "a controller needs an UnderactuatedUSV-v0 env (possibly wrapped), an SB3 VecEnv or a Gymnasium "
+            "Sync/AsyncVectorEnv of them, or the native vector env"
         )
         target = self.target
         try:
-            if self.mode == "sb3":
-                scenarios = target.get_attr("scenario")
+            if self.mode in ("sb3", "gym-vector"):
+                scenarios = list(target.get_attr("scenario"))
                 n = int(target.num_envs)
             elif self.mode == "many":
                 scenarios = list(target.scenarios)
