@@ -110,5 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def cli() -> int:
+    """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
+    from usv_gym.cli import run_cli
+
+    return run_cli(main, prog="python -m agents.targets")
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli())
