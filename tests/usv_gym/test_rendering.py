@@ -87,3 +87,21 @@ def test_render_fps_is_the_control_rate(dt):
     env = gym.make(ENV_ID, dt=dt, render_mode="rgb_array")
     assert env.metadata["render_fps"] == pytest.approx(1.0 / dt)
     assert env.unwrapped.metadata["render_fps"] == pytest.approx(1.0 / dt)
+
+
+def test_record_video_writes_a_real_time_mp4(tmp_path):
+    """Gymnasium's RecordVideo (the video extra) writes one mp4 of a 1 s episode, at the control rate."""
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    folder = tmp_path / "videos"
+    env = RecordVideo(gym.make(ENV_ID, render_mode="rgb_array", horizon=1.0), str(folder), disable_logger=True)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        *_, term, trunc, _ = env.step(np.zeros(2, np.float32))
+        done = term or trunc
+    env.close()
+    videos = list(folder.glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
+    assert env.frames_per_sec == 50
