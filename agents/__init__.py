@@ -12,9 +12,30 @@ Both take the keyword arguments of :func:`agents.residual.make_residual_env` (``
 
 from __future__ import annotations
 
+import importlib.util
+
 from gymnasium.envs.registration import register, registry
 
 import usv_gym
+
+
+def _missing(modules: tuple[str, ...]) -> list[str]:
+    out = []
+    for name in modules:
+        try:
+            if importlib.util.find_spec(name) is None:
+                out.append(name)
+        except ImportError:
+            out.append(name)
+    return out
+
+
+_NEEDED = _missing(("torch", "stable_baselines3", "sb3_contrib", "pydantic", "yaml"))
+if _NEEDED:  # say so at once, not as a ModuleNotFoundError deep in a CLI
+    raise ImportError(
+        f"agents needs the rl extra ({', '.join(_NEEDED)} not installed): pip install 'usv-gym[rl]' "
+        "(the environment and the paper's controllers, usv_gym and baselines, need none of it)"
+    )
 
 RESIDUAL_MBC_ID = "UnderactuatedUSV-ResidualMBC-v0"
 RESIDUAL_ANNC_ID = "UnderactuatedUSV-ResidualANNC-v0"

@@ -75,3 +75,23 @@ def test_env_and_controllers_run_without_any_extra():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip().endswith("ok")
+
+
+def test_agents_without_the_rl_extra_says_which_extra_to_install():
+    """With SB3 unimportable, ``import agents`` fails at once with the pip command of the rl extra."""
+    code = textwrap.dedent("""
+        import importlib.abc, sys
+        class Block(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] in ("stable_baselines3", "torch"):
+                    raise ImportError(f"blocked: {name}")
+                return None
+        sys.meta_path.insert(0, Block())
+        try:
+            import agents
+        except ImportError as exc:
+            print(exc)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "pip install 'usv-gym[rl]'" in out.stdout and "stable_baselines3" in out.stdout
