@@ -39,9 +39,11 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import usv_gym
 from baselines import CONTROLLERS
+from baselines.closed_loop import FusedLoop
 from baselines.policy import ReferenceController, make_reader
 from usv_gym.core import ControllerInput
 from usv_gym.env import validate_action
+from usv_gym.sb3_vec import SB3VectorAdapter
 from usv_gym.scenarios import Scenario
 
 __all__ = [
@@ -289,6 +291,7 @@ class ResidualVecEnv(VecEnvWrapper):
         scale_fraction: float = DEFAULT_SCALE_FRACTION,
         controller_kwargs: dict | None = None,
         presaturate: bool = False,
+        fused: bool = True,
     ) -> None:
         if not isinstance(venv, VecEnv):
             raise ValueError(f"ResidualVecEnv needs an SB3 VecEnv, got {venv!r}")
@@ -304,14 +307,24 @@ class ResidualVecEnv(VecEnvWrapper):
         self._tau_ref: np.ndarray | None = None
         self._scenarios: list[Scenario] | None = None
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
+        # On usv_gym's own vector env, the env step, the composition and the controller's sample
+        # run as one compiled call (baselines.closed_loop), with the same numbers.
+        on_native = isinstance(venv, SB3VectorAdapter)
+        self._fused = FusedLoop(self.controller, venv.venv.engine) if fused and on_native else None
+        self._agent: np.ndarray | None = None
 
     def _augment(self, obs: np.ndarray, tau_ref: np.ndarray, scenarios: list[Scenario]) -> np.ndarray:
         return np.concatenate([np.asarray(obs, dtype=np.float32), self.core.base_action(tau_ref, scenarios)], axis=1)
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
-        ci, self._scenarios = self._read()
-        self._tau_ref = self.controller.step(ci, self._scenarios, np.ones(self.num_envs, dtype=bool))
+        if self._fused is not None:
+            self._scenarios = list(self.venv.scenarios)
+            self._fused.sample(np.ones(self.num_envs, dtype=bool))
+            self._tau_ref = self._fused.tau_ref
+        else:
+            ci, self._scenarios = self._read()
+            self._tau_ref = self.controller.step(ci, self._scenarios, np.ones(self.num_envs, dtype=bool))
         self.reset_infos = [
             {**info, "tau_ref": self._tau_ref[i].copy(), "residual": np.zeros(2)}
             for i, info in enumerate(getattr(self.venv, "reset_infos", [{}] * self.num_envs))
@@ -322,6 +335,10 @@ class ResidualVecEnv(VecEnvWrapper):
         if self._tau_ref is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         a = validate_action(actions, (self.num_envs, 2))  # the shared check, before anything changes
+        if self._fused is not None:  # the composition runs inside the fused step
+            self._agent = a
+            self._pending = (self._tau_ref, self.core.residual_scale(self._scenarios) * a)
+            return
         _, residual, inner = self.core.compose(self._tau_ref, a, self._scenarios)
         self._pending = (self._tau_ref, residual)
         self.venv.step_async(inner)
@@ -345,18 +362,46 @@ class ResidualVecEnv(VecEnvWrapper):
         peek = copy.deepcopy(self.controller, memo={id(self.venv): self.venv})
         return peek.step(ControllerInput(t, eta, nu, tau), scen)
 
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        tau_used, residual = self._pending
-        ci, scenarios = self._read()
+    def _fused_step(self):
+        """The env step, the composition and the controller's sample in one compiled call; then,
+        for the envs the adapter has just reset, the controller restarts on their new
+        measurement (for the others that sample is the one already taken: no time has passed,
+        so it changes nothing)."""
+        fl, adapter = self._fused, self.venv
+        res, caps, act = self.core._arrays(self._scenarios)
+        residual = (self._agent, res, caps, act, self.core.presaturate)
+        tau_used, res_used = self._pending  # fresh arrays of this step: their rows go in as views
+        obs, rewards, dones, infos = adapter.finish_step(
+            adapter.venv.step_with(lambda active: fl.step(adapter.venv.rngs, active, residual=residual)),
+            {"tau_ref": tau_used, "residual": res_used},
+        )
+        terminal = fl.tau_ref.copy()  # sampled at each env's last measurement, before any reset
         dones = np.asarray(dones, dtype=bool)
-        terminal = self._terminal_tau_ref(ci, dones, infos) if np.any(dones) else None
+        if dones.any():
+            fl.sample(dones)
+        return obs, rewards, dones, infos, terminal
+
+    def step_wait(self):
+        tau_used, residual = self._pending
         old_scenarios = self._scenarios
-        self._scenarios = scenarios
-        self._tau_ref = self.controller.step(ci, scenarios, dones)
+        if self._fused is not None:
+            obs, rewards, dones, infos, terminal = self._fused_step()
+            self._tau_ref = self._fused.tau_ref
+            scenarios = self._scenarios = list(self.venv.scenarios)
+        else:
+            obs, rewards, dones, infos = self.venv.step_wait()
+            ci, scenarios = self._read()
+            dones = np.asarray(dones, dtype=bool)
+            terminal = self._terminal_tau_ref(ci, dones, infos) if np.any(dones) else None
+            self._scenarios = scenarios
+            self._tau_ref = self.controller.step(ci, scenarios, dones)
         out = []
         for i, info in enumerate(infos):
-            info = {**info, "tau_ref": tau_used[i].copy(), "residual": residual[i].copy()}
+            if self._fused is None:
+                info = {**info, "tau_ref": tau_used[i].copy(), "residual": residual[i].copy()}
+            elif not dones[i]:  # the adapter's fresh dicts already hold both keys
+                out.append(info)
+                continue
             if dones[i] and "terminal_observation" in info:
                 base = self.core.base_action(terminal[i : i + 1], [old_scenarios[i]])[0]
                 info["terminal_observation"] = np.concatenate(

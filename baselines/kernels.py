@@ -17,6 +17,7 @@ import math
 import numba
 import numpy as np
 
+from usv_gym import core as UC
 from usv_gym import kernels as UK
 
 T_U, T_V, T_R, T_ALPHA, T_DALPHA, T_Z21, T_CROSS, T_PHI, T_F, T_SAT = 0, 1, 2, 3, 6, 9, 10, 13, 16, 19
@@ -29,7 +30,7 @@ MBC_NP = 12
 ANNC_NP = 24
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def transverse1(beta, m22, m23, eps1, eps2, out):
     """``h̄_0, h_1, h_2, ∂h_1/∂β, ∂h_2/∂β`` of (30)-(31) into ``out[:5]``; when ``out`` has 7
     entries, also ``sin² h̄_0, cos² h̄_0`` (reused by ``Q⁻¹``, so they are computed once)."""
@@ -47,7 +48,7 @@ def transverse1(beta, m22, m23, eps1, eps2, out):
         out[6] = cs * cs
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _q_inverse_sq(beta, s2, c2, m22, m23, mb33, eps1, eps2, out):
     g = (1.0 + beta * beta) / (eps1 * eps2)
     out[0, 0] = -mb33 * s2 / m23
@@ -64,7 +65,7 @@ def q_inverse1(beta, h0, m22, m23, mb33, eps1, eps2, out):
     _q_inverse_sq(beta, sn * sn, cs * cs, m22, m23, mb33, eps1, eps2, out)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def virtual_control1(eta, nu, ref, bv, k1, edge, T, scratch):
     """Step 1 of the design for one vehicle: ``α``, ``α̇`` (closed form, see docs/paper-notes.md), ``z_1``, ``p``.
 
@@ -116,7 +117,7 @@ def virtual_control1(eta, nu, ref, bv, k1, edge, T, scratch):
     T[T_CROSS + 2] = -zp[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def expanded1(nu, M, T, with_damping):
     """``φ_u, φ_v, φ_r`` of (11) and, if ``with_damping``, ``f_u, f_v, f_r`` of (12) into ``T``."""
     u = nu[0]
@@ -151,14 +152,14 @@ def expanded1(nu, M, T, with_damping):
 # -- shared by both controllers: the second backstepping step's sway-yaw part -----------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _z3(beta, T, M, eps1, eps2, tr):
     """``z_22, z_23`` of (13) with the transverse functions (30) at ``β`` (fills ``tr``)."""
     transverse1(beta, M[1], M[2], eps1, eps2, tr)
     return T[T_V] - T[T_ALPHA + 1] - tr[1], T[T_R] - T[T_ALPHA + 2] - tr[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _finish(out, tau_u, zb22, zb31, z22, z23, beta, M, eps1, eps2, tr, Qi):
     """``[τ_r, β̇] = Q⁻¹ [z̄_22, z̄_31]`` ((38)-(39), (56)-(57)) and the outputs both laws share."""
     _q_inverse_sq(beta, tr[5], tr[6], M[1], M[2], M[4], eps1, eps2, Qi)
@@ -180,7 +181,7 @@ def _q_times(M, lw, tau_r):
 # -- MBC, §3 ----------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def mbc_laws(x, T, M, q, out, tr, Qi):
     """Control laws (37)-(39) with observers (33), (35) for state ``x = [β, ξ_1, ξ_2]``.
 
@@ -209,6 +210,64 @@ def mbc_deriv(x, T, M, q, tau_u, tau_r, dx, lw, tr, Qi):
     dx[1] = T[T_Z21] - q[6] * (T[T_PHI] - T[T_F] + tau_u / M[0] - T[T_DALPHA] + lw[5])
     dx[2] = lw[3] - q[7] * (T[T_PHI + 1] - T[T_F + 1] + q_v - T[T_DALPHA + 1]) - q[7] * lw[6]
     dx[3] = lw[4] - q[8] * (T[T_PHI + 2] - T[T_F + 2] + q_r - T[T_DALPHA + 2]) - q[8] * lw[7]
+
+
+@numba.njit(cache=True)
+def mbc_rates(x0, x1, x2, x3, T, M, q, tau_u, tau_r):  # noqa: PLR0913
+    """:func:`mbc_deriv` in registers: ``ẋ`` of ``[β, ξ_1, ξ_2, ξ_3]`` as a tuple, the same
+    arithmetic in the same order (so the same numbers) with no scratch arrays, for the RK4
+    stages of the sampled-data step."""
+    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    eps1, eps2 = q[9], q[10]
+    beta = x0
+    # Transverse functions (30)-(31) at β, as transverse1.
+    h0 = eps2 * math.atan(beta)
+    sn = math.sin(h0)
+    cs = math.cos(h0)
+    g = eps1 * eps2 / (1.0 + beta * beta)
+    h1 = eps1 / (2.0 * m22) * (h0 + sn * cs)
+    h2 = eps1 / (2.0 * m23) * (h0 - sn * cs)
+    dh1 = g * cs * cs / m22
+    dh2 = g * sn * sn / m23
+    z21 = T[T_Z21]
+    z22 = T[T_V] - T[T_ALPHA + 1] - h1
+    z23 = T[T_R] - T[T_ALPHA + 2] - h2
+    # Observers (33), (35) and the laws (37)-(39), as mbc_laws.
+    tw_u = x1 + q[6] * z21
+    tw_v = x2 + q[7] * z22
+    tw_r = x3 + q[8] * z23
+    zb22 = -q[3] * z22 - T[T_PHI + 1] + T[T_F + 1] + T[T_DALPHA + 1] - tw_v + T[T_CROSS + 1]
+    zb31 = -q[4] * z23 - T[T_PHI + 2] + T[T_F + 2] + T[T_DALPHA + 2] - tw_r + T[T_CROSS + 2]
+    gq = (1.0 + beta * beta) / (eps1 * eps2)  # the β̇ row of Q⁻¹ (32); ẋ needs no τ_r row
+    beta_dot = (-m22 * gq) * zb22 + (-m23 * gq) * zb31
+    q_v = -m23 / mb33 * tau_r - dh1 * beta_dot
+    q_r = m22 / mb33 * tau_r - dh2 * beta_dot
+    return (
+        beta_dot,
+        z21 - q[6] * (T[T_PHI] - T[T_F] + tau_u / m11 - T[T_DALPHA] + tw_u),
+        z22 - q[7] * (T[T_PHI + 1] - T[T_F + 1] + q_v - T[T_DALPHA + 1]) - q[7] * tw_v,
+        z23 - q[8] * (T[T_PHI + 2] - T[T_F + 2] + q_r - T[T_DALPHA + 2]) - q[8] * tw_r,
+    )
+
+
+@numba.njit(cache=True)
+def mbc_advance(x, T, M, q, tau_u, tau_r, h, substeps):  # noqa: PLR0913
+    """The MBC state ``x`` (4,) advanced over ``h`` in place: ``substeps`` RK4 steps of
+    :func:`mbc_rates` with the sample ``T`` frozen and the applied ``τ`` held."""
+    dt = h / substeps
+    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
+    for _ in range(substeps):
+        a0, a1, a2, a3 = mbc_rates(x0, x1, x2, x3, T, M, q, tau_u, tau_r)
+        b0, b1, b2, b3 = mbc_rates(x0 + 0.5 * dt * a0, x1 + 0.5 * dt * a1, x2 + 0.5 * dt * a2, x3 + 0.5 * dt * a3,
+                                   T, M, q, tau_u, tau_r)  # fmt: skip
+        c0, c1, c2, c3 = mbc_rates(x0 + 0.5 * dt * b0, x1 + 0.5 * dt * b1, x2 + 0.5 * dt * b2, x3 + 0.5 * dt * b3,
+                                   T, M, q, tau_u, tau_r)  # fmt: skip
+        d0, d1, d2, d3 = mbc_rates(x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, T, M, q, tau_u, tau_r)
+        x0 += dt / 6.0 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        x1 += dt / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        x2 += dt / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        x3 += dt / 6.0 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+    x[0], x[1], x[2], x[3] = x0, x1, x2, x3
 
 
 # -- ANNC, §4 ---------------------------------------------------------------------------------------
@@ -271,7 +330,7 @@ def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw, tr, Qi):
         dx[4 + n1 + n2 + j] = -g3 * (sj * z23 + s3 * x[4 + n1 + n2 + j])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
     for j in range(n1):
         d = u - c1[j, 0]
@@ -325,6 +384,8 @@ def controller_step(  # noqa: PLR0913
         if start[i]:
             for j in range(nx):
                 x[j] = x0[j]
+        elif h > 0.0 and kind == 0:
+            mbc_advance(x, Ti, M[i], q, tau_applied[i, 0], tau_applied[i, 1], h, substeps)
         elif h > 0.0:
             dt = h / substeps
             tu = tau_applied[i, 0]
@@ -415,3 +476,48 @@ def controller_step_packed(  # noqa: PLR0913
         O[i, 2] = beta_dot[i]
         for j in range(3):
             O[i, 3 + j] = 1.0 if flags[i, j] else 0.0
+
+
+# -- the closed loop fused: env step and controller step in one compiled call ------------------------
+
+MODE_CONTROLLER, MODE_RESIDUAL, MODE_RESIDUAL_PRESATURATED = 0, 1, 2
+
+
+@numba.njit(cache=True)
+def closed_loop_step(  # noqa: PLR0913
+    mode, act_in, tau_ref_in, agent, res_scale, caps, act_scale, action,
+    S, F, I, W, G, bnd, X, misc, active, obs, rep,  # noqa: E741
+    kind, ref_kind, C, cbnd, q, n1, n2, c1, c2, state, x0, T, t_prev, start, substeps, O, act_out,
+):  # fmt: skip
+    """One period of ``N`` vehicles with a reference controller in the loop, in one call.
+
+    The action of each vehicle is, with ``mode`` 0, the controller's own normalised action
+    ``act_in`` (float32, from its last sample); with ``mode`` 1 the residual composition
+    ``clip(clip(τ_ref + scale ∘ a, ±cap) / actuator scale, ±1)`` rounded to float32, from
+    ``tau_ref_in`` and the agent's ``agent`` (finite, in [-1, 1]); ``mode`` 2 the same with
+    ``τ_ref`` saturated first.  It is written to ``action``
+    (float64, as the env converts it), the engine steps (:func:`usv_gym.core.engine_step_packed`
+    on the engine's packed arrays), and the controller samples the new measurement
+    (:func:`controller_step_packed`, writing ``O`` and ``act_out``).  Every number is the one the
+    separate calls give.  Returns False (and changes nothing) if an action is not finite.
+    """
+    for i in range(action.shape[0]):
+        if mode == MODE_CONTROLLER:
+            action[i, 0] = act_in[i, 0]
+            action[i, 1] = act_in[i, 1]
+        else:
+            for j in range(2):
+                base = tau_ref_in[i, j]
+                if mode == MODE_RESIDUAL_PRESATURATED:
+                    base = min(max(base, -caps[i, j]), caps[i, j])
+                tv = base + res_scale[i, j] * agent[i, j]
+                tv = min(max(tv, -caps[i, j]), caps[i, j])
+                action[i, j] = np.float32(min(max(tv / act_scale[i, j], -1.0), 1.0))
+    if not UC.engine_step_packed(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
+        return False
+    # The controller reads the measurement exactly as ControllerInput holds it: t, η_m, ν_m, τ.
+    controller_step_packed(
+        kind, S[:, 0], S[:, 7:10], S[:, 10:13], S[:, 13:15], ref_kind, C, cbnd, q, n1, n2, c1, c2, state, x0, T,
+        t_prev, start, substeps, O, act_out,
+    )  # fmt: skip
+    return True

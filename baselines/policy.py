@@ -117,7 +117,9 @@ class _Reader:
         if self.mode == "one":
             ci, scenarios = env.controller_input(), [env.scenario]
         elif self.mode == "many":
-            ci, scenarios = env.controller_input(), env.scenarios
+            # A copy: the native env's list changes in place when an env resets, and a caller
+            # holding the scenarios of the episode that just ended must keep them.
+            ci, scenarios = env.controller_input(), list(env.scenarios)
         elif self.mode == "sb3":
             cis = env.env_method("controller_input")
             fields = (np.concatenate([getattr(c, f) for c in cis]) for f in ControllerInput._fields)
@@ -212,6 +214,13 @@ class ReferenceController:
         self._any_user = bool((self.ref_kind < 0).any())
         self._no_start = np.zeros(n, dtype=np.bool_)
 
+    def _user_references(self, t: np.ndarray, scenarios: list[Scenario]) -> None:
+        """``η_d, η̇_d, η̈_d`` of the user references at ``t`` (evaluated in Python)."""
+        if self._any_user:
+            for i in np.flatnonzero(self.ref_kind < 0):
+                r = scenarios[i].reference.evaluate(t[i : i + 1])
+                self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
+
     def reset(self, mask: np.ndarray | None = None, n: int | None = None) -> None:
         """Re-initialise the state of the vehicles in ``mask`` (all when ``None``)."""
         n = n if n is not None else (0 if self.state is None else self.state.shape[0])
@@ -246,10 +255,7 @@ class ReferenceController:
             start = self._no_start  # the kernel also restarts any vehicle whose time is 0
         else:
             start = np.asarray(episode_start, dtype=np.bool_).reshape(n)
-        if self._any_user:  # user references are evaluated in Python
-            for i in np.flatnonzero(self.ref_kind < 0):
-                r = scenarios[i].reference.evaluate(ci.t[i : i + 1])
-                self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
+        self._user_references(ci.t, scenarios)
         out = np.empty((n, 6))
         action = np.empty((n, 2), dtype=np.float32)
         # Compiled code raises no floating-point warnings; overflow shows up as the flags in ``out``.

@@ -114,21 +114,25 @@ N_REPORT = 49
 FAULTS = {0: None, 1: "non-finite state", 2: "diverged: a body velocity exceeded max_speed"}
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _clip(x, lo, hi):
     return min(max(x, lo), hi)
 
 
-@numba.njit(cache=True)
-def _observe_into(obs, eta_m, nu_m, ref, low, up):
-    """One vehicle's observation (:data:`OBS_LAYOUT`) from the measured state."""
+@numba.njit(cache=True, inline="always")
+def _observe_into(obs, eta_m, nu_m, ref, low, up, z_true, exact):
+    """One vehicle's observation (:data:`OBS_LAYOUT`) from the measured state; with ``exact``
+    (the measured position is the true one) the transformed errors are the report's ``z_true``,
+    the same formula on the same numbers."""
     c = math.cos(eta_m[2])
     s = math.sin(eta_m[2])
     for a in range(3):
         e = eta_m[a] - ref[a]
         n = e / up[a] if e >= 0.0 else e / low[a]
         obs[a] = _clip(n, -10.0, 10.0)
-        if -low[a] < e < up[a]:
+        if exact:
+            z = z_true[a]
+        elif -low[a] < e < up[a]:
             z = 0.5 * math.log((low[a] + e) * up[a] / (low[a] * (up[a] - e)))
         else:
             z = Z_CLIP if e >= up[a] else -Z_CLIP
@@ -149,7 +153,7 @@ def _observe_into(obs, eta_m, nu_m, ref, low, up):
             obs[j] = 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, ref_ext, bnd, bvals):
     """Reference, bounds, constraint check (true state) and observation (measured) at ``t``."""
     ref = rep[R_REF : R_REF + 9]
@@ -184,7 +188,8 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
         rep[R_ETAM + a] = eta_m_row[a]
         rep[R_NUM + a] = nu_m_row[a]
     rep[R_T] = t
-    _observe_into(obs, eta_m_row, nu_m_row, ref, bvals[0], bvals[1])
+    exact = eta_m_row[0] == eta[i, 0] and eta_m_row[1] == eta[i, 1] and eta_m_row[2] == eta[i, 2]
+    _observe_into(obs, eta_m_row, nu_m_row, ref, bvals[0], bvals[1], rep[R_Z : R_Z + 3], exact)
 
 
 @numba.njit(cache=True)

@@ -288,8 +288,9 @@ def gm_advance(i, h, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed,
     when the hold time is up, the next forcing is ``clip(σ_w · draw, ±w_max)`` from standard
     normals ``draw`` (3,)."""
     for a in range(3):
-        phi = math.exp(-h / gm_T[i, a])
-        gm_b[i, a] = gm_b[i, a] * phi + gm_T[i, a] * gm_w[i, a] * (1.0 - phi)
+        if gm_b[i, a] != 0.0 or gm_w[i, a] != 0.0:  # a zero state with zero forcing stays zero
+            phi = math.exp(-h / gm_T[i, a])
+            gm_b[i, a] = gm_b[i, a] * phi + gm_T[i, a] * gm_w[i, a] * (1.0 - phi)
     gm_elapsed[i] += h
     if gm_elapsed[i] >= gm_hold[i] - 1e-9:
         gm_elapsed[i] = 0.0

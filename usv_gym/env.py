@@ -15,29 +15,14 @@ from usv_gym.core import (
     FAULTS,
     OBS_CLIP,
     OBS_DIM,
-    R_COST,
-    R_E,
-    R_EFFORT,
-    R_ETA,
-    R_ETAM,
     R_FAULT,
-    R_LOW,
-    R_MARGIN,
-    R_NU,
-    R_NUM,
-    R_REF,
     R_REWARD,
-    R_T,
-    R_TAU,
-    R_TRACK,
-    R_UP,
     R_VIOL,
-    R_VIOLPEN,
-    R_Z,
     ControllerInput,
     Engine,
     RewardWeights,
 )
+from usv_gym.info import row_info, step_info
 from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
 
 __all__ = ["UnderactuatedUSVEnv", "EpisodeGuard", "validate_action", "observation_bounds"]
@@ -60,36 +45,6 @@ def validate_action(action: Any, shape: tuple[int, ...] = (2,)) -> np.ndarray:
     if len(shape) != 2 or shape[1] != 2:
         raise ValueError(f"an action has shape (2,) or (N, 2), not {shape}")
     return V.check_action(action, shape[0])
-
-
-def row_info(rep: np.ndarray, i: int, fault: str | None) -> dict[str, Any]:
-    """The documented ``info`` of vehicle ``i`` from its report row.
-
-    Every array is a view of ``rep[i]``; the engine allocates a fresh ``rep`` every step, so
-    nothing here is overwritten later.
-    """
-    r = rep[i]
-    return {
-        "t": float(r[R_T]),
-        "state": {"eta": r[R_ETA : R_ETA + 3], "nu": r[R_NU : R_NU + 3]},
-        "measurement": {"eta": r[R_ETAM : R_ETAM + 3], "nu": r[R_NUM : R_NUM + 3]},
-        "reference": {
-            "eta_d": r[R_REF : R_REF + 3],
-            "deta_d": r[R_REF + 3 : R_REF + 6],
-            "ddeta_d": r[R_REF + 6 : R_REF + 9],
-        },  # fmt: skip
-        "bounds": {"low": r[R_LOW : R_LOW + 3], "up": r[R_UP : R_UP + 3]},
-        "error": r[R_E : R_E + 3],
-        "margin": r[R_MARGIN : R_MARGIN + 3],
-        "z": r[R_Z : R_Z + 3],
-        "violation": bool(r[R_VIOL]),
-        "cost": float(r[R_COST]),
-        "fault": fault,
-        "tau": r[R_TAU : R_TAU + 2],
-        "reward_tracking": float(r[R_TRACK]),
-        "reward_effort": float(r[R_EFFORT]),
-        "reward_violation": float(r[R_VIOLPEN]),
-    }
 
 
 class UnderactuatedUSVEnv(gym.Env):
@@ -243,8 +198,9 @@ class UnderactuatedUSVEnv(gym.Env):
         else:
             a = validate_action(action)[None, :]
         obs, rep = self.engine.step(a, [self.np_random])
-        info = row_info(rep, 0, FAULTS[int(rep[0, R_FAULT])])
-        terminated = info["fault"] is not None or (info["violation"] and self.terminate_on_violation)
+        fault = FAULTS[int(rep[0, R_FAULT])]
+        info = step_info(rep, fault)  # the documented dict, built when first read
+        terminated = fault is not None or (bool(rep[0, R_VIOL]) and self.terminate_on_violation)
         # The env ends its own episode at the scenario's horizon, whatever dt is (a registered
         # step count would cut a finer-period episode short).
         truncated = not terminated and int(self.engine.k[0]) >= self._horizon_steps

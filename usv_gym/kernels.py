@@ -21,7 +21,7 @@ N_REF_PARAMS = 8
 # Bound value rows:     low, up, dlow, dup, ddlow, ddup.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def ref_eval(kind, rp, t, out):
     """Write ``η_d, η̇_d, η̈_d`` at ``t`` into ``out`` (9,) for a built-in reference."""
     for j in range(9):
@@ -104,12 +104,15 @@ def ref_eval_batch(kind, rp, t, out):
         ref_eval(kind[i], rp[i], t[i], out[i])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def bound_eval(bp, t, out):
     """Bound values (6, 3) at ``t`` from parameters ``bp`` (6, 3): exponential bounds (4)."""
+    # One exponential per distinct rate (the paper's bounds share one rate): the same argument
+    # gives the same value, so reusing it changes nothing.
+    e0 = math.exp(-bp[4, 0] * t)
     for a in range(3):
-        eu = math.exp(-bp[4, a] * t)
-        el = math.exp(-bp[5, a] * t)
+        eu = e0 if bp[4, a] == bp[4, 0] else math.exp(-bp[4, a] * t)
+        el = eu if bp[5, a] == bp[4, a] else math.exp(-bp[5, a] * t)
         au = bp[0, a] - bp[1, a]
         al = bp[2, a] - bp[3, a]
         out[1, a] = au * eu + bp[1, a]
@@ -126,7 +129,7 @@ def bound_eval_batch(bp, t, out):
         bound_eval(bp[i], t[i], out[i])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def barrier(e, low, up, dlow, dup, ddlow, ddup, out):
     """``z`` (10), ``p`` (19), ``l`` (20) and ``∂p/∂e, ∂p/∂t, ∂l/∂e, ∂l/∂t`` into ``out`` (7,)."""
     ia = 1.0 / (low + e)

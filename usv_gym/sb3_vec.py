@@ -16,6 +16,7 @@ read it like any SB3 ``VecEnv``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -23,6 +24,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from usv_gym.core import ControllerInput
+from usv_gym.info import LazyInfo
 from usv_gym.validation import check_action
 from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
@@ -30,6 +32,20 @@ __all__ = ["SB3VectorAdapter", "make_sb3_vec"]
 
 _PER_ENV_INFO = ("t", "error", "margin", "z", "violation", "cost", "fault", "tau",
                  "reward_tracking", "reward_effort", "reward_violation")  # fmt: skip
+
+
+_ENV_INFO_KEYS = frozenset(_PER_ENV_INFO) | {"measurement", "state"}
+
+
+def _env_info(info: dict[str, Any], i: int, extra: dict[str, np.ndarray] | None) -> dict[str, Any]:
+    """Env ``i``'s info from the vector env's ``info`` columns (rows are views of the step's
+    fresh arrays)."""
+    d: dict[str, Any] = {k: info[k][i] for k in _PER_ENV_INFO}
+    d["measurement"] = {"eta": info["measurement"]["eta"][i], "nu": info["measurement"]["nu"][i]}
+    d["state"] = {"eta": info["state"]["eta"][i], "nu": info["state"]["nu"][i]}
+    for k, v in (extra or {}).items():
+        d[k] = v[i]
+    return d
 
 
 class SB3VectorAdapter(VecEnv):
@@ -65,19 +81,18 @@ class SB3VectorAdapter(VecEnv):
         self._actions = check_action(actions, self.num_envs, clip=False)
 
     def step_wait(self):
-        obs, reward, term, trunc, info = self.venv.step(self._actions)
+        return self.finish_step(self.venv.step(self._actions))
+
+    def finish_step(self, result: tuple, extra: dict[str, np.ndarray] | None = None) -> tuple:
+        """SB3's ``(obs, rewards, dones, infos)`` from the native env's step ``result``: the
+        per-env infos (with a row of each ``extra`` array under its key), and the ended envs
+        reset at once (their last observation in the info)."""
+        obs, reward, term, trunc, info = result
         dones = term | trunc
-        # Per-env dicts are SB3's contract; build them from whole columns (one pass per key, rows as
-        # views), not key by key and env by env.
-        columns = [info[k] for k in _PER_ENV_INFO]
-        meas = zip(info["measurement"]["eta"], info["measurement"]["nu"])
-        state = zip(info["state"]["eta"], info["state"]["nu"])
-        infos: list[dict[str, Any]] = []
-        for row, (me, mn), (se, sn) in zip(zip(*columns), meas, state):
-            d = dict(zip(_PER_ENV_INFO, row))
-            d["measurement"] = {"eta": me, "nu": mn}
-            d["state"] = {"eta": se, "nu": sn}
-            infos.append(d)
+        # Per-env dicts are SB3's contract; each is built only when something reads it (SB3 asks
+        # every info for "episode" and "is_success" every step, which needs no building).
+        keys = _ENV_INFO_KEYS | frozenset(extra or ())
+        infos: list[dict[str, Any]] = [LazyInfo(partial(_env_info, info, i, extra), keys) for i in range(len(obs))]
         if dones.any():
             idx, new_obs = self.venv.reset_done()
             for j, i in enumerate(idx):

@@ -10,6 +10,7 @@ arrays with a leading axis ``N`` (and Gymnasium's ``_key`` masks).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -26,11 +27,17 @@ from usv_gym.core import (
     R_COST,
     R_E,
     R_EFFORT,
+    R_ETA,
+    R_ETAM,
     R_FAULT,
     R_LOW,
     R_MARGIN,
+    R_NU,
+    R_NUM,
     R_REF,
     R_REWARD,
+    R_T,
+    R_TAU,
     R_TRACK,
     R_UP,
     R_VIOL,
@@ -44,6 +51,8 @@ from usv_gym.env import observation_bounds
 from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
 
 __all__ = ["UnderactuatedUSVVectorEnv"]
+
+_FAULT_NAMES = np.array([FAULTS[k] for k in sorted(FAULTS)], dtype=object)  # fault code -> info["fault"]
 
 
 class UnderactuatedUSVVectorEnv(VectorEnv):
@@ -95,6 +104,11 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
     @property
     def scenarios(self) -> list[Scenario]:
         return self.engine.scenarios
+
+    @property
+    def rngs(self) -> list[np.random.Generator] | None:
+        """Each env's generator (its ``np_random``); ``None`` before the first reset."""
+        return self._rngs
 
     def controller_input(self) -> ControllerInput:
         """Measured ``t, η, ν`` and the last applied ``τ`` of every env (``ResetNeeded`` before
@@ -150,11 +164,21 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         if self._rngs is None:
             raise ResetNeeded("call reset() before step()")
         a = V.check_action(actions, self.num_envs, clip=False)  # the kernel clips
+        return self.step_with(lambda active: self.engine.step(a, self._rngs, active=active))
+
+    def step_with(self, advance: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]):
+        """:meth:`step` with the engine advanced by ``advance(active) -> (obs, rep)`` instead of
+        ``engine.step(actions, ...)``: the autoresets, termination, truncation, rewards and infos
+        are those of :meth:`step`.  A closed loop fusing the controller into the engine's compiled
+        step (``baselines.closed_loop``) steps the env through this; ``active`` is the mask of
+        vehicles that step (the others restart) and ``advance`` draws from :attr:`rngs`."""
+        if self._rngs is None:
+            raise ResetNeeded("call reset() before step()")
         # Next-step autoreset: the envs that ended last step restart now instead of stepping.
         restarted = self._done.copy()
         for i in np.flatnonzero(restarted):
             self._reset_one(int(i), None)
-        obs, rep = self.engine.step(a, self._rngs, active=~restarted)
+        obs, rep = advance(~restarted)
         faults = np.where(restarted, 0, rep[:, R_FAULT].astype(np.int64))
         terminated = ~restarted & ((faults != 0) | ((rep[:, R_VIOL] > 0) & self.terminate_on_violation))
         limit = self._horizon_steps
@@ -178,27 +202,28 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         return idx, self.engine.obs[idx].copy()
 
     def _infos(self, rep: np.ndarray, faults: np.ndarray) -> dict[str, Any]:
-        e = self.engine
+        # Columns of the report rows: the engine hands out a fresh ``rep`` every step and reset,
+        # so these views are never overwritten (no copies needed).
         info: dict[str, Any] = {
-            "t": e.t.copy(),
-            "state": {"eta": e.eta.copy(), "nu": e.nu.copy()},
-            "measurement": {"eta": e.eta_m.copy(), "nu": e.nu_m.copy()},
+            "t": rep[:, R_T],
+            "state": {"eta": rep[:, R_ETA : R_ETA + 3], "nu": rep[:, R_NU : R_NU + 3]},
+            "measurement": {"eta": rep[:, R_ETAM : R_ETAM + 3], "nu": rep[:, R_NUM : R_NUM + 3]},
             "reference": {
-                "eta_d": rep[:, R_REF : R_REF + 3].copy(),
-                "deta_d": rep[:, R_REF + 3 : R_REF + 6].copy(),
-                "ddeta_d": rep[:, R_REF + 6 : R_REF + 9].copy(),
+                "eta_d": rep[:, R_REF : R_REF + 3],
+                "deta_d": rep[:, R_REF + 3 : R_REF + 6],
+                "ddeta_d": rep[:, R_REF + 6 : R_REF + 9],
             },
-            "bounds": {"low": rep[:, R_LOW : R_LOW + 3].copy(), "up": rep[:, R_UP : R_UP + 3].copy()},
-            "error": rep[:, R_E : R_E + 3].copy(),
-            "margin": rep[:, R_MARGIN : R_MARGIN + 3].copy(),
-            "z": rep[:, R_Z : R_Z + 3].copy(),
+            "bounds": {"low": rep[:, R_LOW : R_LOW + 3], "up": rep[:, R_UP : R_UP + 3]},
+            "error": rep[:, R_E : R_E + 3],
+            "margin": rep[:, R_MARGIN : R_MARGIN + 3],
+            "z": rep[:, R_Z : R_Z + 3],
             "violation": rep[:, R_VIOL] > 0,
-            "cost": rep[:, R_COST].copy(),
-            "fault": np.array([FAULTS[int(f)] for f in faults], dtype=object),
-            "tau": e.tau.copy(),
-            "reward_tracking": rep[:, R_TRACK].copy(),
-            "reward_effort": rep[:, R_EFFORT].copy(),
-            "reward_violation": rep[:, R_VIOLPEN].copy(),
+            "cost": rep[:, R_COST],
+            "fault": _FAULT_NAMES[faults],
+            "tau": rep[:, R_TAU : R_TAU + 2],
+            "reward_tracking": rep[:, R_TRACK],
+            "reward_effort": rep[:, R_EFFORT],
+            "reward_violation": rep[:, R_VIOLPEN],
         }
         mask = np.ones(self.num_envs, dtype=bool)
         for k in list(info):

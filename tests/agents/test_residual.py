@@ -206,3 +206,39 @@ def test_vec_env_over_subprocesses_equals_dummy_vec_env():
         venv.close()
         runs.append(np.stack(obs))
     assert np.array_equal(runs[0], runs[1])
+
+
+@pytest.mark.parametrize(
+    ("controller", "env_kwargs", "presaturate"),
+    [
+        ("mbc", {"sampler": True, "max_episode_steps": 40}, False),
+        ("annc", {"scenario": "paper-noisy", "max_episode_steps": 50}, True),
+        ("mbc", {"scenario": "cybership-lab", "max_episode_steps": 30}, True),
+    ],
+)
+def test_fused_residual_vec_env_equals_separate_calls(controller, env_kwargs, presaturate):
+    """On the native vector env the composition, env step and controller sample run as one
+    compiled call; observations, rewards, dones and every info entry (the terminal observation
+    with its terminal base action included) equal the separate calls', through episode ends."""
+    from usv_gym import make_sb3_vec
+
+    envs = [ResidualVecEnv(make_sb3_vec(3, seed=4, **env_kwargs), controller, fused=f, presaturate=presaturate)
+            for f in (True, False)]  # fmt: skip
+    assert envs[0]._fused is not None and envs[1]._fused is None
+    np.testing.assert_array_equal(envs[0].reset(), envs[1].reset())
+    rng = np.random.default_rng(0)
+    ends = 0
+    for k in range(120):
+        a = rng.uniform(-1.2, 1.2, (3, 2)).astype(np.float32)
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = envs[0].step(a), envs[1].step(a)
+        for x, y in ((o1, o2), (r1, r2), (d1, d2)):
+            np.testing.assert_array_equal(x, y, err_msg=f"step {k}")
+        for a1, a2 in zip(i1, i2, strict=True):
+            assert set(a1) == set(a2)
+            for key in a2:
+                v1, v2 = a1[key], a2[key]
+                for sub in v2 if isinstance(v2, dict) else [None]:
+                    g, w = (v1, v2) if sub is None else (v1[sub], v2[sub])
+                    np.testing.assert_array_equal(g, w, err_msg=f"step {k}, {key}")
+        ends += int(d1.sum())
+    assert ends > 0
