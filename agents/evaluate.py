@@ -222,6 +222,7 @@ def evaluate(
     max_steps: int | None = None,
     t_steady: float = 30.0,
     progress: Any = None,
+    fused: bool = True,
 ) -> list[dict[str, Any]]:
     """One episode per seed of ``policy`` on ``scenario`` (or one scenario per seed), all as one
     batch on a ``DummyVecEnv`` of bare envs; a list of metric rows (:data:`METRICS`).
@@ -229,7 +230,10 @@ def evaluate(
     ``policy``: a :class:`PolicySpec`, ``"mbc"``/``"annc"``, an agent directory, any object with
     SB3's ``predict`` (an SB3 model trained on the bare env, your controller), a factory
     ``venv -> policy`` or ``"package.module:factory"``.  ``scenario``: a name or any ``Scenario``.
-    Seeds must be consecutive (env ``i`` is reset with ``seeds[0] + i``).
+    Seeds must be consecutive (env ``i`` is reset with ``seeds[0] + i``).  MBC and ANNC run, with
+    ``fused`` (the default), on usv_gym's native vector env with the env step and the controller
+    step in one compiled call per period (one batch per distinct scenario); the rows are those of
+    the ``DummyVecEnv`` path (tested).
 
     Examples
     --------
@@ -251,6 +255,8 @@ def evaluate(
         raise ValueError(f"need one scenario per seed, got {len(scens)} scenario(s) and {len(seeds)} seed(s)")
     if seeds != list(range(seeds[0], seeds[0] + len(seeds))):
         raise ValueError(f"evaluation seeds must be consecutive (env i gets seeds[0] + i), got {seeds}")
+    if fused and spec.kind == "baseline":
+        return _evaluate_fused(spec, scens, seeds, max_steps=max_steps, t_steady=t_steady, progress=progress)
     base = make_eval_venv(scens, max_steps=max_steps)
     base.seed(seeds[0])  # env i: seeds[0] + i at its first reset
     venv, predict = _bind(spec, base)
@@ -271,6 +277,62 @@ def evaluate(
             progress.update(1)
     wall = time.perf_counter() - t0
     venv.close()
+    rows = []
+    for i, rec in enumerate(recs):
+        row = {"policy": spec.name, "scenario": scens[i].name, "seed": seeds[i]}
+        row.update(episode_metrics(rec, dt=scens[i].dt, t_steady=t_steady))
+        row["wall_time_s"] = wall / n
+        rows.append(row)
+    return rows
+
+
+def _evaluate_fused(
+    spec: PolicySpec, scens: list[Scenario], seeds: list[int], *, max_steps: int | None, t_steady: float, progress: Any
+) -> list[dict[str, Any]]:
+    """:func:`evaluate` of a baseline through :class:`baselines.closed_loop.ClosedLoop`: one
+    native vector env per distinct scenario (env ``i`` seeded with ``seeds[i]``), each episode
+    recorded from the vector env's info columns until it ends."""
+    import gymnasium as gym
+
+    from baselines.closed_loop import ClosedLoop
+
+    groups: list[tuple[Scenario, list[int]]] = []
+    for i, s in enumerate(scens):
+        for g_scen, members in groups:
+            if g_scen == s:
+                members.append(i)
+                break
+        else:
+            groups.append((s, [i]))
+    n = len(seeds)
+    recs = [EpisodeRecord.empty() for _ in range(n)]
+    t0 = time.perf_counter()
+    for scen, members in groups:
+        steps = scen.horizon_steps if max_steps is None else min(int(max_steps), scen.horizon_steps)
+        venv = gym.make_vec(usv_gym.ENV_ID, num_envs=len(members), vectorization_mode="vector_entry_point",
+                            scenario=scen, terminate_on_violation=False, max_episode_steps=steps)  # fmt: skip
+        loop = ClosedLoop(venv, CONTROLLERS[spec.controller])
+        loop.reset(seed=[seeds[i] for i in members])
+        finished = np.zeros(len(members), dtype=bool)
+        while not finished.all():
+            _, _, term, trunc, info = loop.step()
+            reward = info["reward_tracking"] + info["reward_effort"] + info["reward_violation"]
+            for j in np.flatnonzero(~finished):
+                rec = recs[members[j]]
+                rec.t.append(info["t"][j])
+                rec.error.append(info["error"][j])
+                rec.margin.append(info["margin"][j])
+                rec.violation.append(info["violation"][j])
+                rec.cost.append(info["cost"][j])
+                rec.tau.append(info["tau"][j])
+                rec.reward.append(reward[j])
+                if info["fault"][j] is not None:
+                    rec.fault = info["fault"][j]
+            finished |= term | trunc
+            if progress is not None:
+                progress.update(1)
+        venv.close()
+    wall = time.perf_counter() - t0
     rows = []
     for i, rec in enumerate(recs):
         row = {"policy": spec.name, "scenario": scens[i].name, "seed": seeds[i]}

@@ -158,3 +158,20 @@ def test_benchmark_writes_cells_as_it_goes_resumes_and_skips_a_broken_agent(tmp_
         assert [r["wall_time_s"] for r in got] == [r["wall_time_s"] for r in cell["rows"]]
     with pytest.raises(SystemExit, match="other settings"):
         main([*args[:-1], "--max-steps", "21", "--no-progress", "--resume"])
+
+
+@pytest.mark.parametrize("controller", ["mbc", "annc"])
+def test_fused_baseline_evaluation_equals_dummy_vec_env(controller):
+    """A baseline evaluated through the fused closed loop (native vector env, one batch per
+    distinct scenario) gives every metric of the DummyVecEnv-of-single-envs path exactly."""
+    scens = ["paper", "paper-noisy", "cybership-lab", "paper", "paper-saturated"]
+    spec = baseline_policy(controller)
+    fused = evaluate(spec, scens, range(100, 105), max_steps=200, fused=True)
+    dummy = evaluate(spec, scens, range(100, 105), max_steps=200, fused=False)
+    for a, b in zip(fused, dummy, strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            if k != "wall_time_s":
+                same_nan = isinstance(b[k], float) and math.isnan(b[k]) and math.isnan(a[k])
+                assert a[k] == b[k] or same_nan, (k, a[k], b[k])
+    assert any(r["violated"] for r in dummy) and not all(r["violated"] for r in dummy)  # both outcomes covered
