@@ -408,6 +408,8 @@ class ResidualVecEnv(VecEnvWrapper):
                     [np.asarray(info["terminal_observation"], dtype=np.float32), base]
                 )
             out.append(info)
+        if self._fused is not None:  # the controller's own action is the base action, float for float
+            return np.concatenate([obs, self._fused.action], axis=1), rewards, dones, out
         return self._augment(obs, self._tau_ref, scenarios), rewards, dones, out
 
 

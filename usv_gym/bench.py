@@ -1,14 +1,24 @@
-"""Throughput benchmark: ``python -m usv_gym.bench [--quick] [--json PATH]``.
+"""Throughput benchmark: ``python -m usv_gym.bench [--quick] [--repeats R] [--json PATH]``.
 
-Measured side by side in one process, each figure as min/median/max over repeats:
+Measured side by side in one process; every case runs once per round, rounds interleave the
+cases (so a busy spell of a shared machine hits all of them alike), and every ratio is taken
+within a round, then reported as min/median/max over the rounds:
 
-* ``Pendulum-v1`` through ``gym.make`` (the reference for a cheap Gymnasium env);
-* ``UnderactuatedUSV-v0`` through ``gym.make``, bare and with MBC in the loop;
-* the native vector env at ``N = 1, 16, 256, 4096``, bare and with MBC;
+* the machine's reference, :func:`limit_kernel`: the paper's plant (eq. (1), RK4 substeps, the
+  load of §5 in every stage) written as lean as it can be, one vehicle in registers, for ``N``
+  vehicles; and ``Pendulum-v1`` through ``gym.make`` (a cheap Gymnasium env);
+* the engine's compiled plant alone (``usv_gym.dynamics.plant_kernel``);
+* ``UnderactuatedUSV-v0`` through ``gym.make``, bare and with MBC / ANNC in the loop
+  (``predict`` then ``step``);
+* the native vector env at ``N = 1, 16, 256, 4096``: bare, with MBC through ``predict`` then
+  ``step``, and with MBC / ANNC fused into the compiled step (``baselines.closed_loop``);
+* the evaluation of ``agents.evaluate`` (MBC, 16 episodes of 80 s as one batch), fused and on a
+  ``DummyVecEnv``, in episodes per second;
 * the paper reproduction (80 s, both controllers) wall time per controller, after warm-up;
-* the machine's limit: the compiled plant-only kernel integrating one control period (RK4
-  substeps, disturbance in every stage) for ``N`` vehicles.
+* optionally residual PPO's share of time in the environment, and memory over a long rollout.
 
+Each rate is reported against the limit kernel at the same ``N`` (1 for the single env) and
+against Pendulum-v1, the targets are checked, and the whole run's wall time is printed.
 Controllers are named by entry point (``"baselines.mbc:MBC"``), as Gymnasium names envs, so
 ``usv_gym`` has no import-time dependency on ``baselines``.
 """
@@ -38,6 +48,9 @@ from usv_gym.scenarios import get_scenario
 MBC_ENTRY = "baselines.mbc:MBC"
 ANNC_ENTRY = "baselines.annc:ANNC"
 ROLLOUT_ENTRY = "baselines.rollout:rollout"
+CLOSED_LOOP_ENTRY = "baselines.closed_loop:ClosedLoop"
+EVALUATE_ENTRY = "agents.evaluate:evaluate"
+BASELINE_SPEC_ENTRY = "agents.evaluate:baseline_policy"
 
 
 def load(entry: str):
@@ -141,6 +154,36 @@ def _plant_setup(n: int):
     nu = np.tile(np.asarray(scen.nu0), (n, 1))
     tau = np.full((n, 2), 50.0)
     return scen, dist, P, eta, nu, tau
+
+
+def fused_vector_rate(n: int, steps: int, policy_entry: str) -> Callable[[], float]:
+    """The native vector env with the controller fused into its compiled step
+    (``baselines.closed_loop.ClosedLoop``)."""
+    venv = gym.make_vec(usv_gym.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                        terminate_on_violation=False)  # fmt: skip
+    loop = load(CLOSED_LOOP_ENTRY)(venv, load(policy_entry))
+    loop.reset(seed=0)
+
+    def run() -> float:
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            loop.step()
+        return n * steps / (time.perf_counter() - t0)
+
+    return run
+
+
+def evaluation_rate(controller: str, episodes: int, max_steps: int | None, *, fused: bool) -> Callable[[], float]:
+    """Episodes per second of ``agents.evaluate.evaluate`` (a baseline on the paper scenario,
+    ``episodes`` seeds as one batch, the full 80 s unless ``max_steps``)."""
+    evaluate, spec = load(EVALUATE_ENTRY), load(BASELINE_SPEC_ENTRY)(controller)
+
+    def run() -> float:
+        t0 = time.perf_counter()
+        evaluate(spec, "paper", range(episodes), max_steps=max_steps, fused=fused)
+        return episodes / (time.perf_counter() - t0)
+
+    return run
 
 
 def plant_rate(n: int, steps: int) -> Callable[[], float]:
@@ -259,7 +302,25 @@ def ppo_env_share(n_envs: int, timesteps: int) -> dict[str, float]:
             "env_share": env.spent / total}  # fmt: skip
 
 
+#: The targets, as (case, reference, minimum ratio) within a round; the PPO share is separate.
+TARGETS = (
+    ("plant kernel N=4096", "limit kernel N=4096", 0.5),
+    ("vector N=4096 bare", "limit kernel N=4096", 0.4),
+    ("vector N=4096 + MBC fused", "limit kernel N=4096", 0.2),
+    ("USV gym.make bare", "Pendulum-v1 gym.make", 1.0),
+    ("USV gym.make + MBC", "Pendulum-v1 gym.make", 0.6),
+)
+PPO_SHARE_TARGET = 0.10
+RATE_UNITS = ("steps/s", "vehicle-steps/s")
+
+
+def _n_of(name: str) -> int:
+    """The number of vehicles a case steps (1 for the single envs)."""
+    return int(name.split("N=")[1].split()[0]) if "N=" in name else 1
+
+
 def main(argv: list[str] | None = None) -> int:
+    wall0 = time.perf_counter()
     ap = argparse.ArgumentParser(prog="python -m usv_gym.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a smoke run: tiny step counts, one repeat, N <= 16")
     ap.add_argument("--repeats", type=int, default=5)
@@ -303,6 +364,7 @@ def main(argv: list[str] | None = None) -> int:
     sizes = (1, 16) if quick else (1, 16, 256, 4096)
     t_compile = time.perf_counter()
     single_env_rate(lambda: gym.make(usv_gym.ENV_ID), 2, MBC_ENTRY)()  # compile (or load the cache)
+    fused_vector_rate(2, 2, MBC_ENTRY)()
     compile_s = time.perf_counter() - t_compile
     print(f"compile/cache load of the kernels: {compile_s:.2f} s (kept out of every timing below)", flush=True)
 
@@ -315,19 +377,18 @@ def main(argv: list[str] | None = None) -> int:
     }
     for n in sizes:
         vs = max(20, steps // max(1, n // 4)) if not quick else 50
+        cases[f"limit kernel N={n}"] = (limit_rate(n, vs), "vehicle-steps/s")
+        cases[f"plant kernel N={n}"] = (plant_rate(n, vs), "vehicle-steps/s")
         cases[f"vector N={n} bare"] = (vector_env_rate(n, vs), "vehicle-steps/s")
         cases[f"vector N={n} + MBC"] = (vector_env_rate(n, vs, MBC_ENTRY), "vehicle-steps/s")
-        cases[f"plant kernel N={n}"] = (plant_rate(n, vs), "vehicle-steps/s")
+        cases[f"vector N={n} + MBC fused"] = (fused_vector_rate(n, vs, MBC_ENTRY), "vehicle-steps/s")
+        cases[f"vector N={n} + ANNC fused"] = (fused_vector_rate(n, vs, ANNC_ENTRY), "vehicle-steps/s")
+    episodes, horizon = (2, 50) if quick else (16, None)
+    cases["evaluation MBC, fused"] = (evaluation_rate("mbc", episodes, horizon, fused=True), "episodes/s")
+    cases["evaluation MBC, DummyVecEnv"] = (evaluation_rate("mbc", episodes, horizon, fused=False), "episodes/s")
     if not quick:
         cases["paper reproduction MBC"] = (reproduction_time(MBC_ENTRY), "s (80 s episode)")
         cases["paper reproduction ANNC"] = (reproduction_time(ANNC_ENTRY), "s (80 s episode)")
-    nmax = sizes[-1]
-    ratio_defs = {
-        "bare / Pendulum": ("USV gym.make bare", "Pendulum-v1 gym.make"),
-        "MBC / Pendulum": ("USV gym.make + MBC", "Pendulum-v1 gym.make"),
-        f"vector N={nmax} bare / plant kernel": (f"vector N={nmax} bare", f"plant kernel N={nmax}"),
-        f"vector N={nmax} MBC / plant kernel": (f"vector N={nmax} + MBC", f"plant kernel N={nmax}"),
-    }
     # Rounds interleave every case, so a busy spell of the shared machine hits all of them alike;
     # each ratio is taken within a round, then summarised over rounds.
     for fn, _ in cases.values():
@@ -337,13 +398,29 @@ def main(argv: list[str] | None = None) -> int:
         rounds.append({name: fn() for name, (fn, _) in cases.items()})
         print(f"round {r + 1}/{R} done", flush=True)
     res = {name: {**_stats([rd[name] for rd in rounds]), "unit": unit} for name, (_, unit) in cases.items()}
-    ratios = {k: _stats([rd[a] / rd[b] for rd in rounds]) for k, (a, b) in ratio_defs.items()}
+    # Every rate against the limit kernel at the same N and against Pendulum-v1, within a round.
+    ratios: dict[str, dict[str, float]] = {}
+    for name, (_, unit) in cases.items():
+        if unit not in RATE_UNITS:
+            continue
+        lim = f"limit kernel N={_n_of(name)}"
+        if lim in cases and name != lim:
+            ratios[f"{name} / {lim}"] = _stats([rd[name] / rd[lim] for rd in rounds])
+        if name != "Pendulum-v1 gym.make":
+            ratios[f"{name} / Pendulum-v1"] = _stats([rd[name] / rd["Pendulum-v1 gym.make"] for rd in rounds])
     print(f"\n{'':34s} {'min':>12s} {'median':>12s} {'max':>12s}")
     for name, r in res.items():
         print(f"{name:34s} {r['min']:>12.4g} {r['median']:>12.4g} {r['max']:>12.4g}  {r['unit']}")
     print("\nratios within a round (min / median / max over rounds):")
     for k, v in ratios.items():
-        print(f"  {k:40s} {v['min']:8.3f} {v['median']:8.3f} {v['max']:8.3f}")
+        print(f"  {k:58s} {v['min']:8.3f} {v['median']:8.3f} {v['max']:8.3f}")
+    targets = []
+    for case, ref, want in TARGETS:
+        key = f"{case} / {'Pendulum-v1' if ref.startswith('Pendulum') else ref}"
+        if key in ratios:
+            v = ratios[key]
+            targets.append({"ratio": key, "target": want, **v, "met_median": v["median"] >= want,
+                            "met_every_round": v["min"] >= want})  # fmt: skip
     memory = None
     if args.memory:
         memory = memory_check(args.memory)
@@ -359,8 +436,21 @@ def main(argv: list[str] | None = None) -> int:
             f"{share['wall_s']:.1f} s, of which the environment {share['env_s']:.1f} s "
             f"= {100 * share['env_share']:.1f} %"
         )
+        targets.append({"ratio": "residual PPO env share", "target": PPO_SHARE_TARGET, "value": share["env_share"],
+                        "met_median": share["env_share"] < PPO_SHARE_TARGET})  # fmt: skip
+    if targets:
+        print("\ntargets (ratio medians over rounds; 'every round' when the minimum meets it too):")
+        for t in targets:
+            if "median" in t:
+                verdict = "met in every round" if t["met_every_round"] else ("met" if t["met_median"] else "MISSED")
+                print(f"  {t['ratio']:58s} median {t['median']:.3f} (>= {t['target']}): {verdict}")
+            else:
+                verdict = "met" if t["met_median"] else "MISSED"
+                print(f"  {t['ratio']:58s} {100 * t['value']:.1f} % (< {100 * t['target']:.0f} %): {verdict}")
+    wall = time.perf_counter() - wall0
+    print(f"\nwhole benchmark wall time: {wall:.1f} s")
     out = {
-        "ppo_env_share": share,
+        "ppo_env_share": share, "targets": targets, "wall_s": wall,
         "memory": memory, "results": res, "ratios": ratios, "compile_s": compile_s, "repeats": R, "quick": quick,
         "python": platform.python_version(), "machine": platform.machine(), "numpy": np.__version__,
     }  # fmt: skip
