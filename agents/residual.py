@@ -309,8 +309,9 @@ class ResidualVecEnv(VecEnvWrapper):
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
         # On usv_gym's own vector env, the env step, the composition and the controller's sample
         # run as one compiled call (baselines.closed_loop), with the same numbers.
-        on_native = isinstance(venv, SB3VectorAdapter)
-        self._fused = FusedLoop(self.controller, venv.venv.engine) if fused and on_native else None
+        # (The paper's controllers only: the fused call runs their compiled step.)
+        fusable = isinstance(venv, SB3VectorAdapter) and isinstance(self.controller, ReferenceController)
+        self._fused = FusedLoop(self.controller, venv.venv.engine) if fused and fusable else None
         self._agent: np.ndarray | None = None
 
     def _augment(self, obs: np.ndarray, tau_ref: np.ndarray, scenarios: list[Scenario]) -> np.ndarray:
