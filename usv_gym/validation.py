@@ -80,6 +80,12 @@ def check_action(action: Any, n: int | None = None, *, clip: bool = True) -> np.
 def check_observation(observation: Any, n: int, dim: int) -> np.ndarray:
     """An observation for ``n`` vehicles of ``dim`` elements: shape ``(dim,)`` (only when ``n`` is
     1) or ``(n, dim)``, real and finite; returned as float32 ``(n, dim)``."""
+    if type(observation) is np.ndarray and observation.dtype == np.float32 and observation.shape in ((n, dim), (dim,)):
+        # An env's own observation (the common case): the same checks as below, on the array as is.
+        if observation.ndim == 2 or n == 1:
+            if not np.isfinite(observation).all():
+                raise ValueError(f"observation must be finite, got {_short(observation)}")
+            return observation.reshape(n, dim)
     shape = (dim,) if n == 1 and np.ndim(observation) == 1 else (n, dim)
     try:
         raw = _real_array("observation", observation, shape)
