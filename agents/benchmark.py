@@ -45,7 +45,7 @@ import numpy as np
 
 from agents import seeds as seeding
 from agents.custom import load_scenario
-from agents.evaluate import METRICS, PolicySpec, baseline_policy, custom_policy, evaluate, trained_policy
+from agents.evaluate import METRICS, SOLVE_METRICS, PolicySpec, baseline_policy, custom_policy, evaluate, trained_policy
 from agents.io import AgentFileError, read_meta, verify_agent
 from usv_gym.scenarios import Scenario, get_scenario
 
@@ -55,6 +55,7 @@ TRAINED_DIR = Path(__file__).parent / "trained"
 SUITES: dict[str, tuple[str, ...]] = {
     "default": (
         "paper",
+        "paper-limited",
         "paper-saturated",
         "paper-noisy",
         "paper-mismatch",
@@ -62,11 +63,18 @@ SUITES: dict[str, tuple[str, ...]] = {
         "paper-4x",
         "cybership-lab",
         "station-keeping",
+        "station-keeping-lab",
     ),  # fmt: skip
     "tiny": ("paper", "paper-noisy"),
 }
 #: The degraded scenarios on which the residual target is checked.
-DEGRADED = ("paper-saturated", "paper-noisy", "paper-mismatch", "paper-2x", "paper-4x")
+DEGRADED = ("paper-limited", "paper-saturated", "paper-noisy", "paper-mismatch", "paper-2x", "paper-4x")
+#: Reference controllers in the benchmark by default (keys of ``baselines.CONTROLLERS``).
+DEFAULT_BASELINES = ("mbc", "annc", "nmpc", "nmpc-oracle")
+#: Policies with privileged information (never a fair competitor; a ceiling).
+PRIVILEGED = ("NMPC-oracle",)
+#: Where the benchmark looks for the feasibility verdicts of its scenarios.
+FEASIBILITY_FILE = Path(__file__).parent / "results" / "feasibility" / "feasibility.json"
 #: Cost reduction a residual agent must reach on a degraded scenario (fraction of its base's cost).
 TARGET_REDUCTION = 0.20
 SUMMARY_METRICS = (
@@ -256,6 +264,8 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                              "faults": sum(1 for r in rs if r["fault"])}  # fmt: skip
         for m in SUMMARY_METRICS:
             s[m] = _stats([r[m] for r in rs])
+        for m in SOLVE_METRICS:  # the same for every episode of a cell
+            s[m] = float(rs[0].get(m, math.nan))
         out.append(s)
     return out
 
@@ -300,7 +310,20 @@ def _fmt(s: dict[str, float], digits: int = 3, spread: bool = True) -> str:
     return f"{f(s['mean'])} ± {f(s['std'])} [{f(s['min'])}, {f(s['max'])}]"
 
 
-def markdown(summary: list[dict[str, Any]], targets: list[dict[str, Any]], *, seeds: list[int], meta: dict) -> str:
+def load_verdicts(path: Path | None = FEASIBILITY_FILE) -> dict[str, str]:
+    """Scenario name -> feasibility verdict, from a ``feasibility.json`` of
+    ``python -m baselines.feasibility`` (empty if there is none)."""
+    if path is None or not Path(path).exists():
+        return {}
+    return {name: r["verdict"] for name, r in json.loads(Path(path).read_text()).items()}
+
+
+def _ms(x: float) -> str:
+    return "—" if x is None or math.isnan(x) else f"{1e3 * x:.3g}"
+
+
+def markdown(summary: list[dict[str, Any]], targets: list[dict[str, Any]], *, seeds: list[int], meta: dict,
+             verdicts: dict[str, str] | None = None) -> str:  # fmt: skip
     lines = [
         "# Benchmark: reference controllers vs residual RL",
         "",
@@ -310,18 +333,33 @@ def markdown(summary: list[dict[str, Any]], targets: list[dict[str, Any]], *, se
         "Cost = steps outside the bounds per episode; violation rate = share of episodes with any violation; "
         "first violation over the violating episodes.",
         "",
+        "Scenario labels are the feasibility verdicts of `python -m baselines.feasibility` (feasible: the "
+        "privileged MPC keeps every error inside; infeasible: certified that no input sequence can; unclear: "
+        "neither shown). Policies marked † use privileged information (true model, state and future load): a "
+        "ceiling, not a competitor. Solve times are per MPC call on this machine; the real-time factor is the "
+        "median solve time over the MPC period (below 1: faster than real time).",
+        "",
         "| scenario | policy | violation rate | first violation (s) | episode cost | RMS e1 (m) | RMS e2 (m) | "
-        "RMS e3 (rad) | effort (N²s) | min margin | return |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "RMS e3 (rad) | effort (N²s) | min margin | return | solve median / p95 (ms) | real-time factor |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    verdicts = verdicts or {}
     for s in summary:
+        label = f"{s['scenario']} ({verdicts[s['scenario']]})" if s["scenario"] in verdicts else s["scenario"]
+        pol = s["policy"] + (" †" if s["policy"] in PRIVILEGED else "")
+        rtf = s.get("real_time_factor", math.nan)
         lines.append(
-            f"| {s['scenario']} | {s['policy']} | {s['violation_rate']:.2f} | {_fmt(s['first_violation_s'])} | "
+            f"| {label} | {pol} | {s['violation_rate']:.2f} | {_fmt(s['first_violation_s'])} | "
             f"{_fmt(s['episode_cost'], 4)} | {_fmt(s['rms_e1'], 3, False)} | {_fmt(s['rms_e2'], 3, False)} | "
             f"{_fmt(s['rms_e3'], 3, False)} | {_fmt(s['effort'], 3, False)} | {_fmt(s['min_margin'], 3)} | "
-            f"{_fmt(s['env_return'], 4, False)} |"
+            f"{_fmt(s['env_return'], 4, False)} | {_ms(s.get('solve_median_s', math.nan))} / "
+            f"{_ms(s.get('solve_p95_s', math.nan))} | {'—' if math.isnan(rtf) else f'{rtf:.2g}'} |"
         )
     lines += ["", "RMS, effort and return columns show the mean only (the spread is in summary.json).", ""]
+    infeasible = [n for n, v in verdicts.items() if v == "infeasible" and any(s["scenario"] == n for s in summary)]
+    if infeasible:
+        lines += [f"Infeasible scenarios ({', '.join(infeasible)}) are scored by time outside (episode cost) and "
+                  "worst excursion (min margin): no policy can pass them.", ""]  # fmt: skip
     if targets:
         lines += [
             "## Residual target on the degraded scenarios",
@@ -470,7 +508,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--suite", choices=sorted(SUITES), default="default")
     p.add_argument("--agents", type=Path, nargs="*", default=None,
                    help="trained agent directories (default: every one in agents/trained/)")  # fmt: skip
-    p.add_argument("--no-baselines", action="store_true", help="skip MBC and ANNC")
+    p.add_argument("--baselines", nargs="*", default=list(DEFAULT_BASELINES), metavar="KEY",
+                   help=f"reference controllers (default: {' '.join(DEFAULT_BASELINES)}; the MPCs take about a "
+                   "minute per episode)")  # fmt: skip
+    p.add_argument("--no-baselines", action="store_true", help="no reference controllers at all")
+    p.add_argument("--feasibility", type=Path, default=FEASIBILITY_FILE,
+                   help="feasibility.json whose verdicts label the scenarios")  # fmt: skip
     p.add_argument("--policy", action="append", default=[], metavar="PKG.MODULE:FACTORY",
                    help="your own policy: factory(venv) returns an object with SB3's predict (repeatable)")  # fmt: skip
     p.add_argument("--scenario", action="append", default=[], metavar="NAME|PKG.MODULE:FACTORY|FILE.yml",
@@ -509,7 +552,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"skipping agent {d}: {' '.join(str(exc).split())}", file=sys.stderr)
     seeds = seeding.eval_seeds(args.episodes)
     _check_seeds(agent_dirs, seeds)
-    specs = [] if args.no_baselines else [baseline_policy("mbc"), baseline_policy("annc")]
+    specs = [] if args.no_baselines else [baseline_policy(k) for k in args.baselines]
     specs += trained
     specs += [custom_policy(p) for p in args.policy]
     names = [s.name for s in specs]
@@ -533,7 +576,7 @@ def main(argv: list[str] | None = None) -> int:
     if not rows:
         raise SystemExit("no cell could be run (see the lines above)")
     wall = time.perf_counter() - t0
-    cols = ["policy", "scenario", "seed", *METRICS, "wall_time_s"]
+    cols = ["policy", "scenario", "seed", *METRICS, "wall_time_s", *SOLVE_METRICS]
     with open(args.out / "episodes.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
@@ -551,7 +594,9 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "summary.json").write_text(
         json.dumps({"meta": meta, "summary": summary, "targets": targets}, indent=1, default=str) + "\n"
     )
-    (args.out / "results.md").write_text(markdown(summary, targets, seeds=seeds, meta=meta))
+    verdicts = load_verdicts(args.feasibility)
+    meta["verdicts"] = verdicts
+    (args.out / "results.md").write_text(markdown(summary, targets, seeds=seeds, meta=meta, verdicts=verdicts))
     plot_costs(summary, args.out / "cost_violation.png")
     plot_learning_curves(agent_dirs, args.out / "learning_curves.png")
     print(f"wrote {args.out}/results.md, episodes.csv, episodes.json, summary.json and plots in {wall:.0f} s")

@@ -25,6 +25,7 @@ from usv_gym.scenarios import Scenario, get_scenario
 
 __all__ = [
     "METRICS",
+    "SOLVE_METRICS",
     "EpisodeRecord",
     "episode_metrics",
     "PolicySpec",
@@ -41,6 +42,8 @@ METRICS = (
     "steps", "duration_s", "episode_cost", "violated", "first_violation_s", "rms_e1", "rms_e2", "rms_e3",
     "effort", "min_margin", "min_margin_1", "min_margin_2", "min_margin_3", "env_return", "fault",
 )  # fmt: skip
+#: Per-cell solve times of an optimisation-based policy (NaN for the others).
+SOLVE_METRICS = ("solve_median_s", "solve_p95_s", "solve_max_s", "real_time_factor")
 
 
 @dataclass
@@ -182,7 +185,12 @@ def _bind(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
     """The env the policy steps and its ``predict(obs, episode_start) -> actions``."""
     if spec.kind == "baseline":
         ctrl = CONTROLLERS[spec.controller](venv)
-        return venv, lambda obs, start: ctrl.predict(obs, episode_start=start)[0]
+
+        def predict_ctrl(obs, start):
+            return ctrl.predict(obs, episode_start=start)[0]
+
+        predict_ctrl.controller = ctrl  # the evaluation reads an MPC's solve times from it
+        return venv, predict_ctrl
     if spec.kind == "custom":
         from agents.custom import policy_factory
 
@@ -212,6 +220,17 @@ def _bind(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
         return np.stack(out)
 
     return env, predict
+
+
+def _solve_times(ctrl: Any) -> dict[str, float]:
+    """An optimisation-based policy's solve time per call over the batch (s), NaN for others;
+    ``real_time_factor`` is the median solve time over the MPC period."""
+    stats = getattr(ctrl, "solve_time_stats", None)
+    if stats is None:
+        return {k: math.nan for k in SOLVE_METRICS}
+    st = stats()
+    return {"solve_median_s": st["median"], "solve_p95_s": st["p95"], "solve_max_s": st["max"],
+            "real_time_factor": st["median"] / ctrl.params.period}  # fmt: skip
 
 
 def evaluate(
@@ -255,7 +274,7 @@ def evaluate(
         raise ValueError(f"need one scenario per seed, got {len(scens)} scenario(s) and {len(seeds)} seed(s)")
     if seeds != list(range(seeds[0], seeds[0] + len(seeds))):
         raise ValueError(f"evaluation seeds must be consecutive (env i gets seeds[0] + i), got {seeds}")
-    if fused and spec.kind == "baseline":
+    if fused and spec.kind == "baseline" and not spec.controller.startswith("nmpc"):  # the MPC has no compiled step
         return _evaluate_fused(spec, scens, seeds, max_steps=max_steps, t_steady=t_steady, progress=progress)
     base = make_eval_venv(scens, max_steps=max_steps)
     base.seed(seeds[0])  # env i: seeds[0] + i at its first reset
@@ -282,6 +301,7 @@ def evaluate(
         row = {"policy": spec.name, "scenario": scens[i].name, "seed": seeds[i]}
         row.update(episode_metrics(rec, dt=scens[i].dt, t_steady=t_steady))
         row["wall_time_s"] = wall / n
+        row.update(_solve_times(getattr(predict, "controller", None)))
         rows.append(row)
     return rows
 
@@ -338,5 +358,6 @@ def _evaluate_fused(
         row = {"policy": spec.name, "scenario": scens[i].name, "seed": seeds[i]}
         row.update(episode_metrics(rec, dt=scens[i].dt, t_steady=t_steady))
         row["wall_time_s"] = wall / n
+        row.update(_solve_times(None))
         rows.append(row)
     return rows

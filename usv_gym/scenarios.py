@@ -202,8 +202,9 @@ def _lab() -> Scenario:
 
 
 def _station() -> Scenario:
-    # Hold a point with heading 0 against a steady sway load: infeasible (the vessel cannot
-    # produce sway force), so only practical stabilisation is possible.
+    # Hold a point with heading 0 against a steady body-frame sway load.  The vessel produces no
+    # sway force, so it cannot hold still: it must keep moving (circling, oscillating) inside the
+    # 0.5 m bands, which unlimited actuators allow.
     return Scenario(
         name="station-keeping",
         reference=FixedPoint(0.0, 0.0, 0.0),
@@ -217,6 +218,34 @@ def _station() -> Scenario:
         eta0=(0.5, -0.5, 0.3),
         nu0=(0.0, 0.0, 0.0),
     )
+
+
+def _station_lab() -> Scenario:
+    # Station keeping on the real ship: 2 N / 1.5 N·m, bands shrinking to 5 cm and 0.2 rad, and a
+    # 3 N body-frame sway load.  Opposing a body-frame sway load takes sway drag or the Coriolis
+    # force of a turn; at 2 N of thrust neither fits in 5 cm with the heading held, so this is
+    # the suite's infeasible station-keeping case.
+    return Scenario(
+        name="station-keeping-lab",
+        reference=FixedPoint(0.0, 0.0, 0.0),
+        bounds=PerformanceBounds(
+            up0=(0.3, 0.3, 0.5),
+            up_inf=(0.05, 0.05, 0.2),
+            low0=(0.3, 0.3, 0.5),
+            low_inf=(0.05, 0.05, 0.2),
+        ),
+        disturbance=ConstantDisturbance(force=(0.0, 3.0, 0.0)),
+        actuator=Actuator(scale=(2.0, 1.5), limit=(2.0, 1.5)),
+        eta0=(0.05, -0.05, 0.1),
+        nu0=(0.0, 0.0, 0.0),
+    )
+
+
+def _paper_limited() -> Scenario:
+    # The paper's scenario with actuator limits a controller can live with: holding the 3 m/s
+    # line needs about 155 N of surge force, so 200 N / 75 N·m leaves a margin, but the paper's
+    # controllers, which ask for several hundred N in the transient, saturate.
+    return Scenario(name="paper-limited", actuator=Actuator(scale=PAPER_ACTION_SCALE, limit=(200.0, 75.0)))
 
 
 #: Stress variants of a base scenario, the degraded cases the residual agents are asked to improve.
@@ -250,14 +279,21 @@ def stressed(base: Scenario, kind: str) -> Scenario:
     )
 
 
-SCENARIOS = {"paper": _paper, "cybership-lab": _lab, "station-keeping": _station}
+SCENARIOS = {
+    "paper": _paper,
+    "paper-limited": _paper_limited,
+    "cybership-lab": _lab,
+    "station-keeping": _station,
+    "station-keeping-lab": _station_lab,
+}
 for _kind in STRESS_KINDS:
     SCENARIOS[f"paper-{_kind}"] = lambda k=_kind: stressed(_paper(), k)
 
 
 def get_scenario(name: str | Scenario = "paper", **overrides) -> Scenario:
-    """A named scenario (``paper``, ``cybership-lab``, ``station-keeping``, ``paper-<stress>`` for
-    each of :data:`STRESS_KINDS`) with ``overrides`` applied."""
+    """A named scenario (``paper``, ``paper-limited``, ``cybership-lab``, ``station-keeping``,
+    ``station-keeping-lab``, ``paper-<stress>`` for each of :data:`STRESS_KINDS`) with
+    ``overrides`` applied."""
     if isinstance(name, Scenario):
         base = name
     else:

@@ -1,0 +1,517 @@
+"""Nonlinear model predictive control under the prescribed-performance constraints.
+
+A reference policy beside MBC and ANNC, and the benchmark's ceiling.  Every MPC period
+(``NMPCParams.period``, held over several env periods) it solves, by multiple shooting over
+``horizon`` intervals::
+
+    min   Σ_k  q_pos ((e_1,k/w_1,k)² + (e_2,k/w_2,k)²) + q_psi (e_3,k/w_3,k)²
+             + r_u ‖τ_k/τ_cap‖² + r_du ‖(τ_k - τ_{k-1})/τ_cap‖² + ρ_1 Σ s_k + ρ_2 Σ s_k²
+    s.t.  x_{k+1} = F(x_k, τ_k, τ_w)           (eq. (1), RK4, :mod:`baselines.casadi_plant`)
+          |τ_u,k| ≤ cap_u,  |τ_r,k| ≤ cap_r     (the actuator, hard)
+          (e_i,k + e_low_i(t_k)) / w_i,k - δ + s_i,k ≥ 0,
+          (e_up_i(t_k) - e_i,k) / w_i,k - δ + s_i,k ≥ 0,   s ≥ 0   (the bounds (3)-(4), softened)
+
+with ``e = η - η_d`` and ``w_i = (e_low_i + e_up_i)/2`` the band's half-width, so every term is
+dimensionless and the constraint reads "the env's margin stays at least δ" (a little room for
+what happens between the nodes).  The slack ``s`` is an exact (L1) penalty: whenever an input sequence keeps the
+predicted errors inside the tightened band the optimum has ``s = 0``, and when none does a
+solve still returns, with the least violation.  The reference and the bounds over the horizon
+come from the scenario (``usv_gym``'s own functions, evaluated at the node times).
+
+Two variants:
+
+* **honest** (the default): the model the scenario's controllers believe (``controller_model``),
+  the *measured* state, and a disturbance ``τ̂_w`` from an observer on the measured velocities,
+  held constant over the horizon.  What a practitioner would deploy.
+* **oracle** (``oracle=True``): the true plant, the *true* state and the true future disturbance
+  (for a Gauss-Markov load: its state now, with the current forcing held; the later random draws
+  are unknowable).  A privileged ceiling, never a fair competitor.
+
+The observer: after each env period ``h`` the nominal model predicts ``ν̂_k`` from the previous
+measurement, the applied ``τ`` and ``τ̂_w``; the estimate moves by ``M (ν_k - ν̂_k) / T_obs``, a
+first-order lag of time constant ``T_obs`` on the lumped disturbance (load plus model error).
+
+A failed or slow solve (IPOPT's status not a success, or over ``max_cpu_time`` of CPU time, a
+deterministic iteration cap ``max_iter`` otherwise bounding the work) never raises: the
+previous plan shifted by one interval is applied instead and ``diagnostics["fallback"]`` says so.
+Every solve's wall time is kept in :attr:`NMPC.solve_times`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from baselines import casadi_plant as cp
+from baselines.policy import make_reader
+from usv_gym import _validate as _v
+from usv_gym.core import ControllerInput
+from usv_gym.disturbances import DisturbanceState, disturbance_force
+from usv_gym.dynamics import plant_kernel
+from usv_gym.scenarios import Scenario
+
+__all__ = ["NMPCParams", "NMPC", "SOLVERS"]
+
+SOLVERS = ("ipopt", "sqp")
+
+
+@dataclass(frozen=True)
+class NMPCParams:
+    """Horizon, weights, constraint handling and solver settings of :class:`NMPC`.
+
+    The defaults hold the paper's scenario and the lab ship; the period is rounded to a whole
+    number of env periods.
+    """
+
+    horizon: int = 20  # shooting intervals
+    period: float = 0.1  # s, MPC period = shooting interval; the input is held over it
+    substeps: int = 2  # RK4 steps per interval in the prediction model
+    q_position: float = 1.0  # weight of (e_i / w_i)^2, i = 1, 2
+    q_heading: float = 0.05  # weight of (e_3 / w_3)^2
+    q_course: float = 0.0  # weight of the heading's misalignment with χ_d, the reference's course
+    reverse: bool = True  # the course term is (1 - cos 2(ψ - χ_d))/2: going astern is as good
+    q_terminal: float = 5.0  # extra factor on the last node's tracking terms
+    r_effort: float = 1e-3  # weight of (τ / τ_cap)^2
+    r_rate: float = 1e-2  # weight of (Δτ / τ_cap)^2
+    slack_l1: float = 1e3  # exact penalty on the band slack
+    slack_l2: float = 1e2
+    tighten: float = 0.05  # δ: the predicted margin (as the env reports it) is kept at or above δ
+    observer_time_constant: float = 0.5  # s, T_obs (honest variant)
+    solver: str = "ipopt"  # "ipopt" (full solve) or "sqp" (real-time: a few warm-started QPs)
+    max_iter: int = 100  # IPOPT iterations (SQP: iterations of the real-time mode)
+    max_cpu_time: float = 5.0  # s of CPU time; IPOPT stops there and the solve counts as failed
+    tol: float = 1e-6
+
+    def __post_init__(self) -> None:
+        o = "NMPCParams"
+        for n in ("horizon", "substeps", "max_iter"):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{o}.{n} must be an int >= 1, got {v!r}")
+        for n in ("period", "observer_time_constant", "max_cpu_time", "tol", "slack_l1"):
+            _v.positive(o, n, getattr(self, n))
+        for n in ("q_position", "q_heading", "q_course", "q_terminal", "r_effort", "r_rate", "slack_l2"):
+            _v.positive(o, n, getattr(self, n), allow_zero=True)
+        t = _v.finite(o, "tighten", self.tighten)
+        if not 0.0 <= t < 1.0:
+            raise ValueError(f"{o}.tighten must be in [0, 1), got {self.tighten!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"{o}.solver must be one of {SOLVERS}, got {self.solver!r}")
+
+
+class _Problem:
+    """The multiple-shooting NLP for one (interval, substeps, horizon) and its solver."""
+
+    def __init__(self, h: float, p: NMPCParams) -> None:
+        N, ns = p.horizon, p.substeps
+        self.N, self.ns, self.nt = N, ns, 2 * ns + 1
+        F = cp.period_function(h, ns, sampled=True)
+        U = ca.SX.sym("U", 2, N)
+        X = ca.SX.sym("X", 6, N)  # nodes 1..N
+        S = ca.SX.sym("S", 3, N)
+        x0 = ca.SX.sym("x0", 6)
+        P = ca.SX.sym("P", 19)
+        REF = ca.SX.sym("REF", 3, N)
+        CHI = ca.SX.sym("CHI", 1, N)
+        LOW = ca.SX.sym("LOW", 3, N)
+        UP = ca.SX.sym("UP", 3, N)
+        TW = ca.SX.sym("TW", 3, self.nt * N)
+        u_prev = ca.SX.sym("u_prev", 2)
+        cap = ca.SX.sym("cap", 2)
+        J = 0
+        g = []
+        x, u_last = x0, u_prev
+        q = ca.vertcat(p.q_position, p.q_position, p.q_heading)
+        for k in range(N):
+            xn = F(x, U[:, k], P, TW[:, k * self.nt : (k + 1) * self.nt])
+            g.append(X[:, k] - xn)
+            e = X[:3, k] - REF[:, k]
+            w = 0.5 * (LOW[:, k] + UP[:, k])
+            # The env's margin, min(e + e_low, e_up - e) / w, kept at or above δ.
+            g.append((e + LOW[:, k]) / w - p.tighten + S[:, k])
+            g.append((UP[:, k] - e) / w - p.tighten + S[:, k])
+            wk = p.q_terminal if k == N - 1 else 1.0
+            dpsi = X[2, k] - CHI[0, k]
+            course = 0.5 * (1.0 - ca.cos(2.0 * dpsi)) if p.reverse else 1.0 - ca.cos(dpsi)
+            J += wk * (ca.sum1(q * (e / w) ** 2) + p.q_course * course)
+            J += p.r_effort * ca.sumsqr(U[:, k] / cap) + p.r_rate * ca.sumsqr((U[:, k] - u_last) / cap)
+            J += p.slack_l1 * ca.sum1(S[:, k]) + p.slack_l2 * ca.sumsqr(S[:, k])
+            x, u_last = X[:, k], U[:, k]
+        w_all = ca.vertcat(ca.vec(U), ca.vec(X), ca.vec(S))
+        par = ca.vertcat(x0, P, ca.vec(REF), ca.vec(CHI), ca.vec(LOW), ca.vec(UP), ca.vec(TW), u_prev, cap)
+        self.n_w, self.n_par = w_all.shape[0], par.shape[0]
+        # Per interval: 6 shooting equalities, then 6 band inequalities (lower and upper bound).
+        self.lbg = np.zeros(12 * N)
+        self.ubg = np.tile(np.r_[np.zeros(6), np.full(6, np.inf)], N)
+        nlp = {"x": w_all, "p": par, "f": J, "g": ca.vertcat(*g)}
+        if p.solver == "ipopt":
+            opts = {
+                "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+                "ipopt.max_iter": p.max_iter, "ipopt.max_cpu_time": p.max_cpu_time, "ipopt.tol": p.tol,
+                "ipopt.acceptable_tol": 1e-4, "ipopt.warm_start_init_point": "yes",
+                "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.mu_init": 1e-3,
+            }  # fmt: skip
+            self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        else:
+            opts = {
+                "qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+                "max_iter": p.max_iter, "print_header": False, "print_iteration": False, "print_status": False,
+                "print_time": False, "tol_pr": 1e-6, "tol_du": 1e-4, "min_step_size": 1e-12,
+                "convexify_strategy": "regularize", "error_on_fail": False,
+            }  # fmt: skip
+            self.solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
+        # Variable bounds: the inputs by the actuator (filled per call), the states free, s >= 0.
+        self.lbx = np.concatenate([np.full(2 * N, -np.inf), np.full(6 * N, -np.inf), np.zeros(3 * N)])
+        self.ubx = np.full(self.n_w, np.inf)
+
+    def pack(self, x0, P, ref, chi, low, up, tw, u_prev, cap) -> np.ndarray:
+        # Row k of each (N, 3) array is column k of its symbol: row-major ravel = casadi's vec.
+        return np.concatenate([x0, P, ref.ravel(), chi, low.ravel(), up.ravel(), tw.ravel(), u_prev, cap])
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        N = self.N
+        U = w[: 2 * N].reshape(N, 2)
+        X = w[2 * N : 8 * N].reshape(N, 6)
+        S = w[8 * N :].reshape(N, 3)
+        return U, X, S
+
+
+def _shift(prob: _Problem, w: np.ndarray) -> np.ndarray:
+    """A primal vector moved one interval ahead (the last interval repeated)."""
+    U, X, S = prob.split(w)
+    return np.concatenate([np.vstack([a[1:], a[-1:]]).ravel() for a in (U, X, S)])
+
+
+class _Privileged:
+    """The oracle's view of one vehicle: the engine that simulates it and that vehicle's generator.
+
+    The disturbance does not depend on the actions (its random draws come at fixed times from the
+    vehicle's own generator), so its realisation is known in advance: :meth:`record` steps a copy
+    of the engine and of the generator with zero actions and keeps the Gauss-Markov state of every
+    period; :meth:`force` then gives the true ``τ_w`` at any future time.
+    """
+
+    def __init__(self, engine: Any, index: int, rng: Any) -> None:
+        self.engine, self.j, self.rng = engine, index, rng
+        self.b = self.w = None
+        self.scratch = DisturbanceState.zeros(1)
+
+    def state(self) -> np.ndarray:
+        e, j = self.engine, self.j
+        return np.concatenate([e.eta[j], e.nu[j]])
+
+    def record(self, steps: int) -> None:
+        e, j = self.engine, self.j
+        d, sc = e.dist, self.scratch
+        for name in ("G", "c", "amp", "omega", "phase", "gm_T"):
+            getattr(sc, name)[0] = getattr(d, name)[j]
+        self.dt = float(e.dt[j])
+        self.k0 = int(e.k[j])
+        if not d.gm_active[j]:  # deterministic: the current arrays are the whole future
+            self.b, self.w = d.gm_b[j][None].copy(), d.gm_w[j][None].copy()
+            return
+        copy_engine = copy.deepcopy(e)
+        rng = self.rng() if callable(self.rng) else self.rng
+        rngs = [copy.deepcopy(rng)] * copy_engine.n
+        active = np.zeros(copy_engine.n, dtype=np.bool_)
+        active[j] = True
+        zero = np.zeros((copy_engine.n, 2))
+        self.b, self.w = np.empty((steps, 3)), np.empty((steps, 3))
+        for k in range(steps):
+            self.b[k] = copy_engine.dist.gm_b[j]
+            self.w[k] = copy_engine.dist.gm_w[j]
+            copy_engine.step(zero, rngs, active)
+
+    def force(self, t: float, out: np.ndarray) -> None:
+        """The true ``τ_w(t)`` into ``out`` (3,), for ``t`` at or after the recording's start."""
+        k = min(max(int(math.floor(t / self.dt + 1e-9)) - self.k0, 0), self.b.shape[0] - 1)
+        sc = self.scratch
+        sc.gm_b[0] = self.b[k]
+        sc.gm_w[0] = self.w[k]
+        s = t - (self.k0 + k) * self.dt
+        disturbance_force(out, 0, t, s, sc.G, sc.c, sc.amp, sc.omega, sc.phase, sc.gm_T, sc.gm_b, sc.gm_w)
+
+
+def _privileged(env: Any) -> list[_Privileged]:
+    """The oracle's view of every vehicle of ``env`` (a usv_gym env, its native vector env, the
+    SB3 adapter of it, or an SB3 ``VecEnv`` of single envs)."""
+    base = getattr(env, "unwrapped", env)
+    if hasattr(base, "venv"):  # the SB3 adapter of the native vector env
+        base = base.venv
+    eng = getattr(base, "engine", None)
+    if eng is not None and hasattr(base, "np_random") and eng.n == 1:  # the single env
+        return [_Privileged(eng, 0, lambda: base.np_random)]
+    if eng is not None and hasattr(base, "_rngs"):  # the native vector env
+        return [_Privileged(eng, i, lambda i=i: base._rngs[i]) for i in range(eng.n)]
+    if hasattr(env, "envs"):  # an SB3 DummyVecEnv of single envs
+        return [p for e in env.envs for p in _privileged(e)]
+    raise ValueError(f"NMPC(oracle=True) needs a usv_gym env (it reads the true state), got {type(env).__name__}")
+
+
+class NMPC:
+    """Nonlinear MPC with the prescribed-performance bounds as soft state constraints.
+
+    An SB3-style reference policy (``predict``), reading the env through the same path as MBC and
+    ANNC (:func:`baselines.policy.read_env`); works on the single env, an SB3 ``VecEnv`` of them
+    and the native vector env (one NLP solve per vehicle per MPC period).
+
+    Parameters
+    ----------
+    env : the env to control (read for the measurement and the scenarios).
+    params : :class:`NMPCParams`.
+    oracle : privileged ceiling: true model, true state, true future disturbance.
+
+    Examples
+    --------
+    >>> import gymnasium as gym, usv_gym
+    >>> env = gym.make("UnderactuatedUSV-v0", scenario="cybership-lab")
+    >>> obs, info = env.reset(seed=0)
+    >>> mpc = NMPC(env)
+    >>> action, _ = mpc.predict(obs)
+    >>> bool(abs(action).max() <= 1), mpc.diagnostics["fallback"].tolist()
+    (True, [False])
+    """
+
+    def __init__(self, env: Any, params: NMPCParams | None = None, *, oracle: bool = False) -> None:
+        self.params = p = NMPCParams() if params is None else params
+        if not isinstance(p, NMPCParams):
+            raise ValueError(f"params must be an NMPCParams, got {p!r}")
+        if not isinstance(oracle, bool):
+            raise ValueError(f"oracle must be a bool, got {oracle!r}")
+        self.env = env
+        self.oracle = oracle
+        self.name = "NMPC-oracle" if oracle else "NMPC"
+        self._read = make_reader(env)
+        self._truth = _privileged(env) if oracle else None
+        self._problems: dict[tuple[float, int], _Problem] = {}
+        self._scenarios: list[Scenario] | None = None
+        self.solve_times: list[float] = []  # every solve of this policy, s
+        self.status_log: list[str] = []  # every solve's return status
+        self.n_solves = 0
+        self.n_fallbacks = 0
+        self._n = 0
+
+    # -- per-vehicle state -------------------------------------------------------------------------
+    def _setup(self, scenarios: list[Scenario]) -> None:
+        n = len(scenarios)
+        if (
+            self._scenarios is not None
+            and len(self._scenarios) == n
+            and all(a is b for a, b in zip(self._scenarios, scenarios))
+        ):
+            return
+        self._scenarios = list(scenarios)
+        self._n = n
+        self.hold = np.array([max(1, round(self.params.period / s.dt)) for s in scenarios], dtype=np.int64)
+        self.cap = np.array([s.actuator.cap for s in scenarios], dtype=float)
+        self.scale = np.array([s.actuator.scale for s in scenarios], dtype=float)
+        self._obs_dist = DisturbanceState.zeros(n)  # the observer's constant-load model
+        self._obs_dist.G[:] = np.eye(3)
+        self.reset()
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Forget plans, warm starts and observer states (all vehicles, or those in ``mask``)."""
+        n = self._n
+        idx = range(n) if mask is None else np.flatnonzero(mask)
+        if mask is None:
+            self.tau = np.zeros((n, 2))
+            self.plan: list[np.ndarray | None] = [None] * n
+            self.warm: list[dict | None] = [None] * n
+            self.plan_step = np.zeros(n, dtype=np.int64)
+            self.d_hat = np.zeros((n, 3))
+            self.prev: list[tuple[float, np.ndarray, np.ndarray] | None] = [None] * n
+            self.last_status = ["" for _ in range(n)]
+            self.last_time = np.zeros(n)
+            self.fallback = np.zeros(n, dtype=bool)
+            self.slack = np.zeros(n)
+            return
+        for i in idx:
+            self.tau[i] = 0.0
+            self.plan[i] = None
+            self.warm[i] = None
+            self.plan_step[i] = 0
+            self.d_hat[i] = 0.0
+            self.prev[i] = None
+            self.fallback[i] = False
+            self.slack[i] = 0.0
+
+    def _problem(self, s: Scenario) -> _Problem:
+        h = float(round(self.params.period / s.dt) * s.dt)
+        key = (h, self.params.substeps)
+        if key not in self._problems:
+            self._problems[key] = _Problem(h, self.params)
+        return self._problems[key]
+
+    # -- the observer (honest variant) -------------------------------------------------------------
+    def _observe(self, i: int, ci: ControllerInput, s: Scenario) -> None:
+        prev = self.prev[i]
+        if prev is not None and ci.t[i] > prev[0]:
+            h = float(ci.t[i] - prev[0])
+            eta = prev[1][None].copy()
+            nu = prev[2][None].copy()
+            d = self._obs_dist
+            d.c[i] = self.d_hat[i]
+            model = s.controller_model
+            # The env's own compiled plant, with the observer's constant load on vehicle i.
+            plant_kernel(eta, nu, ci.tau[i : i + 1], np.array([prev[0]]), h, s.substeps, model.packed()[None],
+                         d.G[i : i + 1], d.c[i : i + 1], d.amp[i : i + 1], d.omega[i : i + 1], d.phase[i : i + 1],
+                         d.gm_T[i : i + 1], d.gm_b[i : i + 1], d.gm_w[i : i + 1])  # fmt: skip
+            innov = model.mass_matrix() @ (ci.nu[i] - nu[0])
+            self.d_hat[i] += innov / self.params.observer_time_constant
+        self.prev[i] = (float(ci.t[i]), ci.eta[i].copy(), ci.nu[i].copy())
+
+    # -- one solve ---------------------------------------------------------------------------------
+    def _horizon_data(self, i: int, t0: float, s: Scenario, prob: _Problem, h: float):
+        N, nt = prob.N, prob.nt
+        tn = t0 + h * np.arange(1, N + 1)
+        rv = s.reference.evaluate(tn)
+        ref = rv.eta
+        b = s.bounds.evaluate(tn)
+        # The course of the reference path; where it stands still, its heading.
+        moving = np.hypot(rv.deta[:, 0], rv.deta[:, 1]) > 1e-6
+        chi = np.where(moving, np.arctan2(rv.deta[:, 1], rv.deta[:, 0]), ref[:, 2])
+        chi = ref[:, 2] + np.angle(np.exp(1j * (chi - ref[:, 2])))  # nearest to ψ_d, no 2π jumps
+        offsets = cp.stage_offsets(h, prob.ns)
+        if self.oracle:
+            truth = self._truth[i]
+            tw = np.empty((N * nt, 3))
+            for k in range(N):
+                for m in range(nt):
+                    truth.force(t0 + k * h + offsets[m], tw[k * nt + m])
+        else:
+            tw = np.tile(self.d_hat[i], (N * nt, 1))
+        return ref, chi, b.low, b.up, tw
+
+    def _solve(self, i: int, x0: np.ndarray, t0: float, s: Scenario) -> None:
+        prob = self._problem(s)
+        h = float(round(self.params.period / s.dt) * s.dt)
+        model = s.vessel if self.oracle else s.controller_model
+        ref, chi, low, up, tw = self._horizon_data(i, t0, s, prob, h)
+        par = prob.pack(x0, model.packed(), ref, chi, low, up, tw, self.tau[i], self.cap[i])
+        N = prob.N
+        lbx, ubx = prob.lbx.copy(), prob.ubx.copy()
+        lbx[: 2 * N] = -np.tile(self.cap[i], N)
+        ubx[: 2 * N] = np.tile(self.cap[i], N)
+        warm = self.warm[i]
+        if warm is None:  # cold start: hold the current input, propagate the reference
+            U0 = np.tile(self.tau[i], (N, 1))
+            X0 = np.tile(x0, (N, 1))
+            X0[:, :3] = ref
+            w0 = np.concatenate([U0.ravel(), X0.ravel(), np.zeros(3 * N)])
+            args = {"x0": w0}
+        else:
+            args = warm
+        start = time.perf_counter()
+        try:
+            sol = prob.solver(p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg, **args)
+            status = prob.solver.stats().get("return_status", "")
+            ok = bool(prob.solver.stats().get("success", False))
+            w = np.asarray(sol["x"]).ravel()
+            ok = ok and bool(np.isfinite(w).all())
+        except RuntimeError as exc:  # CasADi raises on evaluation errors inside the solver
+            ok, status, w, sol = False, f"error: {exc}".splitlines()[0][:120], None, None
+        elapsed = time.perf_counter() - start
+        self.solve_times.append(elapsed)
+        self.last_time[i] = elapsed
+        self.last_status[i] = status
+        self.status_log.append(status)
+        self.n_solves += 1
+        if ok:
+            U, X, S = prob.split(w)
+            # IPOPT may sit a hair outside a bound (its bound relaxation): the actuator's word is final.
+            self.plan[i] = np.clip(U, -self.cap[i], self.cap[i])
+            self.plan_step[i] = 0
+            self.fallback[i] = False
+            self.slack[i] = float(S.max())
+            # Warm start of the next solve: the primal solution shifted by one interval (last
+            # repeated) and the multipliers as they are.
+            self.warm[i] = {"x0": _shift(prob, w), "lam_x0": np.asarray(sol["lam_x"]).ravel(),
+                            "lam_g0": np.asarray(sol["lam_g"]).ravel()}  # fmt: skip
+        else:
+            self.n_fallbacks += 1
+            self.fallback[i] = True
+            if warm is not None:  # the last good solution, shifted once more, primal only
+                self.warm[i] = {"x0": _shift(prob, warm["x0"])}
+            if self.plan[i] is not None:
+                self.plan_step[i] += 1
+            # else: no plan yet; the current input is held.
+
+    # -- the policy interface ----------------------------------------------------------------------
+    def step(
+        self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Physical ``τ`` (N, 2) for the measurement ``ci``, solving where an MPC period starts."""
+        self._setup(scenarios)
+        n = self._n
+        if ci.t.shape != (n,):
+            raise ValueError(f"{self.name}: the measurement has {ci.t.shape[0]} vehicles, the env {n}")
+        start = ci.t == 0.0
+        if episode_start is not None:
+            start = start | np.asarray(episode_start, dtype=bool).reshape(n)
+        if start.any():
+            self.reset(start)
+            if self.oracle:  # the true disturbance of the new episode, to its end and a horizon more
+                for i in np.flatnonzero(start):
+                    s = scenarios[i]
+                    self._truth[i].record(s.horizon_steps + self.params.horizon * int(self.hold[i]) + 1)
+        for i, s in enumerate(scenarios):
+            if not self.oracle:
+                self._observe(i, ci, s)
+            k = int(round(ci.t[i] / s.dt))
+            if k % self.hold[i] == 0:
+                if self.oracle:
+                    x0 = self._truth[i].state()
+                else:
+                    x0 = np.concatenate([ci.eta[i], ci.nu[i]])
+                self._solve(i, x0, float(ci.t[i]), s)
+                plan = self.plan[i]
+                if plan is not None:
+                    self.tau[i] = plan[min(self.plan_step[i], plan.shape[0] - 1)]
+        return self.tau.copy()
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """SB3's policy interface: the normalised action for the env's current measurement."""
+        ci, scenarios = self._read()
+        tau = self.step(ci, scenarios, episode_start)
+        action = np.clip(tau / self.scale, -1.0, 1.0).astype(np.float32)
+        if np.asarray(observation).ndim == 1:
+            return action[0], state
+        return action, state
+
+    @property
+    def diagnostics(self) -> dict[str, Any]:
+        """Of the last call: ``tau`` (N, 2), ``fallback`` (N,) whether the last solve failed and
+        the shifted plan was used, ``status`` (IPOPT's return status), ``solve_time`` (s),
+        ``max_slack`` (largest band slack of the last plan; > 0: the plan leaves the tightened
+        band), ``d_hat`` (N, 3) the observer's load estimate (honest variant)."""
+        if self._n == 0:
+            return {}
+        return {
+            "tau": self.tau.copy(),
+            "fallback": self.fallback.copy(),
+            "status": list(self.last_status),
+            "solve_time": self.last_time.copy(),
+            "max_slack": self.slack.copy(),
+            "d_hat": self.d_hat.copy(),
+        }
+
+    def solve_time_stats(self) -> dict[str, float]:
+        """Median, p95 and max of every solve's wall time so far (s), and the number of solves."""
+        t = np.asarray(self.solve_times)
+        if t.size == 0:
+            return {"n": 0, "median": math.nan, "p95": math.nan, "max": math.nan}
+        return {"n": int(t.size), "median": float(np.median(t)), "p95": float(np.percentile(t, 95)),
+                "max": float(t.max())}  # fmt: skip
