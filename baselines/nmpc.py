@@ -51,14 +51,13 @@ import numpy as np
 from baselines import casadi_plant as cp
 from baselines.policy import make_reader
 from usv_gym import _validate as _v
-from usv_gym.core import ControllerInput
+from usv_gym.core import OBS_DIM, ControllerInput
 from usv_gym.disturbances import DisturbanceState, disturbance_force
-from usv_gym.dynamics import plant_kernel
+from usv_gym.dynamics import rk4_period
 from usv_gym.scenarios import Scenario
+from usv_gym.validation import check_episode_start, check_observation
 
-__all__ = ["NMPCParams", "NMPC", "SOLVERS"]
-
-SOLVERS = ("ipopt", "sqp")
+__all__ = ["NMPCParams", "NMPC"]
 
 
 @dataclass(frozen=True)
@@ -69,7 +68,7 @@ class NMPCParams:
     number of env periods.
     """
 
-    horizon: int = 20  # shooting intervals
+    horizon: int = 30  # shooting intervals
     period: float = 0.1  # s, MPC period = shooting interval; the input is held over it
     substeps: int = 2  # RK4 steps per interval in the prediction model
     q_position: float = 1.0  # weight of (e_i / w_i)^2, i = 1, 2
@@ -83,8 +82,7 @@ class NMPCParams:
     slack_l2: float = 1e2
     tighten: float = 0.05  # δ: the predicted margin (as the env reports it) is kept at or above δ
     observer_time_constant: float = 0.5  # s, T_obs (honest variant)
-    solver: str = "ipopt"  # "ipopt" (full solve) or "sqp" (real-time: a few warm-started QPs)
-    max_iter: int = 100  # IPOPT iterations (SQP: iterations of the real-time mode)
+    max_iter: int = 300  # IPOPT iterations; a cold start from a hard state may need a few hundred
     max_cpu_time: float = 5.0  # s of CPU time; IPOPT stops there and the solve counts as failed
     tol: float = 1e-6
 
@@ -101,8 +99,6 @@ class NMPCParams:
         t = _v.finite(o, "tighten", self.tighten)
         if not 0.0 <= t < 1.0:
             raise ValueError(f"{o}.tighten must be in [0, 1), got {self.tighten!r}")
-        if self.solver not in SOLVERS:
-            raise ValueError(f"{o}.solver must be one of {SOLVERS}, got {self.solver!r}")
 
 
 class _Problem:
@@ -111,7 +107,7 @@ class _Problem:
     def __init__(self, h: float, p: NMPCParams) -> None:
         N, ns = p.horizon, p.substeps
         self.N, self.ns, self.nt = N, ns, 2 * ns + 1
-        F = cp.period_function(h, ns, sampled=True)
+        self.F = F = cp.period_function(h, ns, sampled=True)
         U = ca.SX.sym("U", 2, N)
         X = ca.SX.sym("X", 6, N)  # nodes 1..N
         S = ca.SX.sym("S", 3, N)
@@ -150,23 +146,14 @@ class _Problem:
         self.lbg = np.zeros(12 * N)
         self.ubg = np.tile(np.r_[np.zeros(6), np.full(6, np.inf)], N)
         nlp = {"x": w_all, "p": par, "f": J, "g": ca.vertcat(*g)}
-        if p.solver == "ipopt":
-            opts = {
-                "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-                "ipopt.max_iter": p.max_iter, "ipopt.max_cpu_time": p.max_cpu_time, "ipopt.tol": p.tol,
-                "ipopt.acceptable_tol": 1e-4, "ipopt.warm_start_init_point": "yes",
-                "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
-                "ipopt.mu_init": 1e-3,
-            }  # fmt: skip
-            self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
-        else:
-            opts = {
-                "qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
-                "max_iter": p.max_iter, "print_header": False, "print_iteration": False, "print_status": False,
-                "print_time": False, "tol_pr": 1e-6, "tol_du": 1e-4, "min_step_size": 1e-12,
-                "convexify_strategy": "regularize", "error_on_fail": False,
-            }  # fmt: skip
-            self.solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
+        opts = {
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.max_iter": p.max_iter, "ipopt.max_cpu_time": p.max_cpu_time, "ipopt.tol": p.tol,
+            "ipopt.acceptable_tol": 1e-4, "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.mu_init": 1e-3,
+        }  # fmt: skip
+        self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
         # Variable bounds: the inputs by the actuator (filled per call), the states free, s >= 0.
         self.lbx = np.concatenate([np.full(2 * N, -np.inf), np.full(6 * N, -np.inf), np.zeros(3 * N)])
         self.ubx = np.full(self.n_w, np.inf)
@@ -312,8 +299,8 @@ class NMPC:
         self.hold = np.array([max(1, round(self.params.period / s.dt)) for s in scenarios], dtype=np.int64)
         self.cap = np.array([s.actuator.cap for s in scenarios], dtype=float)
         self.scale = np.array([s.actuator.scale for s in scenarios], dtype=float)
-        self._obs_dist = DisturbanceState.zeros(n)  # the observer's constant-load model
-        self._obs_dist.G[:] = np.eye(3)
+        self._obs_dist = DisturbanceState.zeros(1)  # the observer's constant-load model
+        self._obs_dist.G[0] = np.eye(3)
         self.reset()
 
     def reset(self, mask: np.ndarray | None = None) -> None:
@@ -354,15 +341,12 @@ class NMPC:
         prev = self.prev[i]
         if prev is not None and ci.t[i] > prev[0]:
             h = float(ci.t[i] - prev[0])
-            eta = prev[1][None].copy()
-            nu = prev[2][None].copy()
             d = self._obs_dist
-            d.c[i] = self.d_hat[i]
+            d.c[0] = self.d_hat[i]
             model = s.controller_model
-            # The env's own compiled plant, with the observer's constant load on vehicle i.
-            plant_kernel(eta, nu, ci.tau[i : i + 1], np.array([prev[0]]), h, s.substeps, model.packed()[None],
-                         d.G[i : i + 1], d.c[i : i + 1], d.amp[i : i + 1], d.omega[i : i + 1], d.phase[i : i + 1],
-                         d.gm_T[i : i + 1], d.gm_b[i : i + 1], d.gm_w[i : i + 1])  # fmt: skip
+            # The env's own compiled plant, with the observer's constant load.
+            _, nu = rk4_period(prev[1][None], prev[2][None], ci.tau[i : i + 1], np.array([prev[0]]), h, s.substeps,
+                               model.packed()[None], d)  # fmt: skip
             innov = model.mass_matrix() @ (ci.nu[i] - nu[0])
             self.d_hat[i] += innov / self.params.observer_time_constant
         self.prev[i] = (float(ci.t[i]), ci.eta[i].copy(), ci.nu[i].copy())
@@ -400,12 +384,17 @@ class NMPC:
         lbx[: 2 * N] = -np.tile(self.cap[i], N)
         ubx[: 2 * N] = np.tile(self.cap[i], N)
         warm = self.warm[i]
-        if warm is None:  # cold start: hold the current input, propagate the reference
+        if warm is None:  # cold start: the rollout of the current input held, so the guess obeys the model
             U0 = np.tile(self.tau[i], (N, 1))
-            X0 = np.tile(x0, (N, 1))
-            X0[:, :3] = ref
-            w0 = np.concatenate([U0.ravel(), X0.ravel(), np.zeros(3 * N)])
-            args = {"x0": w0}
+            X0, x = np.empty((N, 6)), x0
+            nt = prob.nt
+            for k in range(N):
+                x = np.asarray(prob.F(x, U0[k], model.packed(), tw[k * nt : (k + 1) * nt].T)).ravel()
+                X0[k] = x
+            e = X0[:, :3] - ref
+            w_half = 0.5 * (low + up)
+            S0 = np.maximum(0.0, self.params.tighten - np.minimum(e + low, up - e) / w_half)
+            args = {"x0": np.concatenate([U0.ravel(), X0.ravel(), S0.ravel()])}
         else:
             args = warm
         start = time.perf_counter()
@@ -483,9 +472,18 @@ class NMPC:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """SB3's policy interface: the normalised action for the env's current measurement."""
+        """SB3's policy interface: the normalised action for the env's current measurement.
+
+        The observation is checked like MBC's and ANNC's (the env's shape, real and finite) before
+        anything changes; the state and time are read through :func:`baselines.policy.read_env`.
+        """
+        n = self._read.n
+        if self._read.mode == "none":
+            self._read()  # the clear refusal
+        check_observation(observation, n, OBS_DIM)
+        start = check_episode_start(episode_start, n)
         ci, scenarios = self._read()
-        tau = self.step(ci, scenarios, episode_start)
+        tau = self.step(ci, scenarios, start)
         action = np.clip(tau / self.scale, -1.0, 1.0).astype(np.float32)
         if np.asarray(observation).ndim == 1:
             return action[0], state

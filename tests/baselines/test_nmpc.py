@@ -21,17 +21,26 @@ def _env(scenario: str = "paper", **kw):
 
 def test_params_are_validated():
     """Bad parameters fail at construction with the field and the value."""
-    for bad in ({"horizon": 0}, {"period": -0.1}, {"tighten": 1.0}, {"solver": "magic"}, {"q_course": np.nan}):
+    for bad in ({"horizon": 0}, {"period": -0.1}, {"tighten": 1.0}, {"max_iter": 0}, {"q_course": np.nan}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             NMPCParams(**bad)
     with pytest.raises(ValueError, match="oracle"):
         NMPC(_env(), oracle="yes")
 
 
-def test_oracle_needs_a_usv_env():
-    """The oracle reads the true state: any other env is refused at construction."""
-    with pytest.raises(ValueError, match="oracle"):
-        NMPC(gym.make("Pendulum-v1"), oracle=True)
+@pytest.mark.parametrize("oracle", [False, True])
+def test_refuses_other_envs_and_bad_observations(oracle):
+    """Another env is refused at construction; an observation of the wrong shape or with NaN at
+    predict, before anything changes."""
+    with pytest.raises(ValueError, match="UnderactuatedUSV"):
+        NMPC(gym.make("Pendulum-v1"), oracle=oracle)
+    env = _env()
+    obs, _ = env.reset(seed=0)
+    mpc = NMPC(env, oracle=oracle)
+    for bad in (obs[:5], np.stack([obs, obs]), np.full_like(obs, np.nan)):
+        with pytest.raises(ValueError):
+            mpc.predict(bad)
+    assert mpc.n_solves == 0
 
 
 def test_solve_on_a_bound_returns_finite_inputs_within_limits():
