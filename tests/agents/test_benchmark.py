@@ -60,10 +60,14 @@ def test_target_check_reports_met_and_not_met():
 
 
 def test_benchmark_cli_runs_end_to_end_on_the_tiny_suite(tmp_path, tiny_agent):
-    """MBC, ANNC and a trained agent on the tiny suite, 1 episode of 40 steps: CSV, JSON, Markdown and plots."""
+    """MBC, ANNC, both MPCs and a trained agent on the tiny suite, 1 episode of 40 steps: CSV, JSON,
+    Markdown (scenarios labelled with their feasibility verdicts, the oracle marked privileged, the MPCs'
+    solve times) and plots."""
     out = tmp_path / "bench"
+    feas = tmp_path / "feasibility.json"
+    feas.write_text(json.dumps({"paper": {"verdict": "feasible"}, "paper-noisy": {"verdict": "unclear"}}))
     assert main(["--out", str(out), "--suite", "tiny", "--episodes", "1", "--max-steps", "40", "--t-steady", "0.4",
-                 "--agents", str(tiny_agent), "--no-progress"]) == 0  # fmt: skip
+                 "--agents", str(tiny_agent), "--no-progress", "--feasibility", str(feas)]) == 0  # fmt: skip
     for f in (
         "episodes.csv",
         "episodes.json",
@@ -76,13 +80,16 @@ def test_benchmark_cli_runs_end_to_end_on_the_tiny_suite(tmp_path, tiny_agent):
     with open(out / "episodes.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert {(r["policy"], r["scenario"]) for r in rows} == {
-        (p, s) for p in ("MBC", "ANNC", "ppo-tiny") for s in ("paper", "paper-noisy")
+        (p, s) for p in ("MBC", "ANNC", "NMPC", "NMPC-oracle", "ppo-tiny") for s in ("paper", "paper-noisy")
     }
     assert all(r["steps"] == "40" and int(r["seed"]) >= 1_000_000_000 for r in rows)
+    for r in rows:  # solve times for the optimisation-based policies only
+        assert (float(r["solve_median_s"]) > 0) == r["policy"].startswith("NMPC"), r
     summary = json.loads((out / "summary.json").read_text())
     assert {t["scenario"] for t in summary["targets"]} == {"paper-noisy"}
     md = (out / "results.md").read_text()
-    assert "| paper | MBC |" in md and "Residual target" in md and "ppo-tiny" in md
+    assert "| paper (feasible) | MBC |" in md and "| paper-noisy (unclear) | NMPC-oracle † |" in md
+    assert "Residual target" in md and "ppo-tiny" in md
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="ray is installed")
@@ -104,8 +111,9 @@ def test_ray_backend_gives_the_local_results(tmp_path):
                 "--no-progress", *extra]  # fmt: skip
         subprocess.run([sys.executable, "-m", "agents.benchmark", *args], check=True, capture_output=True)
         rows = json.loads((out / "episodes.json").read_text())
-        for r in rows:
-            r.pop("wall_time_s")
+        for r in rows:  # wall times, never equal twice
+            for k in ("wall_time_s", "solve_median_s", "solve_p95_s", "solve_max_s", "real_time_factor"):
+                r.pop(k)
         return sorted(rows, key=lambda r: (r["policy"], r["scenario"], r["seed"]))
 
     local = episodes(tmp_path / "local")
@@ -140,7 +148,7 @@ def test_benchmark_writes_cells_as_it_goes_resumes_and_skips_a_broken_agent(tmp_
     (broken / "policy.npz").write_bytes((broken / "policy.npz").read_bytes()[:50])
     out = tmp_path / "bench"
     args = ["--out", str(out), "--suite", "tiny", "--episodes", "1", "--max-steps", "20", "--t-steady", "0.2",
-            "--agents", str(tiny_agent), str(broken), "--no-progress"]  # fmt: skip
+            "--baselines", "mbc", "annc", "--agents", str(tiny_agent), str(broken), "--no-progress"]  # fmt: skip
     assert main(args) == 0
     err = capsys.readouterr().err
     assert f"skipping agent {broken}" in err and "policy.npz" in err
