@@ -59,6 +59,7 @@ __all__ = [
     "assess",
     "verdict",
     "main",
+    "cli",
 ]
 
 #: Seeds ``EVAL_SEED0 + k``: the benchmark's evaluation seeds.
@@ -440,5 +441,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def cli() -> int:
+    """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
+    from usv_gym.cli import run_cli
+
+    return run_cli(main, prog="python -m baselines.feasibility")
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(cli())
