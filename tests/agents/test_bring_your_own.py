@@ -161,7 +161,8 @@ def test_benchmark_cli_runs_a_user_policy_on_a_user_scenario(tmp_path):
     path = tmp_path / "circle.yml"
     path.write_text(textwrap.dedent(SCENARIO_YAML))
     out = tmp_path / "bench"
-    argv = ["--out", str(out), "--episodes", "1", "--agents", "--no-progress", "--policy", f"{USER}:make_policy",
+    argv = ["--out", str(out), "--episodes", "1", "--agents", "--no-progress", "--baselines", "mbc", "annc",
+            "--policy", f"{USER}:make_policy",
             "--scenario", str(path), "--scenario", f"{USER}:circle_scenario"]  # fmt: skip
     assert main(argv) == 0
     rows = json.loads((out / "episodes.json").read_text())
