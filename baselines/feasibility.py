@@ -48,6 +48,7 @@ import numpy as np
 import usv_gym  # noqa: F401  (registers the env)
 from baselines import casadi_plant as cp
 from baselines.nmpc import NMPC, NMPCParams, _privileged
+from usv_gym.dynamics import vessel_rates
 from usv_gym.scenarios import SCENARIOS, Scenario, get_scenario
 
 __all__ = [
@@ -82,23 +83,22 @@ def _env(scenario: Scenario, seed: int):
 def _trim(U: float, r: float, tw: np.ndarray, P: np.ndarray, astern: bool) -> tuple[float, float] | None:
     """``(τ_u, τ_r)`` of the steady turn at speed ``U`` and yaw rate ``r`` under the body load
     ``tw``, ahead or astern, with the crab angle of smallest magnitude; ``None`` if no crab angle
-    balances the sway equation."""
-    m11, m22, m23 = P[0], P[1], P[2]
+    balances the sway equation.
 
-    def damping(u, v):
-        au, av, ar = abs(u), abs(v), abs(r)
-        d11 = -(P[4] + P[5] * au + P[6] * u * u)
-        d22 = -(P[7] + P[8] * av + P[9] * ar)
-        d23 = -(P[10] + P[11] * av + P[12] * ar)
-        d32 = -(P[13] + P[14] * av + P[15] * ar)
-        d33 = -(P[16] + P[17] * av + P[18] * ar)
-        return d11, d22, d23, d32, d33
+    The rows of eq. (1) come from the env's own compiled right-hand side: with ``τ = 0`` and
+    ``ν̇₀`` its rates, row ``k`` of ``M ν̇₀`` is what the actuators must cancel (sway has none, so
+    its row must vanish by itself)."""
+    m11, m22, m23, m33 = P[0], P[1], P[2], P[3]
 
-    def sway(beta):  # row 2 of eq. (1) at rest in the body frame: 0 = -m11 u r - d22 v - d23 r + τ_wv
+    def rows(beta):  # M ν̇ at τ = 0: the surge, sway and yaw rows of eq. (1)
         u = (-1.0 if astern else 1.0) * U * math.cos(beta)
         v = U * math.sin(beta)
-        _, d22, d23, _, _ = damping(u, v)
-        return -m11 * u * r - (d22 * v + d23 * r) + tw[1]
+        rates = vessel_rates(0.0, u, v, r, 0.0, 0.0, tw[0], tw[1], tw[2], P)
+        du, dv, dr = rates[3], rates[4], rates[5]
+        return m11 * du, m22 * dv + m23 * dr, m23 * dv + m33 * dr
+
+    def sway(beta):
+        return rows(beta)[1]
 
     if U < 1e-9:
         betas = [0.0] if abs(sway(0.0)) < 1e-9 else []
@@ -117,13 +117,8 @@ def _trim(U: float, r: float, tw: np.ndarray, P: np.ndarray, astern: bool) -> tu
             betas.append(0.5 * (lo + hi))
     if not betas:
         return None
-    beta = min(betas, key=abs)
-    u = (-1.0 if astern else 1.0) * U * math.cos(beta)
-    v = U * math.sin(beta)
-    d11, _, _, d32, d33 = damping(u, v)
-    tau_u = d11 * u - (m22 * v + m23 * r) * r - tw[0]  # row 1
-    tau_r = (m22 - m11) * u * v + m23 * u * r + (d32 * v + d33 * r) - tw[2]  # row 3
-    return tau_u, tau_r
+    surge, _, yaw = rows(min(betas, key=abs))
+    return -surge, -yaw
 
 
 def steady_needs(scenario: Scenario, seed: int, *, every: float = 0.5, t_from: float = 0.0) -> dict[str, Any]:

@@ -49,13 +49,12 @@ import casadi as ca
 import numpy as np
 
 from baselines import casadi_plant as cp
-from baselines.policy import make_reader
+from baselines.policy import checked_read, make_reader
 from usv_gym import _validate as _v
-from usv_gym.core import OBS_DIM, ControllerInput
+from usv_gym.core import ControllerInput
 from usv_gym.disturbances import DisturbanceState, disturbance_force
 from usv_gym.dynamics import rk4_period
 from usv_gym.scenarios import Scenario
-from usv_gym.validation import check_episode_start, check_observation
 
 __all__ = ["NMPCParams", "NMPC"]
 
@@ -477,12 +476,7 @@ class NMPC:
         The observation is checked like MBC's and ANNC's (the env's shape, real and finite) before
         anything changes; the state and time are read through :func:`baselines.policy.read_env`.
         """
-        n = self._read.n
-        if self._read.mode == "none":
-            self._read()  # the clear refusal
-        check_observation(observation, n, OBS_DIM)
-        start = check_episode_start(episode_start, n)
-        ci, scenarios = self._read()
+        ci, scenarios, start = checked_read(self._read, observation, episode_start)
         tau = self.step(ci, scenarios, start)
         action = np.clip(tau / self.scale, -1.0, 1.0).astype(np.float32)
         if np.asarray(observation).ndim == 1:

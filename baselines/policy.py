@@ -31,7 +31,7 @@ from usv_gym.scenarios import Scenario
 from usv_gym.validation import check_episode_start, check_observation
 from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
-__all__ = ["NO_ENV", "read_env", "make_reader", "ReferenceController"]
+__all__ = ["NO_ENV", "read_env", "make_reader", "checked_read", "ReferenceController"]
 
 
 def _f64(a: np.ndarray) -> np.ndarray:
@@ -142,6 +142,22 @@ def _describe(env: Any) -> str:
 def make_reader(env: Any) -> Callable[[], tuple[ControllerInput, list[Scenario]]]:
     """A callable returning :func:`read_env`'s answer for ``env`` (set up once, cheap per step)."""
     return _Reader(env)
+
+
+def checked_read(
+    read: Callable[[], tuple[ControllerInput, list[Scenario]]], observation: Any, episode_start: Any
+) -> tuple[ControllerInput, list[Scenario], np.ndarray | None]:
+    """What every reference policy's ``predict`` does first: check ``observation`` (the env's
+    shape, real and finite) and ``episode_start`` against the env behind ``read`` (a
+    :func:`make_reader`), before anything is read or advanced, so a refused call changes
+    nothing; then read the measurement (``ResetNeeded`` before the env's first reset)."""
+    n = read.n
+    if read.mode == "none":
+        read()  # the clear refusal
+    check_observation(observation, n, OBS_DIM)
+    start = check_episode_start(episode_start, n)
+    ci, scenarios = read()
+    return ci, scenarios, start
 
 
 def read_env(env: Any) -> tuple[ControllerInput, list[Scenario]]:
@@ -300,13 +316,7 @@ class ReferenceController:
         changes); ``episode_start`` is ``N`` booleans.  Before the env's first reset there is no
         measurement: ``gymnasium.error.ResetNeeded``.
         """
-        n = self._read.n
-        if self._read.mode == "none":
-            self._read()  # the clear refusal
-        # Checked before anything is read or advanced: a refused call changes nothing.
-        check_observation(observation, n, OBS_DIM)
-        start = check_episode_start(episode_start, n)
-        ci, scenarios = self._read()  # ResetNeeded before the env's first reset
+        ci, scenarios, start = checked_read(self._read, observation, episode_start)
         action = self._step(ci, scenarios, start)[1]
         if np.ndim(observation) == 1:
             return action[0], state
