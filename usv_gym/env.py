@@ -119,6 +119,11 @@ class UnderactuatedUSVEnv(gym.Env):
     Version History
     ---------------
     * v0: initial release.
+    * v0, revised before any release: the episode ends at the scenario's own horizon (``horizon / dt`` steps,
+      whatever ``dt``), and ``step`` after that truncation raises ``ResetNeeded``; ``reset``
+      refuses unknown ``options`` keys; every action and argument goes through the shared checks
+      of :mod:`usv_gym.validation` (a refused action changes nothing, random state included);
+      ``render_fps`` is ``1 / dt``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
