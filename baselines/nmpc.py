@@ -63,15 +63,19 @@ __all__ = ["NMPCParams", "NMPC"]
 class NMPCParams:
     """Horizon, weights, constraint handling and solver settings of :class:`NMPC`.
 
-    The defaults hold the paper's scenario and the lab ship; the period is rounded to a whole
-    number of env periods.
+    The defaults hold the paper's scenario, its degraded variants and the lab ship under the true
+    model (the oracle); the period is rounded to a whole number of env periods.
     """
 
     horizon: int = 30  # shooting intervals
     period: float = 0.1  # s, MPC period = shooting interval; the input is held over it
     substeps: int = 2  # RK4 steps per interval in the prediction model
     q_position: float = 1.0  # weight of (e_i / w_i)^2, i = 1, 2
-    q_heading: float = 0.05  # weight of (e_3 / w_3)^2
+    # Weight of (e_3 / w_3)^2.  Zero by default: where the heading band is asymmetric (the paper's
+    # is (-3.2, 0.05) rad once it has shrunk) e_3 = 0 lies on the band's edge, and an
+    # underactuated hull that must follow the path cannot hold its heading at ψ_d anyway; a pull
+    # towards it drives the heading onto the bound.  The band constraint alone keeps e_3 inside.
+    q_heading: float = 0.0
     q_course: float = 0.0  # weight of the heading's misalignment with χ_d, the reference's course
     reverse: bool = True  # the course term is (1 - cos 2(ψ - χ_d))/2: going astern is as good
     q_terminal: float = 5.0  # extra factor on the last node's tracking terms
