@@ -21,6 +21,7 @@ from usv_gym.bounds import Z_CLIP, BoundValues
 from usv_gym.disturbances import (
     DK_GAUSS_MARKOV,
     DK_GENERAL,
+    DK_NONE,
     MAX_SINES,
     DisturbanceState,
     disturbance_kinds,
@@ -120,6 +121,12 @@ def _clip(x, lo, hi):
 
 
 @numba.njit(cache=True, inline="always")
+def _oclip(x, lo, hi):
+    """An observation element: clipped, and 0 for NaN (a user reference's NaN never leaves the engine)."""
+    return 0.0 if x != x else min(max(x, lo), hi)
+
+
+@numba.njit(cache=True, inline="always")
 def _observe_into(obs, eta_m, nu_m, ref, low, up, z_true, exact):
     """One vehicle's observation (:data:`OBS_LAYOUT`) from the measured state; with ``exact``
     (the measured position is the true one) the transformed errors are the report's ``z_true``,
@@ -129,32 +136,29 @@ def _observe_into(obs, eta_m, nu_m, ref, low, up, z_true, exact):
     for a in range(3):
         e = eta_m[a] - ref[a]
         n = e / up[a] if e >= 0.0 else e / low[a]
-        obs[a] = _clip(n, -10.0, 10.0)
+        obs[a] = _oclip(n, -10.0, 10.0)
         if exact:
             z = z_true[a]
         elif -low[a] < e < up[a]:
             z = 0.5 * math.log((low[a] + e) * up[a] / (low[a] * (up[a] - e)))
         else:
             z = Z_CLIP if e >= up[a] else -Z_CLIP
-        obs[3 + a] = _clip(z, -Z_CLIP, Z_CLIP)
-        obs[6 + a] = _clip(nu_m[a], -OBS_CLIP, OBS_CLIP)
-        obs[12 + a] = _clip(low[a], -OBS_CLIP, OBS_CLIP)
-        obs[15 + a] = _clip(up[a], -OBS_CLIP, OBS_CLIP)
+        obs[3 + a] = _oclip(z, -Z_CLIP, Z_CLIP)
+        obs[6 + a] = _oclip(nu_m[a], -OBS_CLIP, OBS_CLIP)
+        obs[12 + a] = _oclip(low[a], -OBS_CLIP, OBS_CLIP)
+        obs[15 + a] = _oclip(up[a], -OBS_CLIP, OBS_CLIP)
     e0 = eta_m[0] - ref[0]
     e1 = eta_m[1] - ref[1]
-    obs[9] = _clip(c * ref[3] + s * ref[4], -OBS_CLIP, OBS_CLIP)
-    obs[10] = _clip(-s * ref[3] + c * ref[4], -OBS_CLIP, OBS_CLIP)
-    obs[11] = _clip(ref[5], -OBS_CLIP, OBS_CLIP)
-    obs[18] = _clip(c * e0 + s * e1, -OBS_CLIP, OBS_CLIP)
-    obs[19] = _clip(-s * e0 + c * e1, -OBS_CLIP, OBS_CLIP)
-    obs[20] = _clip(eta_m[2] - ref[2], -OBS_CLIP, OBS_CLIP)
-    for j in range(OBS_DIM):
-        if obs[j] != obs[j]:  # NaN from a user reference never leaves the engine
-            obs[j] = 0.0
+    obs[9] = _oclip(c * ref[3] + s * ref[4], -OBS_CLIP, OBS_CLIP)
+    obs[10] = _oclip(-s * ref[3] + c * ref[4], -OBS_CLIP, OBS_CLIP)
+    obs[11] = _oclip(ref[5], -OBS_CLIP, OBS_CLIP)
+    obs[18] = _oclip(c * e0 + s * e1, -OBS_CLIP, OBS_CLIP)
+    obs[19] = _oclip(-s * e0 + c * e1, -OBS_CLIP, OBS_CLIP)
+    obs[20] = _oclip(eta_m[2] - ref[2], -OBS_CLIP, OBS_CLIP)
 
 
 @numba.njit(cache=True, inline="always")
-def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, ref_ext, bnd, bvals):
+def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, ref_ext, bnd):
     """Reference, bounds, constraint check (true state) and observation (measured) at ``t``."""
     ref = rep[R_REF : R_REF + 9]
     if ref_kind[i] >= 0:
@@ -162,11 +166,13 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
     else:
         for j in range(9):
             ref[j] = ref_ext[i, j]
-    K.bound_eval(bnd[i], t, bvals)
+    lows = rep[R_LOW : R_LOW + 3]
+    ups = rep[R_UP : R_UP + 3]
+    K.bound_low_up(bnd[i], t, lows, ups)
     viol = 0.0
     for a in range(3):
-        low = bvals[0, a]
-        up = bvals[1, a]
+        low = lows[a]
+        up = ups[a]
         e = eta[i, a] - ref[a]
         rep[R_E + a] = e
         m = min(e + low, up - e) / (0.5 * (up + low))
@@ -179,8 +185,6 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
             z = Z_CLIP if e >= up else -Z_CLIP
         rep[R_Z + a] = _clip(z, -Z_CLIP, Z_CLIP)
         rep[R_NE + a] = abs(e / up if e >= 0.0 else e / low)
-        rep[R_LOW + a] = low
-        rep[R_UP + a] = up
     rep[R_VIOL] = viol
     rep[R_COST] = viol
     for a in range(3):
@@ -189,7 +193,7 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
         rep[R_NUM + a] = nu_m_row[a]
     rep[R_T] = t
     exact = eta_m_row[0] == eta[i, 0] and eta_m_row[1] == eta[i, 1] and eta_m_row[2] == eta[i, 2]
-    _observe_into(obs, eta_m_row, nu_m_row, ref, bvals[0], bvals[1], rep[R_Z : R_Z + 3], exact)
+    _observe_into(obs, eta_m_row, nu_m_row, ref, lows, ups, rep[R_Z : R_Z + 3], exact)
 
 
 @numba.njit(cache=True)
@@ -208,7 +212,6 @@ def engine_step(  # noqa: PLR0913
     for i in range(action.shape[0]):  # refuse a non-finite action before anything changes
         if active[i] and not (math.isfinite(action[i, 0]) and math.isfinite(action[i, 1])):
             return False
-    bvals = np.empty((6, 3))
     for i in range(action.shape[0]):
         if not active[i]:
             continue
@@ -234,14 +237,21 @@ def engine_step(  # noqa: PLR0913
             for j in range(3):
                 eta[i, j] = x[j]
                 nu[i, j] = x[3 + j]
-        gm_advance(i, dt[i], gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed, gm_draw[i])
+        if dk[i] == DK_GAUSS_MARKOV or dk[i] == DK_GENERAL or dk[i] == DK_NONE:
+            gm_advance(i, dt[i], gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed, gm_draw[i])
+        else:
+            # No Gauss-Markov term (b = w = 0 and σ_w = 0, disturbance_kinds): of gm_advance only
+            # the hold clock moves; the rest of it would leave every number as it is.
+            gm_elapsed[i] += dt[i]
+            if gm_elapsed[i] >= gm_hold[i] - 1e-9:
+                gm_elapsed[i] = 0.0
         k[i] += 1
         t[i] = k[i] * dt[i]
         for j in range(3):
             eta_m[i, j] = eta[i, j] + noise_draw[i, j] * noise_std[i, j]
             nu_m[i, j] = nu[i, j] + noise_draw[i, 3 + j] * noise_std[i, 3 + j]
         r = rep[i]
-        _report_into(r, obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd, bvals)
+        _report_into(r, obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd)
         for a in range(3):
             r[R_NU + a] = nu[i, a]
         r[R_TAU] = tu
@@ -275,9 +285,8 @@ def engine_step_packed(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):  
 @numba.njit(cache=True)
 def engine_report(t, eta, nu, eta_m, nu_m, ref_kind, ref_par, ref_ext, bnd, idx, obs, rep):
     """Report and observation of the vehicles ``idx`` at their current time (after a reset)."""
-    bvals = np.empty((6, 3))
     for i in idx:
-        _report_into(rep[i], obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd, bvals)
+        _report_into(rep[i], obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd)
         for j in range(R_TRACK, R_FAULT + 1):
             rep[i, j] = 0.0
         for a in range(3):

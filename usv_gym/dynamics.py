@@ -21,6 +21,13 @@ import numba
 import numpy as np
 
 from usv_gym.disturbances import (
+    DK_CONSTANT,
+    DK_GAUSS_MARKOV,
+    DK_GENERAL,
+    DK_NONE,
+    DK_SINE1,
+    DK_WAVE,
+    MAX_SINES,
     DisturbanceState,
     disturbance_kinds,
     disturbance_params,
@@ -180,16 +187,10 @@ def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
     return u * c - v * s, u * s + v * c, r, du, (m33 * rv - m23 * rr) / det, (m22 * rr - m23 * rv) / det
 
 
-@numba.njit(cache=True)
-def rk4_vehicle(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, dp, wv):  # noqa: PLR0913
-    """A vehicle's state ``[η, ν]`` after one period ``h``: ``substeps`` RK4 steps, as a tuple.
-
-    ``τ`` is held (zero-order hold); the disturbance (kind ``dk`` with ``slots`` sinusoid slots,
-    :func:`usv_gym.disturbances.disturbance_kinds`, terms ``dp`` and ``wv`` from
-    :func:`~usv_gym.disturbances.disturbance_params` and :func:`~usv_gym.disturbances.wave_params`)
-    is evaluated at every RK4 stage time.  The stages live in registers: nothing is read from or
-    written to memory until the period is done.
-    """
+@numba.njit(cache=True, inline="always")
+def _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, dp, wv):  # noqa: PLR0913
+    """The RK4 period of :func:`rk4_vehicle` for disturbance kind ``dk``; inlined into each
+    per-kind function below with ``dk`` a literal, so the compiler keeps only that kind's terms."""
     dt = h / substeps
     for step in range(substeps):
         s0 = step * dt
@@ -215,6 +216,65 @@ def rk4_vehicle(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, 
         x4 += g * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
         x5 += g * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
     return x0, x1, x2, x3, x4, x5
+
+
+_NO_WAVES = (0.0,) * (9 * MAX_SINES)  # the slot tuple of the kinds without waves (never read)
+
+# One compiled RK4 per disturbance kind (the kind a constant, so each holds only its terms and
+# the wave-free kinds never touch the slot tuple); rk4_vehicle picks one per vehicle and period.
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_none(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp):  # noqa: PLR0913
+    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_NONE, 0, dp, _NO_WAVES)
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_constant(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp):  # noqa: PLR0913
+    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_CONSTANT, 0, dp, _NO_WAVES)
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_sine1(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp):  # noqa: PLR0913
+    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_SINE1, 0, dp, _NO_WAVES)
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_gauss_markov(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp):  # noqa: PLR0913
+    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_GAUSS_MARKOV, 0, dp, _NO_WAVES)
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_wave(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, slots, dp, wv):  # noqa: PLR0913
+    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_WAVE, slots, dp, wv)
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_general(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, slots, dp, wv):  # noqa: PLR0913
+    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_GENERAL, slots, dp, wv)
+
+
+@numba.njit(cache=True, inline="always")
+def rk4_vehicle(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, dp, wv):  # noqa: PLR0913
+    """A vehicle's state ``[η, ν]`` after one period ``h``: ``substeps`` RK4 steps, as a tuple.
+
+    ``τ`` is held (zero-order hold); the disturbance (kind ``dk`` with ``slots`` sinusoid slots,
+    :func:`usv_gym.disturbances.disturbance_kinds`, terms ``dp`` and ``wv`` from
+    :func:`~usv_gym.disturbances.disturbance_params` and :func:`~usv_gym.disturbances.wave_params`)
+    is evaluated at every RK4 stage time by the integrator compiled for that kind.  The stages
+    live in registers: nothing is read from or written to memory until the period is done.
+    """
+    if dk == DK_SINE1:
+        return _rk4_sine1(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp)
+    if dk == DK_NONE:
+        return _rk4_none(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp)
+    if dk == DK_CONSTANT:
+        return _rk4_constant(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp)
+    if dk == DK_GAUSS_MARKOV:
+        return _rk4_gauss_markov(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp)
+    if dk == DK_WAVE:
+        return _rk4_wave(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, slots, dp, wv)
+    return _rk4_general(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, slots, dp, wv)
 
 
 @numba.njit(cache=True)

@@ -123,6 +123,19 @@ def bound_eval(bp, t, out):
         out[4, a] = bp[5, a] * bp[5, a] * al * el
 
 
+@numba.njit(cache=True, inline="always")
+def bound_low_up(bp, t, low, up):
+    """The bounds alone, ``e_low(t)`` into ``low`` (3,) and ``e_up(t)`` into ``up`` (3,): the
+    first two rows of :func:`bound_eval`, the same arithmetic (so the same numbers), for callers
+    that need no derivatives (the env's constraint report)."""
+    e0 = math.exp(-bp[4, 0] * t)
+    for a in range(3):
+        eu = e0 if bp[4, a] == bp[4, 0] else math.exp(-bp[4, a] * t)
+        el = eu if bp[5, a] == bp[4, a] else math.exp(-bp[5, a] * t)
+        up[a] = (bp[0, a] - bp[1, a]) * eu + bp[1, a]
+        low[a] = (bp[2, a] - bp[3, a]) * el + bp[3, a]
+
+
 @numba.njit(cache=True)
 def bound_eval_batch(bp, t, out):
     for i in range(t.shape[0]):

@@ -319,3 +319,32 @@ def test_specialised_equals_general_form(case):
     got = np.array([disturbance_at(kind[0], slots[0], 0, ti, si, st.G, st.c, st.amp, st.omega, st.phase,
                                    st.gm_T, st.gm_b, st.gm_w) for ti, si in zip(t, s, strict=True)])  # fmt: skip
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("case", [*range(len(_KIND_CASES)), "general"])
+def test_per_kind_rk4_equals_general_rk4(case):
+    """The plant's RK4 compiled per disturbance kind gives, over many periods with 1 and 4
+    substeps, exactly the state of the RK4 that evaluates the general form in every stage."""
+    from usv_gym.dynamics import plant_kernel
+
+    if case == "general":
+        st = _general_state(11)
+    else:
+        st, rngs = _state(_KIND_CASES[case][0], seed=9)
+        st.advance(H, rngs)
+    kind, slots = disturbance_kinds(st)
+    general = np.full_like(kind, DK_GENERAL)
+    general_slots = np.full_like(slots, 8)  # every slot, the zero ones included
+    P = PAPER_TABLE1.packed()[None]
+    rng = np.random.default_rng(4)
+    for substeps in (1, 4):
+        eta, nu = np.array([[0.3, -0.2, 0.4]]), np.array([[0.2, 0.05, -0.1]])
+        eta2, nu2 = eta.copy(), nu.copy()
+        for k in range(40):
+            tau = rng.uniform(-3.0, 3.0, (1, 2))
+            t0 = np.array([k * H])
+            args = (st.G, st.c, st.amp, st.omega, st.phase, st.gm_T, st.gm_b, st.gm_w)
+            plant_kernel(eta, nu, tau, t0, H, substeps, P, kind, slots, *args)
+            plant_kernel(eta2, nu2, tau, t0, H, substeps, P, general, general_slots, *args)
+        np.testing.assert_array_equal(eta, eta2)
+        np.testing.assert_array_equal(nu, nu2)
