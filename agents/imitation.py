@@ -1,5 +1,6 @@
 """Imitation: behaviour cloning and DAgger (Ross, Gordon and Bagnell 2011) from an expert with
-SB3's ``predict`` that reads the env itself (``baselines.MBC``, ``baselines.ANNC``).
+SB3's ``predict`` that reads the env itself (``baselines.MBC``, ``baselines.ANNC``, the honest
+``baselines.NMPC``).
 
 The ``imitation`` package would downgrade gymnasium and stable-baselines3 below this project's
 pins, so the loop is written here.  Iteration ``i`` rolls out the mixture policy that executes
@@ -9,17 +10,25 @@ dataset, and refits the student on all of it by supervised MSE on normalised act
 (``a ∈ [-1, 1]²``).  Iteration 0 with ``β_0 = 1`` is behaviour cloning; later iterations add the
 states the student itself reaches.
 
+The NMPC as expert (``expert: nmpc``) is one stateful controller per env (:class:`PerEnvExpert`),
+asked at every env step on the state the rollout reached, whoever acted: it solves every MPC
+period (0.1 s, warm-started from its previous solution) and returns its held input in between,
+and its load observer integrates the force actually applied.  The label of a step is therefore
+the input the NMPC would apply there; the student sees only the env's observation (no observer
+state, no previous input), so what it cannot infer from one observation it averages.
+
 The student is an SB3 ``ActorCriticPolicy`` (its deterministic action is the mean head) inside a
 PPO model, with a ``VecNormalize`` observation normaliser, saved by :func:`agents.io.save_agent`:
 it loads, evaluates and benchmarks like any trained agent (bare env, no reference controller).
 
-    python -m agents.imitation bench DIR [--reference mbc] [--steps N] [--repeats R]   # time per step
+    python -m agents.imitation bench DIR [--reference nmpc] [--steps N] [--repeats R]   # time per step
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -30,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
-__all__ = ["DAggerConfig", "Dataset", "dagger", "train_dagger", "student_actions", "EXPERTS", "main"]
+__all__ = ["DAggerConfig", "Dataset", "PerEnvExpert", "dagger", "train_dagger", "student_actions", "EXPERTS", "main"]
 
 
 @dataclass(frozen=True)
@@ -153,8 +162,54 @@ def _expert_annc(venv):
     return ANNC(venv)
 
 
+class PerEnvExpert:
+    """One stateful expert per sub-env of an SB3 ``VecEnv`` (``venv.envs``), each bound to its
+    own env, so one env's reset (a new scenario drawn by the mix) never touches another's plan,
+    warm start or observer.
+
+    The honest NMPC keeps state between calls: it solves every MPC period (its input held over
+    the env periods in between) and its load observer integrates the measured velocities against
+    the force actually applied (``ControllerInput.tau``, whoever chose it).  Called at every env
+    step on the states the learner reaches, its answer is what the NMPC would apply at that step
+    had it been in the loop since the episode began: the held value of its last plan, and a new
+    solve, warm-started from the previous one, at each MPC period.
+    """
+
+    def __init__(self, venv, factory: Callable[[Any], Any]) -> None:
+        envs = getattr(venv, "envs", None)
+        if envs is None:
+            raise ValueError(f"PerEnvExpert needs an SB3 VecEnv with .envs (a DummyVecEnv), got {type(venv).__name__}")
+        self.experts = [factory(e) for e in envs]
+        self._taken = [0] * len(self.experts)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.asarray(observation)
+        start = np.zeros(len(obs), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
+        acts = [np.asarray(e.predict(obs[i], episode_start=start[i : i + 1])[0], np.float32).reshape(-1)
+                for i, e in enumerate(self.experts)]  # fmt: skip
+        return np.stack(acts), state
+
+    def take_solve_times(self) -> list[float]:
+        """The wall times (s) of every solve since the last call (empty for a non-MPC expert)."""
+        out: list[float] = []
+        for i, e in enumerate(self.experts):
+            t = getattr(e, "solve_times", [])
+            out.extend(t[self._taken[i] :])
+            self._taken[i] = len(t)
+        return out
+
+
+def _expert_nmpc(venv):
+    from baselines.nmpc import NMPC
+
+    return PerEnvExpert(venv, NMPC)
+
+
 #: Experts by name: ``factory(venv) -> predictor``, bound to the unnormalised training env.
-EXPERTS: dict[str, Callable[[Any], Any]] = {"mbc": _expert_mbc, "annc": _expert_annc}
+#: ``nmpc`` is the honest MPC (:class:`baselines.NMPC`: believed model, measured state, load
+#: observer), one instance per env (:class:`PerEnvExpert`); every label at an MPC period costs
+#: one IPOPT solve.
+EXPERTS: dict[str, Callable[[Any], Any]] = {"mbc": _expert_mbc, "annc": _expert_annc, "nmpc": _expert_nmpc}
 
 
 def dagger(
@@ -216,8 +271,12 @@ def dagger(
             start = np.asarray(dones, bool)
         collect = time.perf_counter() - t0
         loss = _fit(model, norm, data, cfg, gen, opt)
+        take = getattr(expert, "take_solve_times", None)
+        solves = take() if take is not None else []  # an MPC expert's solves this round
         row = {"iteration": it, "beta": beta, "dataset": len(data), "on_policy_mse": float(np.mean(mismatch)),
-               "fit_mse": loss, "collect_s": collect, "fit_s": time.perf_counter() - t0 - collect}  # fmt: skip
+               "fit_mse": loss, "collect_s": collect, "fit_s": time.perf_counter() - t0 - collect,
+               "expert_solves": len(solves), "expert_solve_s": float(np.sum(solves)) if solves else 0.0,
+               "expert_solve_median_s": float(np.median(solves)) if solves else math.nan}  # fmt: skip
         log.append(row)
         if on_iteration is not None:
             on_iteration(it, model, norm, data, row)
@@ -295,7 +354,7 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
             fh.write(",".join(str(v) for v in row.values()) + "\n")
 
     t0 = time.perf_counter()
-    model, norm, data, _ = dagger(venv, EXPERTS[expert_name], dcfg, seed=seed, net_arch=pi,
+    model, norm, data, log = dagger(venv, EXPERTS[expert_name], dcfg, seed=seed, net_arch=pi,
                                   activation=cfg.policy_kwargs.activation_fn, model=model, norm=norm, data=data,
                                   start_iteration=start_it, on_iteration=checkpoint)  # fmt: skip
     session["wall_time_s"] = time.perf_counter() - t0
@@ -309,6 +368,9 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
         "versions": versions(), "config_path": fam.config, "config": cfg.to_dict(),
         "training_distribution": ek.mix or ek.scenario, "model_file": "model.zip",
         "vecnormalize_file": "vecnormalize.pkl", "torch_threads": 1,
+        # this session's expert solves (an MPC expert): how many, and their summed wall time
+        "expert_solves": int(sum(r["expert_solves"] for r in log)),
+        "expert_solve_s": float(sum(r["expert_solve_s"] for r in log)),
     }  # fmt: skip
     save_agent(model, out, meta=meta)
     (out / RUN_FILE).write_text(json.dumps({**json.loads((out / RUN_FILE).read_text()), "sessions": sessions},
@@ -331,6 +393,7 @@ def bench(
     meta = read_meta(agent_dir)
     scen = scenario or meta["config"]["env_kwargs"]["scenario"]
     times: dict[str, list[float]] = {"student": [], reference: []}
+    solves: list[float] = []
     for _ in range(repeats):
         for who in ("student", reference):
             base = make_eval_venv([scen])
@@ -342,6 +405,7 @@ def bench(
             else:
                 env = base
                 ctrl = EXPERTS[reference](base)
+                ref_ctrl = ctrl
 
                 def act(o, s, ctrl=ctrl):
                     return ctrl.predict(o, episode_start=s)[0]
@@ -356,18 +420,25 @@ def bench(
                 obs, _, d, _ = env.step(a)
                 start = d
             times[who].append(spent / steps)
+            if who != "student" and hasattr(ref_ctrl, "take_solve_times"):
+                solves.extend(ref_ctrl.take_solve_times())
             env.close()
     ratio = [s / m for s, m in zip(times["student"], times[reference])]
     stat = {k: {"min": min(v), "median": float(np.median(v)), "max": max(v)} for k, v in times.items()}
     ratios = {"min": min(ratio), "median": float(np.median(ratio)), "max": max(ratio)}
-    return {"scenario": scen, "steps": steps, "repeats": repeats, "per_step_s": stat,
-            f"ratio_student_over_{reference}": ratios}  # fmt: skip
+    res = {"scenario": scen, "steps": steps, "repeats": repeats, "per_step_s": stat,
+           f"ratio_student_over_{reference}": ratios}  # fmt: skip
+    if solves:  # an MPC reference: its solves alone (one per MPC period), beside the per-step figures
+        t = np.asarray(solves)
+        res[f"{reference}_solve_s"] = {"n": int(t.size), "min": float(t.min()), "median": float(np.median(t)),
+                                       "p95": float(np.percentile(t, 95)), "max": float(t.max())}  # fmt: skip
+    return res
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m agents.imitation", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
-    b = sub.add_parser("bench", help="inference time per step of a cloned student beside MBC's predict")
+    b = sub.add_parser("bench", help="inference time per step of a cloned student beside its expert's predict")
     b.add_argument("agent", type=Path)
     b.add_argument("--scenario")
     b.add_argument("--steps", type=int, default=2000)

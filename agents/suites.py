@@ -11,15 +11,18 @@ those).  Names are distinct from the benchmark's scenarios.
 'figure-eight'
 
 Feasibility: a case is only called feasible or infeasible on the evidence of the feasibility tool
-(``baselines.feasibility``); :func:`verdicts` reads its ``feasibility.json`` when one is given, and
-a case without evidence is ``unverified``.
+(``baselines.feasibility``); :func:`verdicts` reads its ``feasibility.json`` files (by default the
+shipped results for the benchmark's scenarios and for this suite's cases), and a case without
+evidence is ``unverified``.  The suite's own cases are assessed by
+
+    python -m agents.suites --out agents/results/feasibility-suite [--cases ...] [--seed-list ...]
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +31,7 @@ from usv_gym.disturbances import GaussMarkovDisturbance, PaperDisturbance, WaveD
 from usv_gym.references import FigureEight, PaperLineEllipse, StraightLine
 from usv_gym.scenarios import Scenario, SensorNoise, get_scenario, stressed
 
-__all__ = ["SUITES", "CASES", "get_case", "suite", "verdicts"]
+__all__ = ["SUITES", "CASES", "FEASIBILITY_FILES", "get_case", "suite", "verdicts", "assess_cases", "main"]
 
 
 def _edge_initial_error(s: Scenario, fraction: float) -> Scenario:
@@ -114,15 +117,79 @@ def suite(name: str) -> list[Scenario]:
     return [get_case(n, missing_ok=True) or get_scenario(n) for n in SUITES[name]]
 
 
-def verdicts(feasibility_json: str | Path | None = None) -> dict[str, str]:
-    """``{case: verdict}`` for every case: the feasibility tool's verdict where its JSON has one
-    (keyed by scenario name, with a ``verdict`` entry), else ``"unverified"``."""
+#: The shipped feasibility results: the benchmark's scenarios, and this suite's own cases.
+RESULTS = Path(__file__).parent / "results"
+FEASIBILITY_FILES = (RESULTS / "feasibility" / "feasibility.json", RESULTS / "feasibility-suite" / "feasibility.json")
+
+
+def verdicts(feasibility_json: str | Path | Sequence[str | Path] | None = None) -> dict[str, str]:
+    """``{name: verdict}`` for every case and every benchmark scenario a suite names: the
+    feasibility tool's verdict where a JSON has one (keyed by scenario name, with a ``verdict``
+    entry; a later file wins), else ``"unverified"``.
+
+    ``feasibility_json``: one file or several; ``None`` reads the shipped results
+    (:data:`FEASIBILITY_FILES`, those that exist); ``[]`` reads nothing.
+    """
+    if feasibility_json is None:
+        paths = [p for p in FEASIBILITY_FILES if p.exists()]
+    elif isinstance(feasibility_json, (str, Path)):
+        paths = [Path(feasibility_json)]
+    else:
+        paths = [Path(p) for p in feasibility_json]
     found: dict[str, str] = {}
-    if feasibility_json is not None:
-        data = json.loads(Path(feasibility_json).read_text())
+    for path in paths:
+        data = json.loads(path.read_text())
         table = data.get("scenarios", data) if isinstance(data, dict) else {}
         for k, v in table.items():
             if isinstance(v, dict) and "verdict" in v:
                 found[k] = str(v["verdict"])
     names = [*CASES, *(n for s in SUITES.values() for n in s if n not in CASES)]
     return {n: found.get(n, "unverified") for n in names}
+
+
+def assess_cases(out: str | Path, names: Sequence[str], seeds: Sequence[int], *, progress: bool = False,
+                 report: Callable[[str], None] = print) -> dict[str, dict]:  # fmt: skip
+    """Run the feasibility tool (:func:`baselines.feasibility.assess`: the oracle NMPC's closed
+    loop, the steady needs, a certificate when the oracle leaves early) on the suite's cases
+    ``names`` over ``seeds``; ``out/feasibility.json`` and ``out/feasibility.md`` in the tool's
+    format.  Resumable: a case already there with the same seeds is kept."""
+    from baselines.feasibility import assess, table
+
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise ValueError(f"unknown suite case(s) {unknown}; choose from {sorted(CASES)}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "feasibility.json"
+    done: dict[str, dict] = json.loads(path.read_text()) if path.exists() else {}
+    for n in names:
+        if n in done and done[n].get("seeds") == list(seeds):
+            report(f"{n}: {done[n]['verdict']} (kept from {path})")
+            continue
+        done[n] = assess(get_case(n), list(seeds), progress=progress)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(done, indent=1, default=float))
+        tmp.replace(path)  # a case is either complete or absent
+        report(f"{n}: {done[n]['verdict']} ({done[n]['evidence']})")
+    (out / "feasibility.md").write_text(table([done[n] for n in done]))
+    return done
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    from agents.seeds import EVAL_SEEDS
+
+    p = argparse.ArgumentParser(prog="python -m agents.suites",
+                                description="feasibility verdicts of the generalisation suite's cases")  # fmt: skip
+    p.add_argument("--out", type=Path, default=RESULTS / "feasibility-suite", help="output directory")
+    p.add_argument("--cases", nargs="+", default=list(CASES), help="suite cases (default: all)")
+    p.add_argument("--seed-list", type=int, nargs="+", default=[EVAL_SEEDS.start], help="evaluation seeds")
+    p.add_argument("--progress", action="store_true")
+    a = p.parse_args(argv)
+    assess_cases(a.out, a.cases, a.seed_list, progress=a.progress)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

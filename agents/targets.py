@@ -1,9 +1,10 @@
 """Each learned family against its base controller on every scenario of a sweep, paired by
 evaluation episode (episode ``k`` is the same draw for the base and every training seed).
 
-Per (family, scenario): the IQM cost of the family and of the base and their ratio, both
-violation rates, and among the episodes where the base never leaves the bounds the share the
-family turns into violating ones ("turned"), with the steady position error ratio there.
+Per (family, scenario): the scenario's feasibility verdict (:func:`agents.suites.verdicts`), the
+IQM cost of the family and of the base and their ratio, both violation rates, and among the
+episodes where the base never leaves the bounds the share the family turns into violating ones
+("turned"), with the steady position error ratio there.
 
     python -m agents.targets SWEEP_DIR [--base MBC]   # targets.json and targets.md in SWEEP_DIR
 """
@@ -36,12 +37,15 @@ def _f(v: Any) -> float:
         return math.nan
 
 
-def compare(rows: Sequence[Mapping[str, Any]], *, base: str = "MBC") -> list[dict[str, Any]]:
+def compare(rows: Sequence[Mapping[str, Any]], *, base: str = "MBC",
+            verdicts: Mapping[str, str] | None = None) -> list[dict[str, Any]]:  # fmt: skip
     """One dict per (family, scenario) with a base cell: ``iqm_cost``, ``iqm_cost_base``,
     ``cost_ratio`` (family / base; ``None`` when the base's IQM is 0), ``violation_rate``,
     ``violation_rate_base``, ``base_clean_episodes`` (episodes where the base never violates,
     counted over training seeds), ``turned_violating`` (share of those the family violates),
-    ``rms_position_ratio`` (family / base mean steady ``sqrt(e1² + e2²)`` on those episodes)."""
+    ``rms_position_ratio`` (family / base mean steady ``sqrt(e1² + e2²)`` on those episodes),
+    ``verdict`` (the scenario's feasibility verdict from ``verdicts``, else ``"unverified"``)."""
+    verdicts = verdicts or {}
     by: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
     for r in rows:
         by.setdefault((str(r["family"]), str(r["scenario"])), []).append(r)
@@ -72,6 +76,7 @@ def compare(rows: Sequence[Mapping[str, Any]], *, base: str = "MBC") -> list[dic
             "cost_ratio": None if iqm_b == 0 else iqm_f / iqm_b, "violation_rate": float(viol.mean()),
             "violation_rate_base": float(bviol.mean()), "episodes": len(rs), "base_clean_episodes": len(clean),
             "turned_violating": turned, "rms_position_ratio": ratio_pos,
+            "verdict": verdicts.get(scen, "unverified"),
         })  # fmt: skip
     return out
 
@@ -81,13 +86,14 @@ def markdown(cmp: Sequence[Mapping[str, Any]], base: str) -> str:
         return "–" if x is None else format(x, fmt)
 
     lines = [f"Each family against {base}, paired by evaluation episode.", "",
-             f"| scenario | family | IQM cost | IQM cost {base} | ratio | violation rate | {base} | "
+             f"| scenario | feasibility | family | IQM cost | IQM cost {base} | ratio | violation rate | {base} | "
              f"turned violating (of {base}-clean episodes) | steady position error ratio |",
-             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for c in cmp:
         turned = "–" if c["turned_violating"] is None else f"{c['turned_violating']:.2f} ({c['base_clean_episodes']})"
         lines.append(
-            f"| {c['scenario']} | {c['family']} | {c['iqm_cost']:.1f} | {c['iqm_cost_base']:.1f} | "
+            f"| {c['scenario']} | {c.get('verdict', 'unverified')} | {c['family']} | {c['iqm_cost']:.1f} | "
+            f"{c['iqm_cost_base']:.1f} | "
             f"{f(c['cost_ratio'], '.2f')} | {c['violation_rate']:.2f} | {c['violation_rate_base']:.2f} | {turned} | "
             f"{f(c['rms_position_ratio'], '.2f')} |"
         )
@@ -103,7 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     if not files:
         raise SystemExit(f"{args.sweep_dir}: no evaluation CSVs under eval/")
     rows = [r for f in files for r in stats.read_episodes(f)]
-    cmp = compare(rows, base=args.base)
+    from agents.suites import verdicts
+
+    cmp = compare(rows, base=args.base, verdicts=verdicts())
     (args.sweep_dir / "targets.json").write_text(json.dumps(cmp, indent=2) + "\n")
     (args.sweep_dir / "targets.md").write_text(markdown(cmp, args.base))
     print(markdown(cmp, args.base))

@@ -34,6 +34,18 @@ families:
     scenarios: &paper [paper, paper-saturated, paper-noisy, paper-mismatch, paper-2x, paper-4x, paper-figure-eight,
                        paper-fast, paper-strong-current, paper-strong-waves, paper-6x, paper-high-noise,
                        paper-damping-low, paper-damping-high, paper-initial-edge, cybership-lab]
+  - name: dagger-nmpc-lab
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-lab.yml
+    timesteps: 60000
+    # behaviour cloning from the honest NMPC (round 0, beta 1), then 4 DAgger rounds with the NMPC
+    # shadowing the student's states (beta 0.5, 0.25, ...); 12 000 labelled steps a round, one
+    # IPOPT solve per 5 of them (the MPC period 0.1 s)
+    options: {expert: nmpc, iterations: 5, steps_per_iteration: 12000, beta0: 1.0, beta_decay: 0.5, epochs: 10,
+              batch_size: 256, lr: 0.001}
+    scenarios: *lab
   - name: lagppo-scratch-lab
     kind: lagppo
     algo: ppo

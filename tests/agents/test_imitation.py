@@ -125,3 +125,61 @@ def test_mbc_expert_through_the_sweep_is_saved_loaded_and_resumed(tmp_path):
     assert [r["status"] for r in s["trained"]] == ["resumed"]
     sessions = json.loads((run / "run.json").read_text())["sessions"]
     assert [x["from_iteration"] for x in sessions] == [0, 1]
+
+
+class _Recorder:
+    """Wraps an expert: remembers the observation of every call (the states it labels)."""
+
+    def __init__(self, inner):
+        self.inner, self.seen = inner, []
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self.seen.append(np.array(obs, copy=True))
+        return self.inner.predict(obs, state, episode_start, deterministic)
+
+
+def test_labels_are_the_experts_actions_at_the_states_the_mixture_visits():
+    # with β = 0 (the student alone acts) the dataset's states are exactly the observations the
+    # expert was asked about, step by step, and each label is its answer there
+    rec: list[_Recorder] = []
+
+    def factory(v):
+        rec.append(_Recorder(_LinearExpert()))
+        return rec[0]
+
+    cfg = DAggerConfig(iterations=1, steps_per_iteration=200, beta0=0.0, epochs=1, batch_size=64)
+    _, _, data, _ = dagger(_venv(), factory, cfg, seed=2, net_arch=(8,))
+    arr = data.arrays()
+    assert not arr["expert_acted"].any()
+    np.testing.assert_array_equal(arr["obs"], np.concatenate(rec[0].seen))
+    np.testing.assert_allclose(arr["actions"], arr["obs"] @ W.T, atol=1e-6)
+
+
+def test_nmpc_expert_with_beta_one_is_the_nmpcs_own_closed_loop_per_env():
+    # the NMPC expert (one stateful NMPC per env, solving every 0.1 s, holding between) in a
+    # 2-env lab-mix DummyVecEnv with β = 1 labels and applies, step for step and across an episode
+    # boundary (a new mix draw), exactly what a lone NMPC does on a 1-env copy of each env
+    pytest.importorskip("casadi")
+    from agents.envs import make_vec
+    from agents.imitation import EXPERTS
+    from baselines.nmpc import NMPC
+
+    kw = {"scenario": "cybership-lab", "mix": "lab", "max_episode_steps": 12}
+    venv = make_vec(2, **kw)
+    venv.seed(7)
+    cfg = DAggerConfig(iterations=1, steps_per_iteration=40, beta0=1.0, epochs=1, batch_size=16)
+    _, _, data, log = dagger(venv, EXPERTS["nmpc"], cfg, seed=7, net_arch=(8,))  # the model seeds the envs 7, 8
+    arr = data.arrays()
+    assert arr["expert_acted"].all() and len(arr["obs"]) == 40
+    assert log[0]["expert_solves"] == 2 * (3 + 2)  # per env: 20 steps = 12 (solves at 0, 5, 10) + 8 (0, 5)
+    for i in range(2):
+        lone = make_vec(1, **kw)
+        lone.seed(7 + i)
+        mpc = NMPC(lone)
+        obs, start = lone.reset(), np.ones(1, bool)
+        for k in range(20):
+            a = mpc.predict(obs, episode_start=start)[0]
+            np.testing.assert_array_equal(arr["obs"][2 * k + i], obs[0])
+            np.testing.assert_array_equal(arr["actions"][2 * k + i], a[0])
+            obs, _, done, _ = lone.step(a)
+            start = done

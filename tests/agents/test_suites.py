@@ -50,9 +50,38 @@ def test_initial_edge_is_inside_the_band_near_its_edge():
 
 def test_verdicts_read_the_feasibility_tool_or_say_unverified(tmp_path):
     # without evidence every case is "unverified"; a feasibility.json entry sets that case's verdict
-    assert set(verdicts().values()) == {"unverified"}
+    assert set(verdicts([]).values()) == {"unverified"}
     p = tmp_path / "feasibility.json"
     p.write_text(json.dumps({"lab-fast": {"verdict": "feasible"}, "cybership-lab": {"verdict": "feasible"}}))
     v = verdicts(p)
     assert v["lab-fast"] == "feasible" and v["cybership-lab"] == "feasible" and v["lab-damping-low"] == "unverified"
     assert set(SUITES["lab"]) <= set(v)
+
+
+def test_verdicts_merge_files_later_wins_and_default_reads_the_shipped_results(tmp_path):
+    # several files are merged (the later one wins on a name both have); the default is exactly
+    # the shipped results that exist
+    from agents.suites import FEASIBILITY_FILES
+
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps({"lab-fast": {"verdict": "feasible"}, "paper-6x": {"verdict": "unclear"}}))
+    b.write_text(json.dumps({"paper-6x": {"verdict": "infeasible"}}))
+    v = verdicts([a, b])
+    assert (v["lab-fast"], v["paper-6x"], v["lab-slow-line"]) == ("feasible", "infeasible", "unverified")
+    assert verdicts() == verdicts([f for f in FEASIBILITY_FILES if f.exists()])
+
+
+def test_assess_cases_refuses_unknown_cases_and_keeps_finished_ones(tmp_path):
+    # a name outside the suite is refused before anything runs; a case already assessed with the
+    # same seeds is kept as it is (resumable), without running the tool again
+    from agents.suites import assess_cases
+
+    with pytest.raises(ValueError, match="paper-nope"):
+        assess_cases(tmp_path, ["paper-nope"], [1])
+    kept = {"scenario": "lab-fast", "verdict": "feasible", "seeds": [7], "steps_outside_oracle": [0],
+            "min_margin_oracle": 0.1, "first_violation_oracle": None, "evidence": "x",
+            "needs": {"force": 0.5, "moment": 0.2, "no_trim_fraction": 0.0},
+            "limits": {"force": 2.0, "moment": 1.5}}  # fmt: skip
+    (tmp_path / "feasibility.json").write_text(json.dumps({"lab-fast": kept}))
+    done = assess_cases(tmp_path, ["lab-fast"], [7], report=lambda _: None)
+    assert done == {"lab-fast": kept} and "lab-fast" in (tmp_path / "feasibility.md").read_text()

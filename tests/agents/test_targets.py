@@ -32,3 +32,10 @@ def test_zero_base_cost_has_no_ratio():
     rows = [_row("MBC", -1, 0, 0, False), _row("F", 1, 0, 0, False)]
     (c,) = compare(rows)
     assert c["cost_ratio"] is None and c["turned_violating"] == 0.0
+
+
+def test_each_comparison_carries_its_scenarios_feasibility_verdict():
+    # the verdict comes from the mapping given (the feasibility tool's), "unverified" without one
+    rows = [_row("MBC", -1, 0, 0, False), _row("F", 1, 0, 0, False)]
+    assert compare(rows, verdicts={"s": "feasible"})[0]["verdict"] == "feasible"
+    assert compare(rows)[0]["verdict"] == "unverified"
