@@ -1,10 +1,12 @@
 # The student of the sweep's distilled-MPC family (kind dagger, agents.imitation): the bare env on
 # the lab training mix, 4 envs, episodes of 50 s; the student's network (a deterministic mean
-# head read from the actor).  n_timesteps caps the labelled env steps of a run
-# (iterations x steps_per_iteration of the family's options).
+# head read from the actor).  On a pilot's dataset (16 000 NMPC labels, 40 % of them at the
+# actuator's limit, training seed 900) the held-out action MSE was 0.051 for ReLU 256x256 (60
+# epochs), 0.060 for tanh 256x256 (60) and 0.104 for tanh 128x128 (30).  n_timesteps caps the
+# labelled env steps of a run (iterations x steps_per_iteration of the family's options).
 
 UnderactuatedUSV-v0:
-  n_timesteps: 60000
+  n_timesteps: 32000
   policy: MlpPolicy
   n_envs: 4
   env_kwargs:
@@ -13,5 +15,5 @@ UnderactuatedUSV-v0:
     max_episode_steps: 2500
     terminate_on_violation: false
   policy_kwargs:
-    net_arch: {pi: [128, 128], vf: [8]}
-    activation_fn: tanh
+    net_arch: {pi: [256, 256], vf: [8]}
+    activation_fn: relu

@@ -39,11 +39,11 @@ families:
     algo: ppo
     env: UnderactuatedUSV-v0
     config: dagger-lab.yml
-    timesteps: 60000
-    # behaviour cloning from the honest NMPC (round 0, beta 1), then 4 DAgger rounds with the NMPC
-    # shadowing the student's states (beta 0.5, 0.25, ...); 12 000 labelled steps a round, one
-    # IPOPT solve per 5 of them (the MPC period 0.1 s)
-    options: {expert: nmpc, iterations: 5, steps_per_iteration: 12000, beta0: 1.0, beta_decay: 0.5, epochs: 10,
+    timesteps: 32000
+    # behaviour cloning from the honest NMPC (round 0, beta 1), then 3 DAgger rounds with the NMPC
+    # shadowing the student's states (beta 0.5, 0.25, 0.125); 8 000 labelled steps a round, one
+    # IPOPT solve per 5 of them (the MPC period 0.1 s): about 6 400 solves a run
+    options: {expert: nmpc, iterations: 4, steps_per_iteration: 8000, beta0: 1.0, beta_decay: 0.5, epochs: 40,
               batch_size: 256, lr: 0.001}
     scenarios: *lab
   - name: lagppo-scratch-lab
