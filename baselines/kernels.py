@@ -250,24 +250,105 @@ def mbc_rates(x0, x1, x2, x3, T, M, q, tau_u, tau_r):  # noqa: PLR0913
     )
 
 
+@numba.njit(cache=True, inline="always")
+def _mbc_stage(x0, x1, x2, x3, q, k):
+    """:func:`mbc_rates` with the factors ``k`` that stay fixed over the period computed once by
+    :func:`mbc_advance` (each the same subexpression, so the same numbers): 4 divisions per
+    stage instead of 9."""
+    e12, m22, m23, ch1, ch2, va, ra, z21, qz21, ku, tv, tr = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], \
+        k[9], k[10], k[11]  # fmt: skip
+    phv, fv, dav, crv, pfv, phr, fr, dar, crr, pfr = k[12], k[13], k[14], k[15], k[16], k[17], k[18], k[19], k[20], \
+        k[21]  # fmt: skip
+    beta = x0
+    h0 = q[10] * math.atan(beta)
+    sn = math.sin(h0)
+    cs = math.cos(h0)
+    bb = 1.0 + beta * beta
+    g = e12 / bb
+    h1 = ch1 * (h0 + sn * cs)
+    h2 = ch2 * (h0 - sn * cs)
+    dh1 = g * cs * cs / m22
+    dh2 = g * sn * sn / m23
+    z22 = va - h1
+    z23 = ra - h2
+    tw_u = x1 + qz21
+    tw_v = x2 + q[7] * z22
+    tw_r = x3 + q[8] * z23
+    zb22 = -q[3] * z22 - phv + fv + dav - tw_v + crv
+    zb31 = -q[4] * z23 - phr + fr + dar - tw_r + crr
+    gq = bb / e12
+    beta_dot = (-m22 * gq) * zb22 + (-m23 * gq) * zb31
+    q_v = tv - dh1 * beta_dot
+    q_r = tr - dh2 * beta_dot
+    return (
+        beta_dot,
+        z21 - q[6] * (ku + tw_u),
+        z22 - q[7] * (pfv + q_v - dav) - q[7] * tw_v,
+        z23 - q[8] * (pfr + q_r - dar) - q[8] * tw_r,
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _mbc_period_factors(T, M, q, tau_u, tau_r):
+    """The factors of :func:`mbc_rates` that the frozen sample ``T`` and the held ``τ`` fix for
+    the whole period, each formed exactly as there (left to right), so every stage computes the
+    same numbers."""
+    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    eps1, eps2 = q[9], q[10]
+    return (eps1 * eps2, m22, m23, eps1 / (2.0 * m22), eps1 / (2.0 * m23), T[T_V] - T[T_ALPHA + 1],
+            T[T_R] - T[T_ALPHA + 2], T[T_Z21], q[6] * T[T_Z21], T[T_PHI] - T[T_F] + tau_u / m11 - T[T_DALPHA],
+            -m23 / mb33 * tau_r, m22 / mb33 * tau_r,
+            T[T_PHI + 1], T[T_F + 1], T[T_DALPHA + 1], T[T_CROSS + 1], T[T_PHI + 1] - T[T_F + 1],
+            T[T_PHI + 2], T[T_F + 2], T[T_DALPHA + 2], T[T_CROSS + 2], T[T_PHI + 2] - T[T_F + 2])  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _mbc_rk4(x0, x1, x2, x3, q, k, dt):
+    """One RK4 step of length ``dt`` of the MBC state (period factors ``k``), in registers."""
+    a0, a1, a2, a3 = _mbc_stage(x0, x1, x2, x3, q, k)
+    b0, b1, b2, b3 = _mbc_stage(x0 + 0.5 * dt * a0, x1 + 0.5 * dt * a1, x2 + 0.5 * dt * a2, x3 + 0.5 * dt * a3, q, k)
+    c0, c1, c2, c3 = _mbc_stage(x0 + 0.5 * dt * b0, x1 + 0.5 * dt * b1, x2 + 0.5 * dt * b2, x3 + 0.5 * dt * b3, q, k)
+    d0, d1, d2, d3 = _mbc_stage(x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, q, k)
+    return (
+        x0 + dt / 6.0 * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+        x1 + dt / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+        x2 + dt / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+        x3 + dt / 6.0 * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+    )
+
+
 @numba.njit(cache=True)
 def mbc_advance(x, T, M, q, tau_u, tau_r, h, substeps):  # noqa: PLR0913
     """The MBC state ``x`` (4,) advanced over ``h`` in place: ``substeps`` RK4 steps of
-    :func:`mbc_rates` with the sample ``T`` frozen and the applied ``τ`` held."""
+    :func:`mbc_rates` with the sample ``T`` frozen and the applied ``τ`` held (the stages in
+    registers, the period's constant factors computed once)."""
     dt = h / substeps
+    k = _mbc_period_factors(T, M, q, tau_u, tau_r)
     x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
     for _ in range(substeps):
-        a0, a1, a2, a3 = mbc_rates(x0, x1, x2, x3, T, M, q, tau_u, tau_r)
-        b0, b1, b2, b3 = mbc_rates(x0 + 0.5 * dt * a0, x1 + 0.5 * dt * a1, x2 + 0.5 * dt * a2, x3 + 0.5 * dt * a3,
-                                   T, M, q, tau_u, tau_r)  # fmt: skip
-        c0, c1, c2, c3 = mbc_rates(x0 + 0.5 * dt * b0, x1 + 0.5 * dt * b1, x2 + 0.5 * dt * b2, x3 + 0.5 * dt * b3,
-                                   T, M, q, tau_u, tau_r)  # fmt: skip
-        d0, d1, d2, d3 = mbc_rates(x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3, T, M, q, tau_u, tau_r)
-        x0 += dt / 6.0 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
-        x1 += dt / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
-        x2 += dt / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-        x3 += dt / 6.0 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        x0, x1, x2, x3 = _mbc_rk4(x0, x1, x2, x3, q, k, dt)
     x[0], x[1], x[2], x[3] = x0, x1, x2, x3
+
+
+@numba.njit(cache=True)
+def mbc_advance_pair(x, y, Tx, Ty, Mx, My, q, taux, tauy, hx, hy, substeps):  # noqa: PLR0913
+    """:func:`mbc_advance` of two vehicles' states ``x`` and ``y`` at once, step for step.
+
+    Each stage is one long chain of dependent operations (``atan``, ``sin``, ``cos`` of β, then
+    the laws); two independent chains side by side let the processor overlap them.  Each state
+    sees exactly the operations of :func:`mbc_advance`, so the numbers are the same.
+    """
+    dtx = hx / substeps
+    dty = hy / substeps
+    kx = _mbc_period_factors(Tx, Mx, q, taux[0], taux[1])
+    ky = _mbc_period_factors(Ty, My, q, tauy[0], tauy[1])
+    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
+    y0, y1, y2, y3 = y[0], y[1], y[2], y[3]
+    for _ in range(substeps):
+        x0, x1, x2, x3 = _mbc_rk4(x0, x1, x2, x3, q, kx, dtx)
+        y0, y1, y2, y3 = _mbc_rk4(y0, y1, y2, y3, q, ky, dty)
+    x[0], x[1], x[2], x[3] = x0, x1, x2, x3
+    y[0], y[1], y[2], y[3] = y0, y1, y2, y3
 
 
 # -- ANNC, §4 ---------------------------------------------------------------------------------------
@@ -377,6 +458,25 @@ def controller_step(  # noqa: PLR0913
     ref = np.empty(9)
     bv = np.empty((6, 3))
     vcs = np.empty(16)
+    if kind == 0:
+        # MBC: first every state over its last period (vehicles in pairs, so two independent
+        # chains overlap; each state only reads its own frozen sample, which the pass below
+        # replaces afterwards, so the order changes no number).
+        waiting = -1
+        for i in range(t.shape[0]):
+            h = t[i] - t_prev[i]
+            if start[i] or not h > 0.0:
+                continue
+            if waiting < 0:
+                waiting = i
+                continue
+            w = waiting
+            mbc_advance_pair(state[w], state[i], T[w], T[i], M[w], M[i], q, tau_applied[w], tau_applied[i],
+                             t[w] - t_prev[w], h, substeps)  # fmt: skip
+            waiting = -1
+        if waiting >= 0:
+            w = waiting
+            mbc_advance(state[w], T[w], M[w], q, tau_applied[w, 0], tau_applied[w, 1], t[w] - t_prev[w], substeps)
     for i in range(t.shape[0]):
         x = state[i]
         Ti = T[i]
@@ -384,8 +484,8 @@ def controller_step(  # noqa: PLR0913
         if start[i]:
             for j in range(nx):
                 x[j] = x0[j]
-        elif h > 0.0 and kind == 0:
-            mbc_advance(x, Ti, M[i], q, tau_applied[i, 0], tau_applied[i, 1], h, substeps)
+        elif kind == 0:
+            pass  # advanced above
         elif h > 0.0:
             dt = h / substeps
             tu = tau_applied[i, 0]
