@@ -447,17 +447,20 @@ def controller_step(  # noqa: PLR0913
     normalised action ``clip(τ / scale, -1, 1)`` as float32 (``flags[:, 2]``: it was clipped).
     """
     nx = state.shape[1]
-    k1 = np.empty(nx)
-    k2 = np.empty(nx)
-    k3 = np.empty(nx)
-    k4 = np.empty(nx)
-    xs = np.empty(nx)
-    lw = np.empty(13)
-    sc = np.empty(7)
-    Qi = np.empty((2, 2))
-    ref = np.empty(9)
-    bv = np.empty((6, 3))
-    vcs = np.empty(16)
+    # Every scratch array carved from one allocation (the single env pays for each one per step).
+    buf = np.empty(5 * nx + 13 + 7 + 4 + 9 + 18 + 16)
+    k1 = buf[0:nx]
+    k2 = buf[nx : 2 * nx]
+    k3 = buf[2 * nx : 3 * nx]
+    k4 = buf[3 * nx : 4 * nx]
+    xs = buf[4 * nx : 5 * nx]
+    o = 5 * nx
+    lw = buf[o : o + 13]
+    sc = buf[o + 13 : o + 20]
+    Qi = buf[o + 20 : o + 24].reshape((2, 2))
+    ref = buf[o + 24 : o + 33]
+    bv = buf[o + 33 : o + 51].reshape((6, 3))
+    vcs = buf[o + 51 : o + 67]
     if kind == 0:
         # MBC: first every state over its last period (vehicles in pairs, so two independent
         # chains overlap; each state only reads its own frozen sample, which the pass below
@@ -563,19 +566,11 @@ def controller_step_packed(  # noqa: PLR0913
     start = np.empty(n, dtype=np.bool_)
     for i in range(n):
         start[i] = start_in[i] or t[i] <= 0.0
-    tau_out = np.empty((n, 2))
-    beta_dot = np.empty(n)
-    flags = np.zeros((n, 3), dtype=np.bool_)
+    # Written straight into O: τ, β̇ and the three flags (bool stored as 0.0 / 1.0).
     controller_step(
         kind, t, eta, nu, tau_applied, ref_kind, C[:, 0:8], C[:, 8:17], bnd, C[:, 17:41], q, n1, n2, c1, c2,
-        state, x0, T, t_prev, start, substeps, C[:, 41:43], tau_out, act_out, beta_dot, flags,
+        state, x0, T, t_prev, start, substeps, C[:, 41:43], O[:, 0:2], act_out, O[:, 2], O[:, 3:6],
     )  # fmt: skip
-    for i in range(n):
-        O[i, 0] = tau_out[i, 0]
-        O[i, 1] = tau_out[i, 1]
-        O[i, 2] = beta_dot[i]
-        for j in range(3):
-            O[i, 3 + j] = 1.0 if flags[i, j] else 0.0
 
 
 # -- the closed loop fused: env step and controller step in one compiled call ------------------------

@@ -374,6 +374,7 @@ class Engine:
         self.bnd[i] = s.bounds.params()
         self._any_noise = bool(self.noise_on.any())
         self._any_user = bool((self.ref_kind < 0).any())
+        self._draws = self._any_gm or self._any_noise or self._any_user
 
     def _refresh_flags(self, i: int) -> None:
         # Which specialisation evaluates vehicle i's disturbance, read from its arrays.
@@ -381,6 +382,7 @@ class Engine:
         self.dist_kind[i], self.dist_slots[i] = kind[0], slots[0]
         # Draw bookkeeping only where a Gauss-Markov term can be present (draws_due then decides).
         self._any_gm = bool(((self.dist_kind == DK_GAUSS_MARKOV) | (self.dist_kind == DK_GENERAL)).any())
+        self._draws = self._any_gm or self._any_noise or self._any_user
 
     # -- reset --------------------------------------------------------------------------------
     def reset_vehicle(self, i: int, scenario: Scenario, rng: np.random.Generator, *, fresh: bool = True) -> None:
@@ -419,7 +421,9 @@ class Engine:
                 self.ref_ext[i] = np.concatenate([r.eta[0], r.deta[0], r.ddeta[0]])
 
     def controller_input(self) -> ControllerInput:
-        return ControllerInput(self.t.copy(), self.eta_m.copy(), self.nu_m.copy(), self.tau.copy())
+        """Copies (C-contiguous float64) of the measured ``t, η, ν`` and the applied ``τ``."""
+        S = self.S
+        return ControllerInput(S[:, 0].copy(), S[:, 7:10].copy(), S[:, 10:13].copy(), S[:, 13:15].copy())
 
     # -- step ---------------------------------------------------------------------------------
     def step(
@@ -432,16 +436,18 @@ class Engine:
         Returns ``(obs, rep)``: float32 observations (N, 21) and the report rows (N, 34) (see
         ``R_*``); both are fresh arrays (inactive rows keep their last values).
         """
-        if self._any_gm or self._any_noise or self._any_user:
-            # Refused before any draw: a refused action leaves every generator as it was.  (Without
-            # draws the kernel refuses it before changing anything, at no cost here.)
+        if active is None and not self._draws:
+            # The common case (nothing to draw, every vehicle steps): fresh buffers, one call.
+            # Without draws the kernel refuses a non-finite action before changing anything.
+            act, obs, rep = self._all_active, np.empty_like(self.obs), np.empty_like(self.rep)
+        else:
+            # Refused before any draw: a refused action leaves every generator as it was.
             mask = slice(None) if active is None else np.asarray(active, dtype=np.bool_)
-            if not np.isfinite(action[mask]).all():
+            if self._draws and not np.isfinite(action[mask]).all():
                 raise ValueError(f"action must be finite, got {action!r}")
-        act, obs, rep = self.prepare_step(rngs, active)
-        ok = engine_step_packed(action, self.S, self.F, self.I, self.W, self.G, self.bnd, self.X, self.misc, act, obs,
-                                rep)  # fmt: skip
-        if not ok:
+            act, obs, rep = self.prepare_step(rngs, active)
+        if not engine_step_packed(action, self.S, self.F, self.I, self.W, self.G, self.bnd, self.X, self.misc, act,
+                                  obs, rep):  # fmt: skip
             raise ValueError(f"action must be finite, got {action!r}")
         self.obs, self.rep = obs, rep
         return obs, rep

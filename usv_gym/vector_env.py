@@ -171,14 +171,17 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         ``engine.step(actions, ...)``: the autoresets, termination, truncation, rewards and infos
         are those of :meth:`step`.  A closed loop fusing the controller into the engine's compiled
         step (``baselines.closed_loop``) steps the env through this; ``active`` is the mask of
-        vehicles that step (the others restart) and ``advance`` draws from :attr:`rngs`."""
+        vehicles that step (the others restart), or ``None`` when all of them step, and
+        ``advance`` draws from :attr:`rngs`."""
         if self._rngs is None:
             raise ResetNeeded("call reset() before step()")
         # Next-step autoreset: the envs that ended last step restart now instead of stepping.
         restarted = self._done.copy()
         for i in np.flatnonzero(restarted):
             self._reset_one(int(i), None)
-        obs, rep = advance(~restarted)
+        # ``None`` when every vehicle steps: the engine then writes every row of fresh buffers
+        # instead of copying the last ones first (the same numbers, without the copy).
+        obs, rep = advance(~restarted if restarted.any() else None)
         faults = np.where(restarted, 0, rep[:, R_FAULT].astype(np.int64))
         terminated = ~restarted & ((faults != 0) | ((rep[:, R_VIOL] > 0) & self.terminate_on_violation))
         limit = self._horizon_steps
