@@ -13,14 +13,16 @@ For every scenario and seed it gathers three kinds of evidence:
 (b) **the oracle**: :class:`baselines.nmpc.NMPC` with ``oracle=True`` (true model, true state,
     true future load) in closed loop over the whole horizon: steps outside, minimum margin, first
     violation.
-(c) **a certificate of infeasibility**, tried when the oracle leaves the bounds early: the
-    open-loop minimum-violation problem from ``t = 0`` over a window ending after the oracle's
-    first violation, on the env's own time grid (one input per env period, the plant integrated
+(c) **a certificate of infeasibility**, tried when the oracle leaves the bounds in the first
+    ``CERT_MAX_WINDOW`` seconds: the open-loop minimum-violation problem from ``t = 0`` over a
+    window ending shortly after the oracle's first violation (``CERT_EXTENSIONS``, the shortest
+    that certifies), on the env's own time grid (one input per env period, the plant integrated
     exactly as the env does, the constraint checked at every report), solved from several initial
     guesses (zero input, the oracle's inputs, random inputs).  When every start ends with a
     positive least violation the window is certified infeasible in that numerical sense: no
     input sequence the env accepts keeps the errors inside, so none keeps them inside over the
-    whole episode.
+    whole episode.  The rest of a certified scenario's oracle rollout, which only measures how far
+    outside it stays, runs on a small solver budget (``INFEASIBLE_BUDGET``).
 
 Verdicts per scenario: ``feasible`` (the oracle stays inside on every seed), ``infeasible``
 (every seed certified), ``unclear`` otherwise, with the evidence.  ``feasibility.json`` holds, per
@@ -37,7 +39,7 @@ import math
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +72,8 @@ EVAL_SEED0 = 1_000_000_000
 CERT_TOL = 1e-3
 #: The certificate's window is at most this long (s): it is solved on the env's own time grid.
 CERT_MAX_WINDOW = 4.0
+#: The certificate's windows end this long after the oracle's first violation (s), tried in turn.
+CERT_EXTENSIONS = (0.5, 1.0, 2.0)
 
 
 def _env(scenario: Scenario, seed: int):
@@ -163,32 +167,62 @@ def steady_needs(scenario: Scenario, seed: int, *, every: float = 0.5, t_from: f
 
 
 # -- (b) the oracle in closed loop ----------------------------------------------------------------
+#: Once a scenario is certified infeasible the rest of the oracle's rollout only measures how far
+#: outside it stays; every solve is then a minimum-violation problem that seldom converges, so it
+#: runs on this budget (IPOPT iterations, CPU seconds) and falls back to the shifted plan beyond it.
+INFEASIBLE_BUDGET = (40, 0.25)
+
+
+class _OracleRun:
+    """``NMPC(oracle=True)`` stepping one env, advanced in pieces so the evidence can be gathered
+    in order (the first seconds, then a certificate, then the rest of the horizon)."""
+
+    def __init__(self, scenario: Scenario, seed: int, params: NMPCParams | None) -> None:
+        self.env = _env(scenario, seed)
+        self.obs = self.env.unwrapped.engine.obs[0]
+        self.pol = NMPC(self.env, params, oracle=True)
+        self.horizon = scenario.horizon_steps
+        self.steps, self.outside, self.first, self.min_margin = 0, 0, None, math.inf
+        self.taus: list[np.ndarray] = []
+        self.budget_from: float | None = None
+
+    def advance(self, n: int, progress=None) -> None:
+        for _ in range(min(n, self.horizon - self.steps)):
+            a, _ = self.pol.predict(self.obs)
+            self.obs, _, _, _, info = self.env.step(a)
+            self.steps += 1
+            self.taus.append(info["tau"])
+            self.min_margin = min(self.min_margin, float(np.min(info["margin"])))
+            if info["violation"]:
+                self.outside += 1
+                if self.first is None:
+                    self.first = float(info["t"])
+            if progress is not None:
+                progress(1)
+
+    def rebudget(self, max_iter: int, max_cpu_time: float) -> None:
+        """Solve on a smaller budget from now on (same problem, so the warm start still fits)."""
+        p = self.pol.params
+        self.pol.params = replace(p, max_iter=min(p.max_iter, max_iter), max_cpu_time=min(p.max_cpu_time, max_cpu_time))
+        self.pol._problems.clear()
+        self.budget_from = self.steps * float(self.env.unwrapped.scenario.dt)
+
+    def result(self) -> dict[str, Any]:
+        self.env.close()
+        return {
+            "steps": self.steps, "steps_outside": self.outside, "first_violation": self.first,
+            "min_margin": self.min_margin, "max_abs_tau": np.abs(np.asarray(self.taus)).max(axis=0).tolist(),
+            "fallbacks": self.pol.n_fallbacks, "solve_time": self.pol.solve_time_stats(),
+            "reduced_budget_from": self.budget_from, "tau": np.asarray(self.taus),
+        }  # fmt: skip
+
+
 def oracle_rollout(scenario: Scenario, seed: int, *, params: NMPCParams | None = None, max_steps: int | None = None,
                    progress=None) -> dict[str, Any]:  # fmt: skip
     """Evidence (b): ``NMPC(oracle=True)`` over the horizon; the applied inputs are kept for (c)."""
-    env = _env(scenario, seed)
-    obs = env.unwrapped.engine.obs[0]
-    pol = NMPC(env, params, oracle=True)
-    steps = scenario.horizon_steps if max_steps is None else min(max_steps, scenario.horizon_steps)
-    outside, first, min_margin, taus = 0, None, math.inf, []
-    for _ in range(steps):
-        a, _ = pol.predict(obs)
-        obs, _, _, _, info = env.step(a)
-        taus.append(info["tau"])
-        min_margin = min(min_margin, float(np.min(info["margin"])))
-        if info["violation"]:
-            outside += 1
-            if first is None:
-                first = float(info["t"])
-        if progress is not None:
-            progress(1)
-    env.close()
-    st = pol.solve_time_stats()
-    return {
-        "steps": steps, "steps_outside": outside, "first_violation": first, "min_margin": min_margin,
-        "max_abs_tau": np.abs(np.asarray(taus)).max(axis=0).tolist(), "fallbacks": pol.n_fallbacks,
-        "solve_time": st, "tau": np.asarray(taus),
-    }  # fmt: skip
+    run = _OracleRun(scenario, seed, params)
+    run.advance(scenario.horizon_steps if max_steps is None else max_steps, progress)
+    return run.result()
 
 
 # -- (c) the certificate ---------------------------------------------------------------------------
@@ -301,16 +335,28 @@ def assess(scenario: Scenario | str, seeds: Sequence[int], *, params: NMPCParams
         t0 = time.perf_counter()
         needs = steady_needs(sc, seed, t_from=min(10.0, sc.horizon))
         bar = _Progress(f"{sc.name} seed {seed}: oracle", sc.horizon_steps, enabled=progress)
-        orc = oracle_rollout(sc, seed, params=params, progress=bar)
-        bar.close()
+        run = _OracleRun(sc, seed, params)
+        # The first seconds first: an early violation asks for a certificate, and a certified
+        # scenario's remaining rollout runs on a small budget (see INFEASIBLE_BUDGET).
+        run.advance(int(round(CERT_MAX_WINDOW / sc.dt)), bar)
         cert = None
-        if orc["first_violation"] is not None and orc["first_violation"] <= CERT_MAX_WINDOW:
-            window = min(CERT_MAX_WINDOW, orc["first_violation"] + 1.0)
-            if progress:
-                print(f"{sc.name} seed {seed}: certificate over [0, {window:g}] s", file=sys.stderr, flush=True)
-            c = certificate(sc, seed, window, guesses=[orc["tau"]])
+        if run.first is not None and run.first <= CERT_MAX_WINDOW:
+            # The shortest window past the first violation that certifies: an infeasible prefix makes
+            # the episode infeasible, and a short window is the easier problem for the solver.
+            for extra in CERT_EXTENSIONS:
+                window = min(CERT_MAX_WINDOW, run.first + extra)
+                if progress:
+                    print(f"{sc.name} seed {seed}: certificate over [0, {window:g}] s", file=sys.stderr, flush=True)
+                c = certificate(sc, seed, window, guesses=[np.asarray(run.taus)])
+                if c.certified or window >= CERT_MAX_WINDOW:
+                    break
             cert = {"window": c.window, "least_violation": list(c.least_violation), "statuses": list(c.statuses),
                     "certified": c.certified}  # fmt: skip
+            if c.certified:
+                run.rebudget(*INFEASIBLE_BUDGET)
+        run.advance(sc.horizon_steps, bar)
+        bar.close()
+        orc = run.result()
         orc = {k: v for k, v in orc.items() if k != "tau"}
         per_seed.append({"seed": seed, "needs": needs, "oracle": orc, "certificate": cert,
                          "wall_s": time.perf_counter() - t0})  # fmt: skip

@@ -86,7 +86,10 @@ class NMPCParams:
     tighten: float = 0.05  # δ: the predicted margin (as the env reports it) is kept at or above δ
     observer_time_constant: float = 0.5  # s, T_obs (honest variant)
     max_iter: int = 300  # IPOPT iterations; a cold start from a hard state may need a few hundred
-    max_cpu_time: float = 5.0  # s of CPU time; IPOPT stops there and the solve counts as failed
+    # s of CPU time; IPOPT stops there and the solve counts as failed.  Five MPC periods: a feasible
+    # solve takes a fraction of one, and where no input keeps the band the minimum-violation
+    # problem may not converge at all, so a longer wait buys nothing.
+    max_cpu_time: float = 0.5
     tol: float = 1e-6
 
     def __post_init__(self) -> None:

@@ -143,3 +143,21 @@ def test_verdict_rules():
     assert verdict([cert, cert]) == "infeasible"
     assert verdict([held, cert]) == "unclear"
     assert verdict([open_, cert]) == "unclear"
+
+
+def test_assess_certifies_an_infeasible_scenario_and_budgets_the_rest():
+    """The verdict's order of evidence: the oracle's first seconds leave paper-saturated's band,
+    the certificate over [0, t_first + 1] s proves no input keeps it inside, so the verdict is
+    infeasible, and the rollout after the first 4 s runs on the reduced budget."""
+    from dataclasses import replace
+
+    from baselines.feasibility import CERT_MAX_WINDOW, INFEASIBLE_BUDGET, assess
+
+    sc = replace(get_scenario("paper-saturated"), horizon=CERT_MAX_WINDOW + 0.4)
+    r = assess(sc, [1_000_000_000], params=NMPCParams(horizon=10, max_iter=30), progress=False)
+    seed = r["per_seed"][0]
+    assert r["verdict"] == "infeasible"
+    assert seed["certificate"]["certified"] and min(seed["certificate"]["least_violation"]) > 0.1
+    assert seed["oracle"]["steps"] == sc.horizon_steps and seed["oracle"]["steps_outside"] > 0
+    assert seed["oracle"]["reduced_budget_from"] == pytest.approx(CERT_MAX_WINDOW)
+    assert INFEASIBLE_BUDGET[1] < NMPCParams().max_cpu_time
