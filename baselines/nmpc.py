@@ -91,6 +91,12 @@ class NMPCParams:
     # problem may not converge at all, so a longer wait buys nothing.
     max_cpu_time: float = 0.5
     tol: float = 1e-6
+    # "ipopt": every call solved to convergence.  "rti": the real-time iteration of
+    # baselines.nmpc_rt, one Gauss-Newton SQP step per call from the shifted last solution (the
+    # first call of an episode still solved by IPOPT); a few ms instead of tens, the plan one step
+    # behind the exact optimum.
+    solver: str = "ipopt"
+    rti_damping: float = 0.1  # Levenberg-Marquardt term of the RTI's QP (its inputs scaled by the cap)
 
     def __post_init__(self) -> None:
         o = "NMPCParams"
@@ -100,6 +106,9 @@ class NMPCParams:
                 raise ValueError(f"{o}.{n} must be an int >= 1, got {v!r}")
         for n in ("period", "observer_time_constant", "max_cpu_time", "tol", "slack_l1"):
             _v.positive(o, n, getattr(self, n))
+        if self.solver not in ("ipopt", "rti"):
+            raise ValueError(f"{o}.solver must be 'ipopt' or 'rti', got {self.solver!r}")
+        _v.positive(o, "rti_damping", self.rti_damping, allow_zero=True)
         for n in ("q_position", "q_heading", "q_course", "q_terminal", "r_effort", "r_rate", "slack_l2"):
             _v.positive(o, n, getattr(self, n), allow_zero=True)
         t = _v.finite(o, "tighten", self.tighten)
@@ -152,6 +161,7 @@ class _Problem:
         self.lbg = np.zeros(12 * N)
         self.ubg = np.tile(np.r_[np.zeros(6), np.full(6, np.inf)], N)
         nlp = {"x": w_all, "p": par, "f": J, "g": ca.vertcat(*g)}
+        self.nlp = nlp  # the symbolic problem, for solvers other than IPOPT (baselines.nmpc_rt)
         opts = {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
             "ipopt.max_iter": p.max_iter, "ipopt.max_cpu_time": p.max_cpu_time, "ipopt.tol": p.tol,
@@ -284,6 +294,7 @@ class NMPC:
         self._read = make_reader(env)
         self._truth = _privileged(env) if oracle else None
         self._problems: dict[tuple[float, int], _Problem] = {}
+        self._rti: dict[tuple[float, int], Any] = {}  # the real-time iteration's solver per problem
         self._scenarios: list[Scenario] | None = None
         self.solve_times: list[float] = []  # every solve of this policy, s
         self.status_log: list[str] = []  # every solve's return status
@@ -405,11 +416,16 @@ class NMPC:
             args = warm
         start = time.perf_counter()
         try:
-            sol = prob.solver(p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg, **args)
-            status = prob.solver.stats().get("return_status", "")
-            ok = bool(prob.solver.stats().get("success", False))
-            w = np.asarray(sol["x"]).ravel()
-            ok = ok and bool(np.isfinite(w).all())
+            if self.params.solver == "rti" and warm is not None:  # one SQP step (baselines.nmpc_rt)
+                from baselines.nmpc_rt import rti_solve
+
+                ok, status, w, sol = rti_solve(self, prob, par, lbx, ubx, warm["x0"])
+            else:
+                sol = prob.solver(p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg, **args)
+                status = prob.solver.stats().get("return_status", "")
+                ok = bool(prob.solver.stats().get("success", False))
+                w = np.asarray(sol["x"]).ravel()
+                ok = ok and bool(np.isfinite(w).all())
         except RuntimeError as exc:  # CasADi raises on evaluation errors inside the solver
             ok, status, w, sol = False, f"error: {exc}".splitlines()[0][:120], None, None
         elapsed = time.perf_counter() - start
@@ -426,9 +442,10 @@ class NMPC:
             self.fallback[i] = False
             self.slack[i] = float(S.max())
             # Warm start of the next solve: the primal solution shifted by one interval (last
-            # repeated) and the multipliers as they are.
-            self.warm[i] = {"x0": _shift(prob, w), "lam_x0": np.asarray(sol["lam_x"]).ravel(),
-                            "lam_g0": np.asarray(sol["lam_g"]).ravel()}  # fmt: skip
+            # repeated) and the multipliers as they are (the real-time iteration keeps none).
+            self.warm[i] = {"x0": _shift(prob, w)}
+            if sol is not None:
+                self.warm[i].update(lam_x0=np.asarray(sol["lam_x"]).ravel(), lam_g0=np.asarray(sol["lam_g"]).ravel())
         else:
             self.n_fallbacks += 1
             self.fallback[i] = True
@@ -493,9 +510,9 @@ class NMPC:
     @property
     def diagnostics(self) -> dict[str, Any]:
         """Of the last call: ``tau`` (N, 2), ``fallback`` (N,) whether the last solve failed and
-        the shifted plan was used, ``status`` (IPOPT's return status), ``solve_time`` (s),
-        ``max_slack`` (largest band slack of the last plan; > 0: the plan leaves the tightened
-        band), ``d_hat`` (N, 3) the observer's load estimate (honest variant)."""
+        the shifted plan was used, ``status`` (IPOPT's return status, or the real-time step's),
+        ``solve_time`` (s), ``max_slack`` (largest band slack of the last plan; > 0: the plan
+        leaves the tightened band), ``d_hat`` (N, 3) the observer's load estimate (honest variant)."""
         if self._n == 0:
             return {}
         return {
