@@ -351,6 +351,10 @@ class NMPC:
         key = (h, self.params.substeps)
         if key not in self._problems:
             self._problems[key] = _Problem(h, self.params)
+            if self.params.solver == "rti":  # built with the problem, not inside the first real-time call
+                from baselines.nmpc_rt import rti_solver
+
+                rti_solver(self, self._problems[key])
         return self._problems[key]
 
     # -- the observer (honest variant) -------------------------------------------------------------

@@ -49,7 +49,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sps
 
-__all__ = ["RTISolver", "RTIResult", "rti_solve"]
+__all__ = ["RTISolver", "RTIResult", "rti_solver", "rti_solve"]
 
 _BIG = 1e20  # stands for an infinite bound in the QP (qpOASES' own infinity)
 
@@ -334,12 +334,17 @@ class RTISolver:
         return res
 
 
-def rti_solve(mpc, prob, par, lbx, ubx, guess):
-    """One real-time step for :class:`baselines.nmpc.NMPC` (its ``solver="rti"``): ``(ok, status,
-    w, None)`` in the form of its IPOPT path; the solver is built once per problem and kept."""
+def rti_solver(mpc, prob) -> RTISolver:
+    """The real-time solver of ``mpc`` (a :class:`baselines.nmpc.NMPC`) for ``prob``, built once."""
     key = id(prob)
     rt = mpc._rti.get(key)
     if rt is None:
         rt = mpc._rti[key] = RTISolver(prob, damping=mpc.params.rti_damping)
-    res = rt.step(np.asarray(guess, dtype=float), par, lbx, ubx)
+    return rt
+
+
+def rti_solve(mpc, prob, par, lbx, ubx, guess):
+    """One real-time step for :class:`baselines.nmpc.NMPC` (its ``solver="rti"``): ``(ok, status,
+    w, None)`` in the form of its IPOPT path."""
+    res = rti_solver(mpc, prob).step(np.asarray(guess, dtype=float), par, lbx, ubx)
     return res.ok, res.status, (res.w if res.ok else None), None
