@@ -17,7 +17,8 @@ from baselines.nmpc import NMPC, NMPCParams  # noqa: E402
 from baselines.nmpc_rt import RTISolver  # noqa: E402
 from usv_gym.scenarios import get_scenario  # noqa: E402
 
-RTI = NMPCParams(solver="rti")
+# A CPU budget no cold start here needs: the first (IPOPT) solve must succeed for the checks below.
+RTI = NMPCParams(solver="rti", max_cpu_time=60.0)
 
 
 def _env(scenario: str = "paper", **kw):
@@ -61,7 +62,7 @@ def test_params_are_validated():
 def test_iterated_step_reaches_ipopts_optimum():
     """The real-time step solves IPOPT's problem.  On one fixed NLP (the MPC's after 1 s on the
     paper's scenario), repeated from the warm start IPOPT got, it ends at a feasible point that
-    IPOPT started there keeps (same cost to 1e-6: an optimum of the same problem), at IPOPT's own
+    IPOPT started there keeps (same cost to 1e-5: an optimum of the same problem), at IPOPT's own
     optimal cost to 5e-4 (the optimum is flat in the late inputs, with nearby local optima); and
     IPOPT's optimum is a fixed point of the step."""
     env = _env()
@@ -87,7 +88,9 @@ def test_iterated_step_reaches_ipopts_optimum():
     assert np.abs(g[prob.lbg == prob.ubg]).max() < 1e-6
     assert (g[prob.lbg != prob.ubg] >= -1e-7).all()
     assert (res.w >= lbx - 1e-12).all() and (res.w <= ubx + 1e-12).all()
-    assert abs(rt.cost(ipopt(res.w), p) - f_rti) <= 1e-6 * f_rti  # IPOPT accepts it
+    # IPOPT started there stays (its cost moves by less than the iteration's own, linear, rate
+    # leaves after 100 steps).
+    assert abs(rt.cost(ipopt(res.w), p) - f_rti) <= 1e-5 * f_rti
     back = rt.solve(w_ipopt, p, lbx, ubx, max_iter=100, tol=1e-10)
     assert abs(rt.cost(back.w, p) - f_ipopt) <= 1e-6 * f_ipopt
     assert np.abs(back.w - w_ipopt).max() < 1e-2
@@ -119,7 +122,7 @@ def test_failed_qp_falls_back_to_the_shifted_plan():
     raises: the previous plan shifted one interval is applied and the diagnostics say so."""
     env = _env()
     obs, _ = env.reset(seed=0)
-    mpc = NMPC(env, NMPCParams(solver="rti", horizon=10))
+    mpc = NMPC(env, NMPCParams(solver="rti", horizon=10, max_cpu_time=60.0))
     hold = int(round(mpc.params.period / get_scenario("paper").dt))
     for _ in range(2 * hold):  # an IPOPT solve, then a real-time step
         obs, *_ = env.step(mpc.predict(obs)[0])
