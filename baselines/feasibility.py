@@ -203,7 +203,13 @@ class _OracleRun:
     def rebudget(self, max_iter: int, max_cpu_time: float) -> None:
         """Solve on a smaller budget from now on (same problem, so the warm start still fits)."""
         p = self.pol.params
-        self.pol.params = replace(p, max_iter=min(p.max_iter, max_iter), max_cpu_time=min(p.max_cpu_time, max_cpu_time))
+        it, cpu = min(p.max_iter, max_iter), min(p.max_cpu_time, max_cpu_time)
+        self.pol.params = replace(
+            p,
+            max_iter=it,
+            max_cpu_time=cpu,
+            violated_budget=(min(it, p.violated_budget[0]), min(cpu, p.violated_budget[1])),
+        )
         self.pol._problems.clear()
         self.budget_from = self.steps * float(self.env.unwrapped.scenario.dt)
 

@@ -32,7 +32,8 @@ measurement, the applied ``τ`` and ``τ̂_w``; the estimate moves by ``M (ν_k 
 first-order lag of time constant ``T_obs`` on the lumped disturbance (load plus model error).
 
 A failed or slow solve (IPOPT's status not a success, or over ``max_cpu_time`` of CPU time, a
-deterministic iteration cap ``max_iter`` otherwise bounding the work) never raises: the
+deterministic iteration cap ``max_iter`` otherwise bounding the work; after a plan that left the
+tightened band, on the smaller ``violated_budget``) never raises: the
 previous plan shifted by one interval is applied instead and ``diagnostics["fallback"]`` says so.
 Every solve's wall time is kept in :attr:`NMPC.solve_times`.
 """
@@ -57,6 +58,9 @@ from usv_gym.dynamics import rk4_period
 from usv_gym.scenarios import Scenario
 
 __all__ = ["NMPCParams", "NMPC"]
+
+#: A plan whose largest band slack exceeds this leaves the tightened band.
+SLACK_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -86,10 +90,10 @@ class NMPCParams:
     tighten: float = 0.05  # δ: the predicted margin (as the env reports it) is kept at or above δ
     observer_time_constant: float = 0.5  # s, T_obs (honest variant)
     max_iter: int = 300  # IPOPT iterations; a cold start from a hard state may need a few hundred
-    # s of CPU time; IPOPT stops there and the solve counts as failed.  Five MPC periods: a feasible
-    # solve takes a fraction of one, and where no input keeps the band the minimum-violation
-    # problem may not converge at all, so a longer wait buys nothing.
-    max_cpu_time: float = 0.5
+    max_cpu_time: float = 5.0  # s of CPU time; IPOPT stops there and the solve counts as failed
+    # (IPOPT iterations, CPU s) of a solve started while the last plan left the tightened band: that
+    # minimum-violation problem often does not converge at all, so a long wait buys nothing.
+    violated_budget: tuple[int, float] = (60, 0.3)
     tol: float = 1e-6
     # "ipopt": every call solved to convergence.  "rti": the real-time iteration of
     # baselines.nmpc_rt, one Gauss-Newton SQP step per call from the shifted last solution (the
@@ -111,6 +115,10 @@ class NMPCParams:
         _v.positive(o, "rti_damping", self.rti_damping, allow_zero=True)
         for n in ("q_position", "q_heading", "q_course", "q_terminal", "r_effort", "r_rate", "slack_l2"):
             _v.positive(o, n, getattr(self, n), allow_zero=True)
+        vb = self.violated_budget
+        if (not isinstance(vb, tuple) or len(vb) != 2 or isinstance(vb[0], bool) or not isinstance(vb[0], int)
+                or vb[0] < 1 or not isinstance(vb[1], (int, float)) or not vb[1] > 0):  # fmt: skip
+            raise ValueError(f"{o}.violated_budget must be (iterations >= 1, CPU seconds > 0), got {vb!r}")
         t = _v.finite(o, "tighten", self.tighten)
         if not 0.0 <= t < 1.0:
             raise ValueError(f"{o}.tighten must be in [0, 1), got {self.tighten!r}")
@@ -170,6 +178,9 @@ class _Problem:
             "ipopt.mu_init": 1e-3,
         }  # fmt: skip
         self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        short = {**opts, "ipopt.max_iter": min(p.max_iter, p.violated_budget[0]),
+                 "ipopt.max_cpu_time": min(p.max_cpu_time, float(p.violated_budget[1]))}  # fmt: skip
+        self.solver_violated = ca.nlpsol("nmpc_violated", "ipopt", nlp, short)
         # Variable bounds: the inputs by the actuator (filled per call), the states free, s >= 0.
         self.lbx = np.concatenate([np.full(2 * N, -np.inf), np.full(6 * N, -np.inf), np.zeros(3 * N)])
         self.ubx = np.full(self.n_w, np.inf)
@@ -418,6 +429,9 @@ class NMPC:
             args = {"x0": np.concatenate([U0.ravel(), X0.ravel(), S0.ravel()])}
         else:
             args = warm
+        # The last plan left the tightened band: this solve is a minimum-violation problem, on the
+        # smaller budget.
+        solver = prob.solver_violated if self.slack[i] > SLACK_TOL else prob.solver
         start = time.perf_counter()
         try:
             if self.params.solver == "rti" and warm is not None:  # one SQP step (baselines.nmpc_rt)
@@ -425,9 +439,9 @@ class NMPC:
 
                 ok, status, w, sol = rti_solve(self, prob, par, lbx, ubx, warm["x0"])
             else:
-                sol = prob.solver(p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg, **args)
-                status = prob.solver.stats().get("return_status", "")
-                ok = bool(prob.solver.stats().get("success", False))
+                sol = solver(p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg, **args)
+                status = solver.stats().get("return_status", "")
+                ok = bool(solver.stats().get("success", False))
                 w = np.asarray(sol["x"]).ravel()
                 ok = ok and bool(np.isfinite(w).all())
         except RuntimeError as exc:  # CasADi raises on evaluation errors inside the solver

@@ -21,7 +21,16 @@ def _env(scenario: str = "paper", **kw):
 
 def test_params_are_validated():
     """Bad parameters fail at construction with the field and the value."""
-    for bad in ({"horizon": 0}, {"period": -0.1}, {"tighten": 1.0}, {"max_iter": 0}, {"q_course": np.nan}):
+    for bad in (
+        {"horizon": 0},
+        {"period": -0.1},
+        {"tighten": 1.0},
+        {"max_iter": 0},
+        {"q_course": np.nan},
+        {"violated_budget": (0, 0.3)},
+        {"violated_budget": (60, -1.0)},
+        {"violated_budget": 60},
+    ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             NMPCParams(**bad)
     with pytest.raises(ValueError, match="oracle"):
@@ -161,3 +170,24 @@ def test_assess_certifies_an_infeasible_scenario_and_budgets_the_rest():
     assert seed["oracle"]["steps"] == sc.horizon_steps and seed["oracle"]["steps_outside"] > 0
     assert seed["oracle"]["reduced_budget_from"] == pytest.approx(CERT_MAX_WINDOW)
     assert INFEASIBLE_BUDGET[1] < NMPCParams().max_cpu_time
+
+
+def test_a_plan_outside_the_band_puts_the_next_solve_on_the_small_budget():
+    """After a plan that leaves the tightened band (slack > 0) the next solve is a
+    minimum-violation problem and runs on ``violated_budget``: with one iteration it cannot
+    converge, so it is flagged and the shifted plan is applied."""
+    from baselines.nmpc import SLACK_TOL
+
+    env = _env("paper-saturated")
+    obs, _ = env.reset(seed=1_000_000_000)
+    mpc = NMPC(env, NMPCParams(horizon=10, violated_budget=(1, 0.3)))
+    for _ in range(200):
+        outside_before = mpc._n and mpc.slack[0] > SLACK_TOL
+        solves_before = mpc.n_solves
+        obs, *_ = env.step(mpc.predict(obs)[0])
+        if outside_before and mpc.n_solves > solves_before:
+            assert mpc.last_status[0] == "Maximum_Iterations_Exceeded"
+            assert mpc.diagnostics["fallback"][0]
+            break
+    else:
+        pytest.fail("the plan never left the band on paper-saturated")
