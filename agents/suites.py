@@ -123,8 +123,8 @@ FEASIBILITY_FILES = (RESULTS / "feasibility" / "feasibility.json", RESULTS / "fe
 
 
 def verdicts(feasibility_json: str | Path | Sequence[str | Path] | None = None) -> dict[str, str]:
-    """``{name: verdict}`` for every case and every benchmark scenario a suite names: the
-    feasibility tool's verdict where a JSON has one (keyed by scenario name, with a ``verdict``
+    """``{name: verdict}`` for every case, every benchmark scenario a suite names and every
+    scenario the files assess: the feasibility tool's verdict where a JSON has one (keyed by scenario name, with a ``verdict``
     entry; a later file wins), else ``"unverified"``.
 
     ``feasibility_json``: one file or several; ``None`` reads the shipped results
@@ -144,7 +144,7 @@ def verdicts(feasibility_json: str | Path | Sequence[str | Path] | None = None) 
             if isinstance(v, dict) and "verdict" in v:
                 found[k] = str(v["verdict"])
     names = [*CASES, *(n for s in SUITES.values() for n in s if n not in CASES)]
-    return {n: found.get(n, "unverified") for n in names}
+    return {**{n: found.get(n, "unverified") for n in names}, **found}
 
 
 def assess_cases(out: str | Path, names: Sequence[str], seeds: Sequence[int], *, progress: bool = False,

@@ -66,8 +66,10 @@ def test_verdicts_merge_files_later_wins_and_default_reads_the_shipped_results(t
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(json.dumps({"lab-fast": {"verdict": "feasible"}, "paper-6x": {"verdict": "unclear"}}))
     b.write_text(json.dumps({"paper-6x": {"verdict": "infeasible"}}))
+    b.write_text(json.dumps({"paper-6x": {"verdict": "infeasible"}, "paper-2x": {"verdict": "unclear"}}))
     v = verdicts([a, b])
     assert (v["lab-fast"], v["paper-6x"], v["lab-slow-line"]) == ("feasible", "infeasible", "unverified")
+    assert v["paper-2x"] == "unclear"  # a benchmark scenario no suite names keeps its verdict
     assert verdicts() == verdicts([f for f in FEASIBILITY_FILES if f.exists()])
 
 
