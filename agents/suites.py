@@ -124,8 +124,8 @@ FEASIBILITY_FILES = (RESULTS / "feasibility" / "feasibility.json", RESULTS / "fe
 
 def verdicts(feasibility_json: str | Path | Sequence[str | Path] | None = None) -> dict[str, str]:
     """``{name: verdict}`` for every case, every benchmark scenario a suite names and every
-    scenario the files assess: the feasibility tool's verdict where a JSON has one (keyed by scenario name, with a ``verdict``
-    entry; a later file wins), else ``"unverified"``.
+    scenario the files assess: the feasibility tool's verdict where a JSON has one (keyed by
+    scenario name, with a ``verdict`` entry; a later file wins), else ``"unverified"``.
 
     ``feasibility_json``: one file or several; ``None`` reads the shipped results
     (:data:`FEASIBILITY_FILES`, those that exist); ``[]`` reads nothing.
