@@ -127,6 +127,14 @@ def _within(a: float, b: float, rel: float = 0.05) -> bool:
     return abs(a - b) <= rel * abs(b) if b != 0 else a == 0
 
 
+def _verdict(ok: bool, ipopt: dict[str, Any], rti: dict[str, Any]) -> str:
+    if ok:
+        return "yes"
+    if rti["outside"] <= ipopt["outside"] and rti["cost"] <= ipopt["cost"]:
+        return "no (real-time fewer steps outside)"
+    return "no (real-time more steps outside)"
+
+
 def _spread(v: list[float]) -> str:
     return f"{min(v):.2f} / {float(np.median(v)):.2f} / {max(v):.2f}"
 
@@ -176,7 +184,7 @@ def _cells_md(cells: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
         verdict[scen] = {"seeds": seeds, "within_5pct": ok, **{m: agg[m] for m in MODES}}
         lines.append(f"| {scen} | {len(seeds)} | {a['cost']:.4g} | {b['cost']:.4g} | {a['outside']} | {b['outside']} "
                      f"| {a['violated']} | {b['violated']} | {a['margin']:.3f} | {b['margin']:.3f} "
-                     f"| {a['fallbacks']} | {b['fallbacks']} | {'yes' if ok else 'no'} |")  # fmt: skip
+                     f"| {a['fallbacks']} | {b['fallbacks']} | {_verdict(ok, a, b)} |")  # fmt: skip
     return lines, verdict
 
 

@@ -3,6 +3,8 @@ fallback and its interface."""
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -162,3 +164,24 @@ def test_vecenv_gives_the_single_envs_actions():
         obs_v, _, _, _ = venv.step(act_v)
         start[:] = False
     assert mpc_v.n_solves == 6 and mpc_v.status_log.count("RTI step") == 4
+
+
+def test_bench_report_compares_the_modes(tmp_path):
+    """The bench's summary: a scenario where the two modes' episode cost and steps outside agree
+    within 5 % reads "yes"; one where the real-time mode leaves the band more reads so."""
+    from baselines import nmpc_bench as nb
+
+    def cell(scen, seed, mode, outside):
+        return {"scenario": scen, "seed": seed, "mode": mode, "seconds": 1.0, "episode_cost": float(outside),
+                "steps_outside": outside, "violated": outside > 0, "min_margin": 0.1, "fallbacks": 0}  # fmt: skip
+
+    (tmp_path / "cells").mkdir()
+    cells = [cell("paper", 1, "ipopt", 100), cell("paper", 1, "rti", 103), cell("paper-4x", 1, "ipopt", 0),
+             cell("paper-4x", 1, "rti", 7)]  # fmt: skip
+    for i, c in enumerate(cells):
+        (tmp_path / "cells" / f"{i}.json").write_text(json.dumps(c))
+    nb.write_report(tmp_path, {"machine": "test"})
+    md = (tmp_path / "nmpc_rt.md").read_text()
+    rows = {line.split(" | ")[0].strip("| "): line for line in md.splitlines() if line.startswith("| paper")}
+    assert rows["paper"].startswith("| paper | 1 | 100 | 103 | 100 | 103 |") and rows["paper"].endswith("| yes |")
+    assert rows["paper-4x"].endswith("| no (real-time more steps outside) |")
