@@ -31,7 +31,7 @@ from usv_gym.disturbances import GaussMarkovDisturbance, PaperDisturbance, WaveD
 from usv_gym.references import FigureEight, PaperLineEllipse, StraightLine
 from usv_gym.scenarios import Scenario, SensorNoise, get_scenario, stressed
 
-__all__ = ["SUITES", "CASES", "FEASIBILITY_FILES", "get_case", "suite", "verdicts", "assess_cases", "main"]
+__all__ = ["SUITES", "CASES", "FEASIBILITY_FILES", "get_case", "suite", "verdicts", "assess_cases", "main", "cli"]
 
 
 def _edge_initial_error(s: Scenario, fraction: float) -> Scenario:
@@ -191,5 +191,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def cli() -> int:
+    """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
+    from usv_gym.cli import run_cli
+
+    return run_cli(main, prog="python -m agents.suites")
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(cli())
