@@ -22,6 +22,7 @@ from usv_gym.disturbances import (
     DK_GAUSS_MARKOV,
     DK_GENERAL,
     DK_NONE,
+    DK_SINE1,
     MAX_SINES,
     DisturbanceState,
     disturbance_kinds,
@@ -30,7 +31,7 @@ from usv_gym.disturbances import (
     gm_advance,
     wave_params,
 )
-from usv_gym.dynamics import rk4_vehicle
+from usv_gym.dynamics import rk4_sine1_pair, rk4_vehicle
 from usv_gym.references import ReferenceValues
 from usv_gym.scenarios import Scenario
 
@@ -197,6 +198,17 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
 
 
 @numba.njit(cache=True)
+def _plant_one(i, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+    """Vehicle ``i``'s state after the period (:func:`usv_gym.dynamics.rk4_vehicle`) into ``xs[i]``."""
+    dp = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+    wv = wave_params(dk[i], i, amp, omega, phase)
+    x = rk4_vehicle(eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2], tau[i, 0], tau[i, 1], t[i], dt[i],
+                    substeps[i], P[i], dk[i], slots[i], dp, wv)  # fmt: skip
+    for j in range(6):
+        xs[i, j] = x[j]
+
+
+@numba.njit(cache=True)
 def engine_step(  # noqa: PLR0913
     action, t, k, eta, nu, eta_m, nu_m, tau, dt, substeps, P, act_scale, act_limit, noise_std,
     dk, slots, G, c, amp, omega, phase, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed,
@@ -212,19 +224,47 @@ def engine_step(  # noqa: PLR0913
     for i in range(action.shape[0]):  # refuse a non-finite action before anything changes
         if active[i] and not (math.isfinite(action[i, 0]) and math.isfinite(action[i, 1])):
             return False
-    for i in range(action.shape[0]):
+    # The plant first, for every vehicle (its RK4 reads only its own row), the paper's load two
+    # vehicles at a time (rk4_sine1_pair); the results wait in ``xs`` for the checks below.
+    n = action.shape[0]
+    xs = np.empty((n, 6))
+    waiting = -1
+    for i in range(n):
         if not active[i]:
             continue
         tu = _clip(action[i, 0], -1.0, 1.0) * act_scale[i, 0]
         tr = _clip(action[i, 1], -1.0, 1.0) * act_scale[i, 1]
-        tu = _clip(tu, -act_limit[i, 0], act_limit[i, 0])
-        tr = _clip(tr, -act_limit[i, 1], act_limit[i, 1])
-        tau[i, 0] = tu
-        tau[i, 1] = tr
-        dp = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-        wv = wave_params(dk[i], i, amp, omega, phase)
-        x = rk4_vehicle(eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2], tu, tr, t[i], dt[i],
-                        substeps[i], P[i], dk[i], slots[i], dp, wv)  # fmt: skip
+        tau[i, 0] = _clip(tu, -act_limit[i, 0], act_limit[i, 0])
+        tau[i, 1] = _clip(tr, -act_limit[i, 1], act_limit[i, 1])
+        if dk[i] != DK_SINE1:
+            _plant_one(i, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+        elif waiting >= 0 and substeps[waiting] == substeps[i]:
+            w = waiting
+            waiting = -1
+            xw, xi = rk4_sine1_pair(
+                (eta[w, 0], eta[w, 1], eta[w, 2], nu[w, 0], nu[w, 1], nu[w, 2]),
+                (eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2]),
+                tau[w, 0], tau[w, 1], tau[i, 0], tau[i, 1], t[w], t[i], dt[w], dt[i], substeps[i], P[w], P[i],
+                disturbance_params(w, G, c, amp, omega, phase, gm_T, gm_b, gm_w),
+                disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w),
+            )  # fmt: skip
+            for j in range(6):
+                xs[w, j] = xw[j]
+                xs[i, j] = xi[j]
+        else:
+            if waiting >= 0:  # a different number of substeps: the waiting vehicle goes alone
+                _plant_one(waiting, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T,
+                           gm_b, gm_w)  # fmt: skip
+            waiting = i
+    if waiting >= 0:
+        _plant_one(waiting, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b,
+                   gm_w)  # fmt: skip
+    for i in range(n):
+        if not active[i]:
+            continue
+        tu = tau[i, 0]
+        tr = tau[i, 1]
+        x = xs[i]
         fault = 0.0
         for j in range(6):
             if not math.isfinite(x[j]):

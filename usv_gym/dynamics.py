@@ -21,13 +21,7 @@ import numba
 import numpy as np
 
 from usv_gym.disturbances import (
-    DK_CONSTANT,
-    DK_GAUSS_MARKOV,
-    DK_GENERAL,
-    DK_NONE,
     DK_SINE1,
-    DK_WAVE,
-    MAX_SINES,
     DisturbanceState,
     disturbance_kinds,
     disturbance_params,
@@ -160,6 +154,10 @@ def expanded_terms(nu: np.ndarray, p: VesselParams) -> ExpandedTerms:
 
 # -- the compiled plant -----------------------------------------------------------------------
 
+# The slot tuple handed to the paper's load in rk4_sine1_pair: never read (the kind is a constant
+# there, so the slot loop is dead code), and one element keeps that dead code small to compile.
+_NO_WAVES = (0.0,)
+
 
 @numba.njit(cache=True)
 def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
@@ -188,93 +186,82 @@ def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
 
 
 @numba.njit(cache=True, inline="always")
-def _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, dp, wv):  # noqa: PLR0913
-    """The RK4 period of :func:`rk4_vehicle` for disturbance kind ``dk``; inlined into each
-    per-kind function below with ``dk`` a literal, so the compiler keeps only that kind's terms."""
-    dt = h / substeps
-    for step in range(substeps):
-        s0 = step * dt
-        t = t0 + s0
-        w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t, s0)
-        a0, a1, a2, a3, a4, a5 = vessel_rates(x2, x3, x4, x5, tu, tr, w0, w1, w2, Pi)
-        w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t + 0.5 * dt, s0 + 0.5 * dt)
-        b0, b1, b2, b3, b4, b5 = vessel_rates(
-            x2 + 0.5 * dt * a2, x3 + 0.5 * dt * a3, x4 + 0.5 * dt * a4, x5 + 0.5 * dt * a5, tu, tr, w0, w1, w2, Pi
-        )
-        c0, c1, c2, c3, c4, c5 = vessel_rates(
-            x2 + 0.5 * dt * b2, x3 + 0.5 * dt * b3, x4 + 0.5 * dt * b4, x5 + 0.5 * dt * b5, tu, tr, w0, w1, w2, Pi
-        )
-        w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t + dt, s0 + dt)
-        d0, d1, d2, d3, d4, d5 = vessel_rates(
-            x2 + dt * c2, x3 + dt * c3, x4 + dt * c4, x5 + dt * c5, tu, tr, w0, w1, w2, Pi
-        )
-        g = dt / 6.0
-        x0 += g * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
-        x1 += g * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
-        x2 += g * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-        x3 += g * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
-        x4 += g * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
-        x5 += g * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
-    return x0, x1, x2, x3, x4, x5
+def _rk4_substep(x0, x1, x2, x3, x4, x5, tu, tr, t0, dt, step, Pi, dk, slots, dp, wv):  # noqa: PLR0913
+    """RK4 substep ``step`` (of length ``dt``, from ``t0 + step * dt``) of :func:`rk4_vehicle`,
+    with the disturbance of kind ``dk`` in every stage."""
+    s0 = step * dt
+    t = t0 + s0
+    w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t, s0)
+    a0, a1, a2, a3, a4, a5 = vessel_rates(x2, x3, x4, x5, tu, tr, w0, w1, w2, Pi)
+    w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t + 0.5 * dt, s0 + 0.5 * dt)
+    b0, b1, b2, b3, b4, b5 = vessel_rates(
+        x2 + 0.5 * dt * a2, x3 + 0.5 * dt * a3, x4 + 0.5 * dt * a4, x5 + 0.5 * dt * a5, tu, tr, w0, w1, w2, Pi
+    )
+    c0, c1, c2, c3, c4, c5 = vessel_rates(
+        x2 + 0.5 * dt * b2, x3 + 0.5 * dt * b3, x4 + 0.5 * dt * b4, x5 + 0.5 * dt * b5, tu, tr, w0, w1, w2, Pi
+    )
+    w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t + dt, s0 + dt)
+    d0, d1, d2, d3, d4, d5 = vessel_rates(
+        x2 + dt * c2, x3 + dt * c3, x4 + dt * c4, x5 + dt * c5, tu, tr, w0, w1, w2, Pi
+    )
+    g = dt / 6.0
+    return (
+        x0 + g * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+        x1 + g * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+        x2 + g * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+        x3 + g * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+        x4 + g * (a4 + 2.0 * b4 + 2.0 * c4 + d4),
+        x5 + g * (a5 + 2.0 * b5 + 2.0 * c5 + d5),
+    )
 
 
-_NO_WAVES = (0.0,) * (9 * MAX_SINES)  # the slot tuple of the kinds without waves (never read)
-
-# One compiled RK4 per disturbance kind (the kind a constant, so each holds only its terms and
-# the wave-free kinds never touch the slot tuple); rk4_vehicle picks one per vehicle and period.
-
-
-@numba.njit(cache=True, inline="always")
-def _rk4_none(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp):  # noqa: PLR0913
-    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_NONE, 0, dp, _NO_WAVES)
-
-
-@numba.njit(cache=True, inline="always")
-def _rk4_constant(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp):  # noqa: PLR0913
-    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_CONSTANT, 0, dp, _NO_WAVES)
-
-
-@numba.njit(cache=True, inline="always")
-def _rk4_sine1(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp):  # noqa: PLR0913
-    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_SINE1, 0, dp, _NO_WAVES)
-
-
-@numba.njit(cache=True, inline="always")
-def _rk4_gauss_markov(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp):  # noqa: PLR0913
-    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_GAUSS_MARKOV, 0, dp, _NO_WAVES)
-
-
-@numba.njit(cache=True, inline="always")
-def _rk4_wave(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, slots, dp, wv):  # noqa: PLR0913
-    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_WAVE, slots, dp, wv)
-
-
-@numba.njit(cache=True, inline="always")
-def _rk4_general(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, slots, dp, wv):  # noqa: PLR0913
-    return _rk4_kind(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, DK_GENERAL, slots, dp, wv)
-
-
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def rk4_vehicle(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, dp, wv):  # noqa: PLR0913
     """A vehicle's state ``[η, ν]`` after one period ``h``: ``substeps`` RK4 steps, as a tuple.
 
     ``τ`` is held (zero-order hold); the disturbance (kind ``dk`` with ``slots`` sinusoid slots,
     :func:`usv_gym.disturbances.disturbance_kinds`, terms ``dp`` and ``wv`` from
     :func:`~usv_gym.disturbances.disturbance_params` and :func:`~usv_gym.disturbances.wave_params`)
-    is evaluated at every RK4 stage time by the integrator compiled for that kind.  The stages
-    live in registers: nothing is read from or written to memory until the period is done.
+    is evaluated at every RK4 stage time.  The stages live in registers: nothing is read from or
+    written to memory until the period is done.
     """
-    if dk == DK_SINE1:
-        return _rk4_sine1(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp)
-    if dk == DK_NONE:
-        return _rk4_none(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp)
-    if dk == DK_CONSTANT:
-        return _rk4_constant(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp)
-    if dk == DK_GAUSS_MARKOV:
-        return _rk4_gauss_markov(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dp)
-    if dk == DK_WAVE:
-        return _rk4_wave(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, slots, dp, wv)
-    return _rk4_general(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, slots, dp, wv)
+    dt = h / substeps
+    for step in range(substeps):
+        x0, x1, x2, x3, x4, x5 = _rk4_substep(x0, x1, x2, x3, x4, x5, tu, tr, t0, dt, step, Pi, dk, slots, dp, wv)
+    return x0, x1, x2, x3, x4, x5
+
+
+@numba.njit(cache=True)
+def rk4_sine1_pair(xa, xb, tua, tra, tub, trb, t0a, t0b, h_a, h_b, substeps, Pa, Pb, dpa, dpb):  # noqa: PLR0913
+    """:func:`rk4_vehicle` of two vehicles under the paper's load (kind ``DK_SINE1``, the same
+    number of substeps) at once, substep for substep: each RK4 stage is a chain of dependent
+    operations, and two independent chains side by side let the processor overlap them.  Each
+    state sees exactly the operations of :func:`rk4_vehicle`, so the numbers are the same.
+    ``xa``, ``xb`` are 6-tuples ``(η, ν)``; returns the two new 6-tuples."""
+    dta = h_a / substeps
+    dtb = h_b / substeps
+    a0, a1, a2, a3, a4, a5 = xa
+    b0, b1, b2, b3, b4, b5 = xb
+    for step in range(substeps):
+        a0, a1, a2, a3, a4, a5 = _rk4_substep(a0, a1, a2, a3, a4, a5, tua, tra, t0a, dta, step, Pa, DK_SINE1, 0, dpa,
+                                              _NO_WAVES)  # fmt: skip
+        b0, b1, b2, b3, b4, b5 = _rk4_substep(b0, b1, b2, b3, b4, b5, tub, trb, t0b, dtb, step, Pb, DK_SINE1, 0, dpb,
+                                              _NO_WAVES)  # fmt: skip
+    return (a0, a1, a2, a3, a4, a5), (b0, b1, b2, b3, b4, b5)
+
+
+# One compiled RK4 per disturbance kind (the kind a constant, so each holds only its terms and
+# the wave-free kinds never touch the slot tuple); rk4_vehicle picks one per vehicle and period.
+
+
+@numba.njit(cache=True)
+def _plant_vehicle(i, eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+    dp = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+    wv = wave_params(dk[i], i, amp, omega, phase)
+    x = rk4_vehicle(eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2], tau[i, 0], tau[i, 1], t0[i], h,
+                    substeps, P[i], dk[i], slots[i], dp, wv)  # fmt: skip
+    eta[i, 0], eta[i, 1], eta[i, 2] = x[0], x[1], x[2]
+    nu[i, 0], nu[i, 1], nu[i, 2] = x[3], x[4], x[5]
 
 
 @numba.njit(cache=True)
@@ -285,13 +272,28 @@ def plant_kernel(eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, 
     ``(N,)``, ``dk`` and ``slots`` (N,) the disturbance kinds
     (:func:`usv_gym.disturbances.disturbance_kinds`).
     """
+    waiting = -1  # the paper's load two vehicles at a time (rk4_sine1_pair), as the engine does
     for i in range(eta.shape[0]):
-        dp = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-        wv = wave_params(dk[i], i, amp, omega, phase)
-        x = rk4_vehicle(eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2], tau[i, 0], tau[i, 1], t0[i], h,
-                        substeps, P[i], dk[i], slots[i], dp, wv)  # fmt: skip
-        eta[i, 0], eta[i, 1], eta[i, 2] = x[0], x[1], x[2]
-        nu[i, 0], nu[i, 1], nu[i, 2] = x[3], x[4], x[5]
+        if dk[i] == DK_SINE1 and waiting < 0:
+            waiting = i
+            continue
+        if dk[i] == DK_SINE1:
+            w = waiting
+            waiting = -1
+            xw, xi = rk4_sine1_pair(
+                (eta[w, 0], eta[w, 1], eta[w, 2], nu[w, 0], nu[w, 1], nu[w, 2]),
+                (eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2]),
+                tau[w, 0], tau[w, 1], tau[i, 0], tau[i, 1], t0[w], t0[i], h, h, substeps, P[w], P[i],
+                disturbance_params(w, G, c, amp, omega, phase, gm_T, gm_b, gm_w),
+                disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w),
+            )  # fmt: skip
+            eta[w, 0], eta[w, 1], eta[w, 2], nu[w, 0], nu[w, 1], nu[w, 2] = xw
+            eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2] = xi
+            continue
+        _plant_vehicle(i, eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+    if waiting >= 0:
+        _plant_vehicle(waiting, eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b,
+                       gm_w)  # fmt: skip
 
 
 def rk4_period(

@@ -323,8 +323,8 @@ def test_specialised_equals_general_form(case):
 
 @pytest.mark.parametrize("case", [*range(len(_KIND_CASES)), "general"])
 def test_per_kind_rk4_equals_general_rk4(case):
-    """The plant's RK4 compiled per disturbance kind gives, over many periods with 1 and 4
-    substeps, exactly the state of the RK4 that evaluates the general form in every stage."""
+    """The plant's RK4 with the disturbance evaluated per kind gives, over many periods with 1
+    and 4 substeps, exactly the state of the RK4 that evaluates the general form in every stage."""
     from usv_gym.dynamics import plant_kernel
 
     if case == "general":
@@ -348,3 +348,34 @@ def test_per_kind_rk4_equals_general_rk4(case):
             plant_kernel(eta2, nu2, tau, t0, H, substeps, P, general, general_slots, *args)
         np.testing.assert_array_equal(eta, eta2)
         np.testing.assert_array_equal(nu, nu2)
+
+
+def test_paired_plant_equals_one_vehicle_at_a_time():
+    """Vehicles under the paper's load are integrated two at a time (rk4_sine1_pair): a batch of
+    them, an odd count among other kinds, ends exactly where each vehicle integrated alone does."""
+    from usv_gym.dynamics import plant_kernel
+
+    dists = [PaperDisturbance(), PaperDisturbance(scale=2.0), WaveDisturbance(n_components=3), PaperDisturbance(),
+             ConstantDisturbance(force=(1.0, 0.0, 0.2)), PaperDisturbance(scale=0.5), PaperDisturbance()]  # fmt: skip
+    n = len(dists)
+    st = DisturbanceState.zeros(n)
+    for i, d in enumerate(dists):
+        fill_state(d, st, i, np.random.default_rng(i), PAPER_TABLE1, H)
+    kind, slots = disturbance_kinds(st)
+    assert (kind == DK_SINE1).sum() == 5
+    rng = np.random.default_rng(8)
+    P = np.tile(PAPER_TABLE1.packed(), (n, 1))
+    eta, nu = rng.normal(0.0, 0.5, (n, 3)), rng.normal(0.0, 0.2, (n, 3))
+    alone = [(eta[i : i + 1].copy(), nu[i : i + 1].copy()) for i in range(n)]
+    args = (st.G, st.c, st.amp, st.omega, st.phase, st.gm_T, st.gm_b, st.gm_w)
+    for k in range(30):
+        tau = rng.uniform(-3.0, 3.0, (n, 2))
+        t0 = np.full(n, k * H)
+        plant_kernel(eta, nu, tau, t0, H, 4, P, kind, slots, *args)
+        for i in range(n):
+            sub = tuple(a[i : i + 1] for a in args)
+            plant_kernel(
+                *alone[i], tau[i : i + 1], t0[i : i + 1], H, 4, P[i : i + 1], kind[i : i + 1], slots[i : i + 1], *sub
+            )
+    np.testing.assert_array_equal(eta, np.concatenate([a[0] for a in alone]))
+    np.testing.assert_array_equal(nu, np.concatenate([a[1] for a in alone]))
