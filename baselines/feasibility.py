@@ -208,7 +208,7 @@ class _OracleRun:
             p,
             max_iter=it,
             max_cpu_time=cpu,
-            violated_budget=(min(it, p.violated_budget[0]), min(cpu, p.violated_budget[1])),
+            violated_budget=(it, cpu),
         )
         self.pol._problems.clear()
         self.budget_from = self.steps * float(self.env.unwrapped.scenario.dt)

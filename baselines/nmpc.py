@@ -33,7 +33,7 @@ first-order lag of time constant ``T_obs`` on the lumped disturbance (load plus 
 
 A failed or slow solve (IPOPT's status not a success, or over ``max_cpu_time`` of CPU time, a
 deterministic iteration cap ``max_iter`` otherwise bounding the work; after a plan that left the
-tightened band, on the smaller ``violated_budget``) never raises: the
+tightened band, on ``violated_budget`` if one is set) never raises: the
 previous plan shifted by one interval is applied instead and ``diagnostics["fallback"]`` says so.
 Every solve's wall time is kept in :attr:`NMPC.solve_times`.
 """
@@ -91,9 +91,12 @@ class NMPCParams:
     observer_time_constant: float = 0.5  # s, T_obs (honest variant)
     max_iter: int = 300  # IPOPT iterations; a cold start from a hard state may need a few hundred
     max_cpu_time: float = 5.0  # s of CPU time; IPOPT stops there and the solve counts as failed
-    # (IPOPT iterations, CPU s) of a solve started while the last plan left the tightened band: that
-    # minimum-violation problem often does not converge at all, so a long wait buys nothing.
-    violated_budget: tuple[int, float] = (60, 0.3)
+    # (IPOPT iterations, CPU s) of a solve started while the last plan left the tightened band, or
+    # None: the full budget.  Such a minimum-violation problem often does not converge, so a short
+    # budget saves time where no input can keep the band (the feasibility tool uses one after a
+    # certificate); it is off by default because where recovery is possible the short solves can
+    # keep failing, and a controller that applies its shifted plan over and over never recovers.
+    violated_budget: tuple[int, float] | None = None
     tol: float = 1e-6
     # "ipopt": every call solved to convergence.  "rti": the real-time iteration of
     # baselines.nmpc_rt, one Gauss-Newton SQP step per call from the shifted last solution (the
@@ -116,9 +119,11 @@ class NMPCParams:
         for n in ("q_position", "q_heading", "q_course", "q_terminal", "r_effort", "r_rate", "slack_l2"):
             _v.positive(o, n, getattr(self, n), allow_zero=True)
         vb = self.violated_budget
-        if (not isinstance(vb, tuple) or len(vb) != 2 or isinstance(vb[0], bool) or not isinstance(vb[0], int)
-                or vb[0] < 1 or not isinstance(vb[1], (int, float)) or not vb[1] > 0):  # fmt: skip
-            raise ValueError(f"{o}.violated_budget must be (iterations >= 1, CPU seconds > 0), got {vb!r}")
+        if vb is not None and not (
+            isinstance(vb, tuple) and len(vb) == 2 and isinstance(vb[0], int) and not isinstance(vb[0], bool)
+            and vb[0] >= 1 and isinstance(vb[1], (int, float)) and vb[1] > 0
+        ):  # fmt: skip
+            raise ValueError(f"{o}.violated_budget must be (iterations >= 1, CPU seconds > 0) or None, got {vb!r}")
         t = _v.finite(o, "tighten", self.tighten)
         if not 0.0 <= t < 1.0:
             raise ValueError(f"{o}.tighten must be in [0, 1), got {self.tighten!r}")
@@ -178,9 +183,11 @@ class _Problem:
             "ipopt.mu_init": 1e-3,
         }  # fmt: skip
         self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
-        short = {**opts, "ipopt.max_iter": min(p.max_iter, p.violated_budget[0]),
-                 "ipopt.max_cpu_time": min(p.max_cpu_time, float(p.violated_budget[1]))}  # fmt: skip
-        self.solver_violated = ca.nlpsol("nmpc_violated", "ipopt", nlp, short)
+        self.solver_violated = self.solver
+        if p.violated_budget is not None:
+            short = {**opts, "ipopt.max_iter": min(p.max_iter, p.violated_budget[0]),
+                     "ipopt.max_cpu_time": min(p.max_cpu_time, float(p.violated_budget[1]))}  # fmt: skip
+            self.solver_violated = ca.nlpsol("nmpc_violated", "ipopt", nlp, short)
         # Variable bounds: the inputs by the actuator (filled per call), the states free, s >= 0.
         self.lbx = np.concatenate([np.full(2 * N, -np.inf), np.full(6 * N, -np.inf), np.zeros(3 * N)])
         self.ubx = np.full(self.n_w, np.inf)

@@ -191,3 +191,6 @@ def test_a_plan_outside_the_band_puts_the_next_solve_on_the_small_budget():
             break
     else:
         pytest.fail("the plan never left the band on paper-saturated")
+    # By default there is no short budget: the solve after a plan outside the band is a full one.
+    prob = NMPC(env, NMPCParams(horizon=10))._problem(env.unwrapped.scenario)
+    assert prob.solver_violated is prob.solver
