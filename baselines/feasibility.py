@@ -203,14 +203,10 @@ class _OracleRun:
     def rebudget(self, max_iter: int, max_cpu_time: float) -> None:
         """Solve on a smaller budget from now on (same problem, so the warm start still fits)."""
         p = self.pol.params
-        it, cpu = min(p.max_iter, max_iter), min(p.max_cpu_time, max_cpu_time)
-        self.pol.params = replace(
-            p,
-            max_iter=it,
-            max_cpu_time=cpu,
-            violated_budget=(it, cpu),
+        # A short-budget solve after a plan outside the band (violated_budget) is capped by these too.
+        self.pol.set_params(
+            replace(p, max_iter=min(p.max_iter, max_iter), max_cpu_time=min(p.max_cpu_time, max_cpu_time))
         )
-        self.pol._problems.clear()
         self.budget_from = self.steps * float(self.env.unwrapped.scenario.dt)
 
     def result(self) -> dict[str, Any]:

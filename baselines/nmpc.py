@@ -364,6 +364,22 @@ class NMPC:
             self.fallback[i] = False
             self.slack[i] = 0.0
 
+    def set_params(self, params: NMPCParams) -> None:
+        """Solve with ``params`` from the next MPC call on (e.g. another budget or weights).
+
+        The problems are rebuilt with the new solver settings; plans, warm starts and observer
+        states are kept, so the problem's shape (``horizon``, ``period``, ``substeps``) must stay.
+        """
+        if not isinstance(params, NMPCParams):
+            raise ValueError(f"params must be an NMPCParams, got {params!r}")
+        for n in ("horizon", "period", "substeps"):
+            if getattr(params, n) != getattr(self.params, n):
+                raise ValueError(f"set_params keeps the problem's shape: {n} is {getattr(self.params, n)!r}, "
+                                 f"got {getattr(params, n)!r}")  # fmt: skip
+        self.params = params
+        self._problems.clear()
+        self._rti.clear()
+
     def _problem(self, s: Scenario) -> _Problem:
         h = float(round(self.params.period / s.dt) * s.dt)
         key = (h, self.params.substeps)

@@ -77,8 +77,7 @@ def test_forced_solver_failure_falls_back_to_the_shifted_plan():
     plan = mpc.plan[0].copy()
     assert not mpc.diagnostics["fallback"][0]
     # Make the next solve fail: a CPU budget no solve can meet.
-    mpc._problems.clear()
-    mpc.params = NMPCParams(horizon=10, max_cpu_time=1e-6)
+    mpc.set_params(NMPCParams(horizon=10, max_cpu_time=1e-6))
     for _ in range(mpc.hold[0] - 1):  # between MPC samples: the plan's first input is held
         obs, *_ = env.step(mpc.predict(obs)[0])
     action, _ = mpc.predict(obs)
@@ -194,3 +193,12 @@ def test_a_plan_outside_the_band_puts_the_next_solve_on_the_small_budget():
     # By default there is no short budget: the solve after a plan outside the band is a full one.
     prob = NMPC(env, NMPCParams(horizon=10))._problem(env.unwrapped.scenario)
     assert prob.solver_violated is prob.solver
+
+
+def test_set_params_refuses_another_problem_shape():
+    """New solver settings keep the plans and warm starts, so the problem's shape must stay."""
+    mpc = NMPC(_env(), NMPCParams(horizon=10))
+    with pytest.raises(ValueError, match="horizon"):
+        mpc.set_params(NMPCParams(horizon=12))
+    with pytest.raises(ValueError, match="NMPCParams"):
+        mpc.set_params({"horizon": 10})
