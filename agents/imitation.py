@@ -46,7 +46,13 @@ __all__ = ["DAggerConfig", "Dataset", "PerEnvExpert", "dagger", "train_dagger", 
 class DAggerConfig:
     """``iterations`` rounds of ``steps_per_iteration`` env steps (all envs together); mixing
     ``β_i = beta0 · beta_decay^i``; per round ``epochs`` passes of Adam (``lr``) over the whole
-    aggregated dataset in minibatches of ``batch_size``."""
+    aggregated dataset in minibatches of ``batch_size``.
+
+    ``hold``: the student decides every ``hold`` env periods and holds its action in between
+    (:class:`agents.held.HeldPolicy`), the β coin is tossed at each decision, and only the
+    decision steps are labelled; with the NMPC's hold (its period over the env's, 5 on the lab
+    ship) every label is a fresh solve at the state the student decides on, and no label is an
+    input the expert chose at an earlier state.  1: every step decides and is labelled."""
 
     iterations: int = 10
     steps_per_iteration: int = 20_000
@@ -55,9 +61,10 @@ class DAggerConfig:
     epochs: int = 10
     batch_size: int = 256
     lr: float = 1e-3
+    hold: int = 1
 
     def __post_init__(self) -> None:
-        for n in ("iterations", "steps_per_iteration", "epochs", "batch_size"):
+        for n in ("iterations", "steps_per_iteration", "epochs", "batch_size", "hold"):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"DAggerConfig.{n} must be a positive integer, got {v!r}")
@@ -253,6 +260,8 @@ def dagger(
     obs_norm = norm.reset()
     raw = norm.get_original_obs()
     start = np.ones(n_envs, dtype=bool)
+    count = np.zeros(n_envs, np.int64)  # env steps since each row's episode began
+    held = np.zeros((n_envs, 2), np.float32)
     for it in range(start_iteration, cfg.iterations):
         beta = cfg.beta(it)
         t0 = time.perf_counter()
@@ -260,15 +269,18 @@ def dagger(
         mismatch = []
         for _ in range(n_steps):
             a_exp = np.asarray(expert.predict(raw, episode_start=start)[0], np.float32)
+            count[start] = 0
+            decide = count % cfg.hold == 0  # the rows that choose an action (all of them with hold 1)
             with th.no_grad():
-                a_stu = np.clip(student_actions(model, obs_norm).numpy(), -1.0, 1.0)
-            use_expert = rng.random(n_envs) < beta
-            action = np.where(use_expert[:, None], a_exp, a_stu).astype(np.float32)
-            data.add(raw, a_exp, use_expert, it)
-            mismatch.append(np.mean((a_stu - np.clip(a_exp, -1, 1)) ** 2))
-            obs_norm, _, dones, _ = norm.step(action)
+                a_stu = np.clip(student_actions(model, obs_norm[decide]).numpy(), -1.0, 1.0)
+            use_expert = rng.random(n_envs) < beta  # drawn every step, so hold 1 is the classic loop
+            held[decide] = np.where(use_expert[decide, None], a_exp[decide], a_stu)
+            data.add(raw[decide], a_exp[decide], use_expert[decide], it)
+            mismatch.extend(np.mean((a_stu - np.clip(a_exp[decide], -1, 1)) ** 2, axis=1))
+            obs_norm, _, dones, _ = norm.step(held.copy())
             raw = norm.get_original_obs()
             start = np.asarray(dones, bool)
+            count += 1
         collect = time.perf_counter() - t0
         loss = _fit(model, norm, data, cfg, gen, opt)
         take = getattr(expert, "take_solve_times", None)
@@ -363,7 +375,8 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
         "name": fam.name, "algo": "ppo", "algo_class": "stable_baselines3.ppo.ppo.PPO", "env_id": cfg.env_id,
         "controller": None, "residual_kwargs": {}, "seed": seed, "train_seeds": [seed, seed + cfg.n_envs - 1],
         "eval_seed_range": [seeding.EVAL_SEEDS.start, seeding.EVAL_SEEDS.stop], "trainer": "dagger",
-        "expert": expert_name, "dagger": asdict(dcfg), "timesteps": len(data), "num_timesteps": len(data),
+        "expert": expert_name, "dagger": asdict(dcfg), "action_hold": dcfg.hold,
+        "timesteps": len(data), "num_timesteps": len(data),
         "wall_time_s": sum(s.get("wall_time_s", 0.0) for s in sessions), "sessions": sessions,
         "versions": versions(), "config_path": fam.config, "config": cfg.to_dict(),
         "training_distribution": ek.mix or ek.scenario, "model_file": "model.zip",
@@ -399,9 +412,11 @@ def bench(
             base = make_eval_venv([scen])
             if who == "student":
                 model, env = load_agent(agent_dir, base)
+                carried: list[Any] = [None]  # a held student's schedule (agents.held.HeldPolicy)
 
-                def act(o, s, model=model):
-                    return model.predict(o, deterministic=True)[0]
+                def act(o, s, model=model, carried=carried):
+                    a, carried[0] = model.predict(o, state=carried[0], episode_start=s, deterministic=True)
+                    return a
             else:
                 env = base
                 ctrl = EXPERTS[reference](base)

@@ -7,8 +7,10 @@ file                       what
 =========================  ==================================================================
 ``manifest.json``          format and version, algorithm, policy class and constructor
                            arguments (JSON; classes by name from a fixed allowlist), env id,
-                           base controller and residual settings, observation and action
-                           spaces, package versions, and the SHA-256 and size of every file
+                           base controller and residual settings, the decision period
+                           (``action_hold``: env periods per decision, absent = 1; see
+                           :class:`agents.held.HeldPolicy`), observation and action spaces,
+                           package versions, and the SHA-256 and size of every file
 ``policy.npz``             the policy's weights (``numpy.load(allow_pickle=False)``)
 ``vecnormalize.npz``       the ``VecNormalize`` statistics (mean, var, count of observations
                            and returns); its settings are in the manifest (absent when the
@@ -395,6 +397,7 @@ def write_agent(
         "env_id": env_id,
         "controller": controller,
         "residual_kwargs": _encode(meta.get("residual_kwargs") or {}, "residual_kwargs"),
+        "action_hold": _action_hold(meta.get("action_hold", 1)),
         "observation_space": _space_to_json(obs_space),
         "action_space": _space_to_json(act_space),
         "normalization": normalization,
@@ -403,6 +406,12 @@ def write_agent(
     }
     _write_json(out / MANIFEST_FILE, manifest)
     return out
+
+
+def _action_hold(hold: Any) -> int:
+    if isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) or hold < 1:
+        raise ValueError(f"meta action_hold must be an integer >= 1 (env periods per decision), got {hold!r}")
+    return int(hold)
 
 
 def save_agent(model: BaseAlgorithm, out: str | Path, *, meta: dict[str, Any]) -> Path:
@@ -477,6 +486,9 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
         r.fail("residual_kwargs", f"has unknown keys {unknown}; known: {list(RESIDUAL_KEYS)}")
     if controller is None and any(v is not None for v in residual.values()):
         r.fail("residual_kwargs", "must be empty for the bare env")
+    hold = r.get("action_hold", int, optional=True)
+    if hold is not None and (isinstance(hold, bool) or hold < 1):
+        r.fail("action_hold", f"must be an integer >= 1 (env periods per decision), got {hold!r}")
     obs_space = _space_from_json(r, "observation_space")
     act_space = _space_from_json(r, "action_space")
     if act_space != spaces.Box(-1.0, 1.0, (2,), np.float32):
@@ -707,6 +719,11 @@ def load_agent(
                      m["action_space"], env)  # fmt: skip
     except ValueError as exc:
         raise AgentFileError(str(exc)) from None
+    hold = m.get("action_hold") or 1
+    if hold > 1:
+        from agents.held import HeldPolicy
+
+        policy = HeldPolicy(policy, hold)
     return policy, _normalize(path, m, env, training)
 
 
@@ -755,7 +772,12 @@ def load_sb3_agent(
             "was trained with normalisation (without it the policy would see other inputs)"
         )
     if attach:
-        model = cls.load(model_file, env=env, device="cpu")
+        return cls.load(model_file, env=env, device="cpu"), env
+    hold = meta.get("action_hold", 1)
+    if hold != 1:
+        from agents.held import HeldPolicy
+
+        model = HeldPolicy(model, _action_hold(hold))  # refuses a bad value with the field's name
     return model, env
 
 

@@ -62,11 +62,13 @@ def test_the_shipped_agents_are_pickle_free_and_verify():
 @pytest.mark.parametrize("agent", SHIPPED, ids=lambda d: d.name)
 def test_converted_agents_give_the_actions_of_the_original_sb3_models(agent):
     """reference_actions.npz holds what the original SB3 model (model.zip, before conversion) answered on fixed
-    inputs; the pickle-free policy gives exactly those actions."""
+    inputs; the pickle-free policy gives those actions to float32 rounding.  Not bit for bit: the answers were
+    recorded on another processor, and a float32 matrix product's rounding depends on the vector instructions
+    the CPU's BLAS kernel uses (seen: 2e-7 between two x86_64 machines)."""
     policy, _ = load_agent(agent, make_vec(1, scenario="paper"))
     with np.load(agent / REFERENCE_FILE, allow_pickle=False) as ref:
         obs, actions = ref["observations"], ref["actions"]
-    np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], actions)
+    np.testing.assert_allclose(policy.predict(obs, deterministic=True)[0], actions, rtol=0, atol=2e-6)
 
 
 def test_loading_never_opens_a_pickle_even_a_hostile_one(tmp_path):
@@ -153,6 +155,8 @@ def test_any_corruption_of_any_file_is_refused_naming_a_file(tmp_path_factory, n
         ({"observation_space": {"type": "Box", "low": [-3000.0] * 23, "high": [1000.0] * 23, "shape": [23],
                                 "dtype": "float32"}}, None, "'observation_space'"),
         ({"residual_kwargs": {"scale": [-1, 1]}}, None, "'residual_kwargs'"),
+        ({"action_hold": 0}, None, "'action_hold'"),
+        ({"action_hold": 2.5}, None, "'action_hold'"),
     ],
 )  # fmt: skip
 def test_forged_fields_are_refused_naming_the_field(tmp_path, manifest, meta, needle):
@@ -168,6 +172,26 @@ def test_forged_fields_are_refused_naming_the_field(tmp_path, manifest, meta, ne
     rewrite_agent(agent, manifest=manifest, meta=meta)
     with pytest.raises(AgentFileError, match=needle.replace("(", r"\(")):
         load_agent(agent, make_vec(1, scenario="paper"))
+
+
+def test_an_agent_with_a_decision_period_loads_as_a_held_policy(tmp_path):
+    """action_hold = 3 in the manifest: the loaded policy decides at steps 0, 3, 6 of an episode (the
+    saved policy's action at those observations) and repeats that action in between."""
+    from agents.held import HeldPolicy
+
+    agent = tmp_path / "a"
+    shutil.copytree(SHIPPED[3], agent)  # td3-scratch: a bare-env policy
+    plain, _ = load_agent(agent, make_vec(1, scenario="paper"))
+    rewrite_agent(agent, manifest={"action_hold": 3})
+    held, _ = load_agent(agent, make_vec(1, scenario="paper"))
+    assert isinstance(held, HeldPolicy) and held.hold == 3
+    obs = np.random.default_rng(0).normal(size=(7, 21)).astype(np.float32)
+    state, got = None, []
+    for k, o in enumerate(obs):
+        a, state = held.predict(o, state=state, episode_start=np.array([k == 0]))
+        got.append(a)
+    for k in range(7):
+        np.testing.assert_array_equal(got[k], plain.predict(obs[k - k % 3], deterministic=True)[0])
 
 
 def test_a_file_outside_the_format_or_a_path_is_refused(tmp_path):

@@ -183,3 +183,97 @@ def test_nmpc_expert_with_beta_one_is_the_nmpcs_own_closed_loop_per_env():
             np.testing.assert_array_equal(arr["actions"][2 * k + i], a[0])
             obs, _, done, _ = lone.step(a)
             start = done
+
+
+def test_held_policy_decides_every_hold_steps_per_row_and_restarts_with_the_episode():
+    # rows decide at their own episode steps 0, hold, 2 hold, ...; an episode start restarts the
+    # count; hold 1 is the wrapped policy; a bad hold is refused with its value
+    from agents.held import HeldPolicy
+
+    pol = HeldPolicy(_LinearExpert(), 3)
+    rng = np.random.default_rng(1)
+    obs = rng.uniform(-1, 1, (8, 2, 4))
+    starts = np.zeros((8, 2), bool)
+    starts[0] = True
+    starts[4, 1] = True  # row 1 begins a new episode at step 4
+    state, got = None, []
+    for k in range(8):
+        a, state = pol.predict(obs[k], state=state, episode_start=starts[k])
+        got.append(a)
+    decided = {0: [0, 0, 0, 3, 3, 3, 6, 6], 1: [0, 0, 0, 3, 4, 4, 4, 7]}
+    for row, src in decided.items():
+        for k in range(8):
+            np.testing.assert_allclose(got[k][row], obs[src[k], row] @ W.T, atol=1e-6)
+    one = HeldPolicy(_LinearExpert(), 1)
+    x = rng.uniform(-1, 1, (5, 4))
+    np.testing.assert_allclose(one.predict(x)[0], x @ W.T, atol=1e-6)
+    for bad in (0, 2.0, True):
+        with pytest.raises(ValueError, match="hold"):
+            HeldPolicy(_LinearExpert(), bad)
+    with pytest.raises(ValueError, match="hold"):
+        DAggerConfig(hold=0)
+
+
+def test_with_a_hold_only_the_decision_steps_are_labelled_and_the_student_holds():
+    # hold 4, β = 0 (the student alone acts): the dataset holds the expert's answers at the decision
+    # steps only (every 4th of each env's episode steps, episodes of 50 steps restart the count),
+    # and between decisions the env gets the action decided last
+    rec: list[_Recorder] = []
+
+    def factory(v):
+        rec.append(_Recorder(_LinearExpert()))
+        return rec[0]
+
+    cfg = DAggerConfig(iterations=1, steps_per_iteration=240, beta0=0.0, epochs=1, batch_size=64, hold=4)
+    venv = _venv()
+    applied = []
+    step_async = venv.step_async
+
+    def spy(actions):
+        applied.append(np.array(actions, copy=True))
+        return step_async(actions)
+
+    venv.step_async = spy
+    _, _, data, _ = dagger(venv, factory, cfg, seed=2, net_arch=(8,), norm_obs=False)
+    arr = data.arrays()
+    seen = np.stack(rec[0].seen)  # (120 steps, 2 envs, 4)
+    ep_step = np.arange(120) % 50
+    decide = ep_step % 4 == 0
+    np.testing.assert_array_equal(arr["obs"], seen[decide].reshape(-1, 4))
+    np.testing.assert_allclose(arr["actions"], arr["obs"] @ W.T, atol=1e-6)
+    acts = np.stack(applied)
+    for k in np.flatnonzero(~decide):
+        np.testing.assert_array_equal(acts[k], acts[k - 1])
+    assert len(arr["obs"]) == 2 * decide.sum()
+
+
+def test_nmpc_expert_with_a_hold_of_one_mpc_period_labels_fresh_solves_only():
+    # hold 5 (the MPC period over the env's on the lab ship), β = 1: the env sees exactly the lone
+    # NMPC's closed loop, and the dataset has one row per solve: its state and the solve's input
+    pytest.importorskip("casadi")
+    from agents.envs import make_vec
+    from agents.imitation import EXPERTS
+    from baselines.nmpc import NMPC
+
+    kw = {"scenario": "cybership-lab", "mix": "lab", "max_episode_steps": 12}
+    venv = make_vec(2, **kw)
+    venv.seed(7)
+    cfg = DAggerConfig(iterations=1, steps_per_iteration=40, beta0=1.0, epochs=1, batch_size=16, hold=5)
+    _, _, data, log = dagger(venv, EXPERTS["nmpc"], cfg, seed=7, net_arch=(8,))
+    arr = data.arrays()
+    assert log[0]["expert_solves"] == 2 * (3 + 2) == len(arr["obs"])
+    for i in range(2):
+        lone = make_vec(1, **kw)
+        lone.seed(7 + i)
+        mpc = NMPC(lone)
+        obs, start = lone.reset(), np.ones(1, bool)
+        rows = []
+        for k in range(20):
+            a = mpc.predict(obs, episode_start=start)[0]
+            if (k if k < 12 else k - 12) % 5 == 0:
+                rows.append((obs[0].copy(), a[0].copy()))
+            obs, _, done, _ = lone.step(a)
+            start = done
+        for j, (o, a) in enumerate(rows):
+            np.testing.assert_array_equal(arr["obs"][2 * j + i], o)
+            np.testing.assert_array_equal(arr["actions"][2 * j + i], a)
