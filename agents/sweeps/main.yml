@@ -46,6 +46,18 @@ families:
     options: {expert: nmpc, iterations: 4, steps_per_iteration: 8000, beta0: 1.0, beta_decay: 0.5, epochs: 40,
               batch_size: 256, lr: 0.001}
     scenarios: *lab
+  - name: dagger-nmpc-held-lab
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-held-lab.yml
+    timesteps: 60000
+    # the student decides every MPC period (hold 5) and only its decisions are labelled: behaviour
+    # cloning on 2 000 fresh NMPC solves, then 5 DAgger rounds of 2 000 (beta 0.5 ... 0.03125);
+    # 12 000 solves a run
+    options: {expert: nmpc, iterations: 6, steps_per_iteration: 10000, beta0: 1.0, beta_decay: 0.5, epochs: 40,
+              batch_size: 256, lr: 0.001, hold: 5}
+    scenarios: *lab
   - name: lagppo-scratch-lab
     kind: lagppo
     algo: ppo
