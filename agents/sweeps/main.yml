@@ -58,6 +58,17 @@ families:
     options: {expert: nmpc, iterations: 6, steps_per_iteration: 10000, beta0: 1.0, beta_decay: 0.5, epochs: 40,
               batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *lab
+  - name: dagger-nmpc-held-paper
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-held-paper.yml
+    timesteps: 40000
+    # the held student of dagger-nmpc-held-lab on the paper-wide mix: behaviour cloning on 1 600
+    # NMPC solves, then 4 DAgger rounds of 1 600; 8 000 solves a run
+    options: {expert: nmpc, iterations: 5, steps_per_iteration: 8000, beta0: 1.0, beta_decay: 0.5, epochs: 40,
+              batch_size: 256, lr: 0.001, hold: 5}
+    scenarios: *paper
   - name: lagppo-scratch-lab
     kind: lagppo
     algo: ppo
