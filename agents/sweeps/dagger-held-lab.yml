@@ -7,7 +7,7 @@
 # against 323-3335 for the same seed labelled at every env step.
 
 UnderactuatedUSV-v0:
-  n_timesteps: 60000
+  n_timesteps: 32000
   policy: MlpPolicy
   n_envs: 4
   env_kwargs:

@@ -4,7 +4,7 @@
 # labels, each one IPOPT solve of the honest NMPC at the state the student decides on.
 
 UnderactuatedUSV-v0:
-  n_timesteps: 40000
+  n_timesteps: 24000
   policy: MlpPolicy
   n_envs: 4
   env_kwargs:

@@ -51,11 +51,12 @@ families:
     algo: ppo
     env: UnderactuatedUSV-v0
     config: dagger-held-lab.yml
-    timesteps: 60000
+    timesteps: 32000
     # the student decides every MPC period (hold 5) and only its decisions are labelled: behaviour
-    # cloning on 2 000 fresh NMPC solves, then 5 DAgger rounds of 2 000 (beta 0.5 ... 0.03125);
-    # 12 000 solves a run
-    options: {expert: nmpc, iterations: 6, steps_per_iteration: 10000, beta0: 1.0, beta_decay: 0.5, epochs: 40,
+    # cloning on 1 280 fresh NMPC solves, then 4 DAgger rounds of 1 280 (beta 0.5 ... 0.0625);
+    # 6 400 solves a run, as many as dagger-nmpc-lab's.  120 epochs a round: on the pilot's 6 400
+    # labels (80/20 split) the held-out action MSE was 0.116 after 40 epochs, 0.061 after 200.
+    options: {expert: nmpc, iterations: 5, steps_per_iteration: 6400, beta0: 1.0, beta_decay: 0.5, epochs: 120,
               batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *lab
   - name: dagger-nmpc-held-paper
@@ -63,10 +64,10 @@ families:
     algo: ppo
     env: UnderactuatedUSV-v0
     config: dagger-held-paper.yml
-    timesteps: 40000
-    # the held student of dagger-nmpc-held-lab on the paper-wide mix: behaviour cloning on 1 600
-    # NMPC solves, then 4 DAgger rounds of 1 600; 8 000 solves a run
-    options: {expert: nmpc, iterations: 5, steps_per_iteration: 8000, beta0: 1.0, beta_decay: 0.5, epochs: 40,
+    timesteps: 24000
+    # the held student of dagger-nmpc-held-lab on the paper-wide mix: behaviour cloning on 1 200
+    # NMPC solves, then 3 DAgger rounds of 1 200; 4 800 solves a run
+    options: {expert: nmpc, iterations: 4, steps_per_iteration: 6000, beta0: 1.0, beta_decay: 0.5, epochs: 120,
               batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *paper
   - name: lagppo-scratch-lab
