@@ -99,15 +99,27 @@ class NMPCParams:
     violated_budget: tuple[int, float] | None = None
     tol: float = 1e-6
     # "ipopt": every call solved to convergence.  "rti": the real-time iteration of
-    # baselines.nmpc_rt, one Gauss-Newton SQP step per call from the shifted last solution (the
-    # first call of an episode still solved by IPOPT); a few ms instead of tens, the plan one step
-    # behind the exact optimum.
+    # baselines.nmpc_rt, one Gauss-Newton SQP step per call from the shifted last solution, with a
+    # merit line search (the first call of an episode still solved by IPOPT); a few ms instead of
+    # tens, the plan one step behind the exact optimum.
     solver: str = "ipopt"
     rti_damping: float = 0.1  # Levenberg-Marquardt term of the RTI's QP (its inputs scaled by the cap)
+    # The RTI's SQP iterations per call at most: another is taken while the last step was
+    # shortened by the line search or left a shooting gap (the linearisation's error over the
+    # step) above rti_gap_tol.
+    rti_max_iter: int = 3
+    rti_gap_tol: float = 0.05
+    # A call whose steps fail, or leave a gap above this after rti_max_iter, is solved by IPOPT
+    # from the shifted last solution (the plan has moved where the linearisation is not to be
+    # trusted); math.inf: never, the shifted plan is applied where a step fails.
+    rti_rescue_gap: float = 0.2
+    # The RTI's linearisation compiled to C by the system's compiler at first use (about a minute
+    # for the default horizon, then cached; see baselines.nmpc_rt.compiled), else interpreted.
+    rti_codegen: bool = True
 
     def __post_init__(self) -> None:
         o = "NMPCParams"
-        for n in ("horizon", "substeps", "max_iter"):
+        for n in ("horizon", "substeps", "max_iter", "rti_max_iter"):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{o}.{n} must be an int >= 1, got {v!r}")
@@ -116,6 +128,12 @@ class NMPCParams:
         if self.solver not in ("ipopt", "rti"):
             raise ValueError(f"{o}.solver must be 'ipopt' or 'rti', got {self.solver!r}")
         _v.positive(o, "rti_damping", self.rti_damping, allow_zero=True)
+        if not isinstance(self.rti_codegen, bool):
+            raise ValueError(f"{o}.rti_codegen must be a bool, got {self.rti_codegen!r}")
+        for n in ("rti_gap_tol", "rti_rescue_gap"):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or v <= 0:
+                raise ValueError(f"{o}.{n} must be a number > 0 (math.inf allowed), got {v!r}")
         for n in ("q_position", "q_heading", "q_course", "q_terminal", "r_effort", "r_rate", "slack_l2"):
             _v.positive(o, n, getattr(self, n), allow_zero=True)
         vb = self.violated_budget
@@ -318,6 +336,7 @@ class NMPC:
         self.status_log: list[str] = []  # every solve's return status
         self.n_solves = 0
         self.n_fallbacks = 0
+        self.n_rescues = 0  # real-time calls handed to IPOPT (NMPCParams.rti_rescue_gap)
         self._n = 0
 
     # -- per-vehicle state -------------------------------------------------------------------------
@@ -457,13 +476,18 @@ class NMPC:
         solver = prob.solver_violated if self.slack[i] > SLACK_TOL else prob.solver
         start = time.perf_counter()
         try:
-            if self.params.solver == "rti" and warm is not None:  # one SQP step (baselines.nmpc_rt)
+            rescue = False
+            if self.params.solver == "rti" and warm is not None:  # SQP steps (baselines.nmpc_rt)
                 from baselines.nmpc_rt import rti_solve
 
-                ok, status, w, sol = rti_solve(self, prob, par, lbx, ubx, warm["x0"])
-            else:
+                res = rti_solve(self, prob, par, lbx, ubx, warm["x0"])
+                ok, status, w, sol = res.ok, res.status, res.w, None
+                rescue = res.rescue
+                if rescue:
+                    self.n_rescues += 1
+            if self.params.solver != "rti" or warm is None or rescue:
                 sol = solver(p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg, **args)
-                status = solver.stats().get("return_status", "")
+                status = ("rescued: " if rescue else "") + solver.stats().get("return_status", "")
                 ok = bool(solver.stats().get("success", False))
                 w = np.asarray(sol["x"]).ravel()
                 ok = ok and bool(np.isfinite(w).all())

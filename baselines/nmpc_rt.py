@@ -1,4 +1,4 @@
-"""Real-time iteration for :class:`baselines.nmpc.NMPC`: one SQP step per MPC call.
+"""Real-time iteration for :class:`baselines.nmpc.NMPC`: one SQP step per MPC call (more where needed).
 
 IPOPT solves the multiple-shooting NLP of :mod:`baselines.nmpc` to convergence at every call
 (tens of interior-point iterations).  Between two MPC calls the problem hardly changes: the
@@ -15,23 +15,39 @@ programming step from that shifted guess ``w̄``:
   ``E_x ΔX + E_z ΔZ = -g_eq`` with ``E_x`` unit lower block-triangular, so
   ``ΔX = M ΔZ + a`` by one triangular solve, and the QP is left in ``Z = (τ, s)`` only
   (inputs and band slacks), dense and small (5 per interval);
-* **solve** that QP with qpOASES (an active-set method, from CasADi's wheel) and take the full
-  step ``w̄ + Δw``.  The input bounds stay hard in the QP, so the applied inputs are always
-  inside the actuator's limits.
+* **solve** that QP with qpOASES (an active-set method, from CasADi's wheel).  The input bounds
+  stay hard in the QP, so the applied inputs are always inside the actuator's limits;
+* **globalise** the step: a backtracking line search on the l1 merit function (the cost plus
+  ``ν`` times the shooting gaps and the band rows' shortfall, Nocedal & Wright §18.3) shortens
+  it where the full step would not decrease that merit.
 
 Every number comes from ``_Problem.nlp``, the very problem IPOPT solves, so the two modes cannot
 drift apart: iterated on a fixed problem the step ends at an optimum IPOPT accepts, at IPOPT's
 optimal cost (tested).  Applied once per call it tracks the moving optimum, one step behind.
 
+A call (:meth:`RTISolver.iterate`, with ``NMPCParams.rti_max_iter``, ``rti_gap_tol``,
+``rti_rescue_gap``) takes one step, and more, up to the budget, while the last one was shortened
+by the line search or left a shooting gap ``max |X_k - F(X_{k-1}, τ_k)|`` above ``rti_gap_tol``:
+the QP closes the linearised gaps exactly, so what is left is the linearisation's error over the
+step, the sign that the plan has moved where one Gauss-Newton step does not describe the ship
+(after a sudden change, or while the plan drifts; left alone, such drift grows over the calls
+until the plan diverges).  If a step fails, or the gaps are still above ``rti_rescue_gap`` after
+the last step, the call is **rescued**: solved by IPOPT from the shifted last solution
+(``status`` "rescued: ..."; counted in ``NMPC.n_rescues``), and only if IPOPT fails too is the
+previous plan shifted applied (``diagnostics["fallback"]``, as on the IPOPT path).  A step fails
+on a non-finite linearisation, a QP qpOASES cannot solve (tried once more from the guess's inputs
+rolled out from the measured state), or no step length passing the line search.
+
 The trade-off, in :class:`baselines.nmpc.NMPC` (``NMPCParams(solver="rti")``): a call costs one
 linearisation, one triangular solve and one small QP (a few ms) instead of tens of IPOPT
 iterations; the plan is a step behind the exact optimum, which matters most right after a
-sudden change (a large disturbance, a state far from the prediction).  The first call of an
-episode has no shifted solution to start from and is solved by IPOPT.  A step that fails (a
-non-finite linearisation, a QP qpOASES cannot solve) is tried once more from the guess's inputs
-rolled out from the measured state; if that fails too, the previous plan shifted is applied and
-``diagnostics["fallback"]`` says so, as on the IPOPT path.
+sudden change (a large disturbance, a state far from the prediction), where the extra steps
+and the rescue take over.  The first call of an episode has no shifted solution to start from
+and is solved by IPOPT.
 
+The linearisation is compiled to C at first use (:func:`compiled`, cached per machine; about
+8× faster than CasADi's interpreter, the same numbers), and numpy's BLAS is held to one thread
+over a step (its threads only cost at these sizes).
 Arrays cross the CasADi boundary through :meth:`casadi.Function.buffer` (no copies, no
 per-element conversion), which is what makes the step cheap from Python.
 """
@@ -40,14 +56,22 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import hashlib
+import math
 import os
+import shutil
+import subprocess
 import sys
+import tempfile
+import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sps
+from threadpoolctl import ThreadpoolController
 
 __all__ = ["RTISolver", "RTIResult", "rti_solver", "rti_solve"]
 
@@ -56,12 +80,29 @@ _BIG = 1e20  # stands for an infinite bound in the QP (qpOASES' own infinity)
 
 @dataclass
 class RTIResult:
-    """One real-time step: the new primal vector and the QP's verdict."""
+    """One real-time step (or call): the new primal vector and the verdict."""
 
     w: np.ndarray  # the updated decision vector (U, X, S as in ``_Problem.split``)
     ok: bool
     status: str
-    step: float  # max |Δw| of the step, in the scaled QP variables
+    step: float  # max |Δw| of the (last) QP step, in the scaled QP variables
+    alpha: float = 1.0  # the (last) line search's step length
+    gap: float = math.nan  # max |X_k - F(X_{k-1}, τ_k)| at ``w``: the shooting gaps the step left
+    merit: tuple[float, float] = (math.nan, math.nan)  # the (last) step's l1 merit before and after
+    iterations: int = 1  # SQP iterations taken (``RTISolver.iterate``)
+    rescue: bool = False  # the call's rule asks for IPOPT (``RTISolver.iterate``)
+
+
+@dataclass
+class _Direction:
+    """The Gauss-Newton QP's step ``d`` at ``w`` and what the line search needs of it."""
+
+    d: np.ndarray  # full-space step (U, X, S), the inputs already inside their bounds at w + d
+    f: float  # f(w)
+    viol: float  # l1 constraint violation of w: |g_eq|_1 + the band rows' shortfall
+    gtd: float  # ∇f(w)' d
+    dhd: float  # d' H d, H the QP's (Gauss-Newton, damped) Hessian
+    step: float  # max |d| in the scaled QP variables
 
 
 _NULL_FD: int | None = None
@@ -84,6 +125,68 @@ def _stdout_silenced():
         _LIBC.fflush(None)  # what C's stdio still buffers goes to the null device too
         os.dup2(saved, 1)
         os.close(saved)
+
+
+_BLAS: ThreadpoolController | None = None
+
+
+def _one_blas_thread():
+    """numpy's and scipy's BLAS held to one thread (restored after): the condensing's products
+    are a few hundred rows, where BLAS' threads cost more than they save, and on a loaded
+    machine many times more (they wait for each other's cores)."""
+    global _BLAS
+    if _BLAS is None:
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
+#: The C compiler's flags for the linearisation (``-O1``: the generated function is one long
+#: straight-line body, which ``-O2`` compiles no faster and no better).
+_CFLAGS = ("-O1", "-fPIC", "-shared")
+
+
+def cache_dir() -> Path:
+    """Where compiled CasADi functions are kept: ``$USV_GYM_CACHE``, else ``$XDG_CACHE_HOME/usv-gym``
+    (``~/.cache/usv-gym``)."""
+    env = os.environ.get("USV_GYM_CACHE")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "usv-gym"
+
+
+def compiled(f: ca.Function, cache: Path | None = None) -> ca.Function:
+    """``f`` generated as C by CasADi, compiled by the system's C compiler (``$CC``, else ``gcc``)
+    and loaded back, or ``f`` itself (with a warning) where that fails.
+
+    The library is kept in ``cache`` (default :func:`cache_dir`) under the hash of its source,
+    flags and CasADi's version, so a function is compiled once per machine (the linearisation of
+    the default horizon takes about a minute) and any change of the problem compiles anew.  The
+    compiled function performs the same operations as CasADi's own virtual machine, so it gives
+    the same numbers (tested).
+    """
+    cc = shutil.which(os.environ.get("CC", "gcc"))
+    if cc is None:
+        warnings.warn(f"{f.name()}: no C compiler found; CasADi's interpreter is used", RuntimeWarning, stacklevel=2)
+        return f
+    name = f.name()
+    gen = ca.CodeGenerator(f"{name}.c")
+    gen.add(f)
+    src = gen.dump()
+    key = hashlib.sha256("\n".join([src, ca.__version__, *_CFLAGS]).encode()).hexdigest()[:20]
+    root = cache_dir() if cache is None else Path(cache)
+    lib = root / f"{name}_{key}.so"
+    try:
+        if not lib.exists():
+            root.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=root) as tmp:
+                c, so = Path(tmp) / f"{name}.c", Path(tmp) / f"{name}.so"
+                c.write_text(src)
+                subprocess.run([cc, *_CFLAGS, str(c), "-o", str(so)], check=True, capture_output=True)
+                os.replace(so, lib)  # atomic: a process compiling the same function at once is harmless
+        return ca.external(name, str(lib))
+    except (OSError, subprocess.CalledProcessError, RuntimeError) as exc:
+        warnings.warn(f"{name}: compiling failed ({exc}); CasADi's interpreter is used", RuntimeWarning, stacklevel=2)
+        return f
 
 
 class _Buffered:
@@ -138,6 +241,15 @@ class _Block:
         return self.A
 
 
+#: The line search: Armijo's sufficient-decrease fraction, the shortest step length tried, and the
+#: share of the model's decrease the penalty update keeps for the constraints (Nocedal & Wright's
+#: rule (18.36), with ρ).
+_ARMIJO = 1e-4
+_ALPHA_MIN = 1.0 / 64.0
+_RHO = 0.5
+_NU_MIN = 1.0  # the l1 penalty's floor
+
+
 class RTISolver:
     """The Gauss-Newton SQP step on the NLP of one ``baselines.nmpc._Problem``.
 
@@ -149,6 +261,9 @@ class RTISolver:
         unchanged and keeps the full-step iteration from oscillating along directions the cost
         hardly weighs (the effort weight is small, the dynamics' curvature is left out).
     max_qp_iter : cap on qpOASES' working-set changes (``nWSR``); ``None``: qpOASES' default.
+    codegen : the linearisation (the constraints, their Jacobian, the cost's gradient and
+        Hessian) compiled to C (:func:`compiled`), about 8× faster than CasADi's interpreter;
+        ``False``: interpreted.
 
     Notes
     -----
@@ -157,9 +272,16 @@ class RTISolver:
     depend on that start, only the time does.  Only the variables the shooting equalities involve
     besides the states (the inputs) are carried through the condensing; the slacks enter the QP
     as they are.
+
+    The step is globalised by a backtracking line search on the l1 merit function
+    ``φ(w) = f(w) + ν (‖g_eq(w)‖₁ + ‖max(0, -g_band(w))‖₁)`` (Nocedal & Wright, §18.3): the
+    step length halves from 1 until Armijo's condition ``φ(w + α d) ≤ φ(w) + 10⁻⁴ α Dφ(w; d)``
+    holds, with ``Dφ = ∇f'd - ν ‖c(w)‖₁`` the directional derivative along the QP's step and
+    ``ν`` raised, where needed, so that ``d`` is a descent direction of ``φ`` (their (18.36)).
+    Near the solution the full step is accepted and the plain real-time iteration is left.
     """
 
-    def __init__(self, prob, damping: float = 0.1, max_qp_iter: int | None = None) -> None:
+    def __init__(self, prob, damping: float = 0.1, max_qp_iter: int | None = None, codegen: bool = False) -> None:
         self.prob = prob
         self.damping = float(damping)
         nlp = prob.nlp
@@ -172,6 +294,7 @@ class RTISolver:
         self.ineq = ineq = np.flatnonzero(prob.lbg != prob.ubg)
         if eq.size != X_i.size:
             raise ValueError(f"RTISolver: {eq.size} equalities for {X_i.size} states; the states cannot be condensed")
+        self._lb_in, self._ub_in = prob.lbg[ineq], prob.ubg[ineq]
         J = ca.jacobian(g, w)
         H = ca.hessian(f, w)[0]
         jsp, hsp = J.sparsity(), H.sparsity()
@@ -194,10 +317,12 @@ class RTISolver:
         # sweeps of it roll the guess's inputs out from x0 (the recovery of a failed step).
         ex = ca.diag(ca.jacobian(g[eq.tolist()], w[X_i.tolist()]))
         self.can_roll = all(ex[k].is_one() for k in range(ex.shape[0]))
-        self._lin = _Buffered(ca.Function("rti_lin", [w, par], [g, J, ca.gradient(f, w), H]))
-        self._f = _Buffered(ca.Function("rti_cost", [w, par], [f]))
+        lin = ca.Function("rti_lin", [w, par], [g, J, ca.gradient(f, w), H, f])
+        self._lin = _Buffered(compiled(lin) if codegen else lin)
+        self._fg = _Buffered(ca.Function("rti_fg", [w, par], [f, g]))
         self._g = _Buffered(ca.Function("rti_g", [w, par], [g[eq.tolist()]]))
         self.nz, self.nc = Z_i.size, ineq.size
+        self._Hc, self._A = np.empty((self.nz, self.nz)), np.empty((self.nc, self.nz))
         self._qp_opts = {"printLevel": "none", "error_on_fail": False, "enableRegularisation": True}
         if max_qp_iter is not None:
             self._qp_opts["nWSR"] = int(max_qp_iter)
@@ -210,6 +335,7 @@ class RTISolver:
         sp = {"h": ca.Sparsity.dense(nz, nz), "a": ca.Sparsity.dense(nc, nz)}
         with _stdout_silenced():  # qpOASES prints its licence banner on construction
             self._qp = _Buffered(ca.conic("rti_qp", "qpoases", sp, self._qp_opts))
+        self._a_cm = self._qp.args[2].reshape(nz, nc)  # a view: A's columns are its rows
 
     def rollout(self, w: np.ndarray, par: np.ndarray) -> np.ndarray:
         """``w`` with its states replaced by the rollout of its inputs from the parameters' x0."""
@@ -222,46 +348,46 @@ class RTISolver:
             w[self.X_i] -= gf.res[0]
         return w
 
+    def _violation(self, g: np.ndarray) -> float:
+        gi = g[self.ineq]
+        short = np.maximum(self._lb_in - gi, 0.0).sum() + np.maximum(gi - self._ub_in, 0.0).sum()
+        return float(np.abs(g[self.eq]).sum() + short)
+
+    def evaluate(self, w: np.ndarray, par: np.ndarray) -> tuple[float, float, float]:
+        """``(f(w), l1 violation, largest shooting gap)`` for the parameters ``par``."""
+        fg = self._fg
+        fg.args[0][:] = w
+        fg.args[1][:] = par
+        if fg() != 0:
+            return math.inf, math.inf, math.inf
+        f, g = float(fg.res[0][0]), fg.res[1]
+        if not (math.isfinite(f) and np.isfinite(g).all()):
+            return math.inf, math.inf, math.inf
+        return f, self._violation(g), float(np.abs(g[self.eq]).max())
+
     def cost(self, w: np.ndarray, par: np.ndarray) -> float:
         """The NLP's cost ``f(w; par)``."""
-        self._f.args[0][:] = w
-        self._f.args[1][:] = par
-        self._f()
-        return float(self._f.res[0][0])
+        return self.evaluate(w, par)[0]
 
-    def step(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> RTIResult:
-        """One Gauss-Newton SQP step from ``w`` for the parameters ``par`` and bounds ``lbx, ubx``.
+    def merit(self, w: np.ndarray, par: np.ndarray, nu: float) -> float:
+        """The l1 merit ``f(w) + ν (‖g_eq(w)‖₁ + ‖max(0, -g_band(w))‖₁)``."""
+        f, viol, _ = self.evaluate(w, par)
+        return f + nu * viol
 
-        A step that fails (a non-finite linearisation, a QP qpOASES cannot solve) is tried once
-        more with a fresh QP from the guess's inputs rolled out from x0 (no shooting gaps); if
-        that fails too the result says so and ``w`` is returned unchanged.
-        """
-        with np.errstate(all="ignore"):
-            res = self._step(w, par, lbx, ubx)
-            if res.ok:
-                return res
-            self._new_qp()
-            if not self.can_roll:
-                return res
-            w_roll = self.rollout(w, par)
-            if not np.isfinite(w_roll).all():
-                return res
-            again = self._step(w_roll, par, lbx, ubx)
-            if again.ok:
-                again.status = "RTI step (rolled out)"
-                return again
-            self._new_qp()
-            return RTIResult(w, False, again.status, np.inf)
+    def direction(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> _Direction | str:
+        """The Gauss-Newton QP's step at ``w``, or why there is none (a message)."""
+        with np.errstate(all="ignore"), _one_blas_thread():
+            return self._direction(w, par, lbx, ubx)
 
-    def _step(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> RTIResult:
+    def _direction(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> _Direction | str:
         lin = self._lin
         lin.args[0][:] = w
         lin.args[1][:] = par
         if lin() != 0:
-            return RTIResult(w, False, "linearisation failed", np.inf)
-        gv, jnz, grad, hnz = lin.res
+            return "linearisation failed"
+        gv, jnz, grad, hnz, fv = lin.res
         if not (np.isfinite(gv).all() and np.isfinite(jnz).all() and np.isfinite(grad).all()):
-            return RTIResult(w, False, "non-finite linearisation", np.inf)
+            return "non-finite linearisation"
         Zi, Xi, d = self.Z_i, self.X_i, self.Zd
         Ex, Ezd = self.Ex.update(jnz), self.Ezd.update(jnz)
         Ix, Iz = self.Ix.update(jnz), self.Iz.update(jnz)
@@ -270,14 +396,17 @@ class RTISolver:
         M = -sla.solve_triangular(Ex, Ezd, lower=True, check_finite=False)
         a = -sla.solve_triangular(Ex, gv[self.eq], lower=True, check_finite=False)
         gx, gz = grad[Xi], grad[Zi]
-        Hc = Hzz.copy()
+        # Into preallocated arrays: a fresh one of this size is a fresh mapping of pages, which a
+        # loaded machine makes slow.
+        Hc, A = self._Hc, self._A
+        np.copyto(Hc, Hzz)
         T = (Hxz.T @ M).T  # (nd, nz): the cross terms M' H_xz
         Hc[d, :] += T
         Hc[:, d] += T.T
         Hc[np.ix_(d, d)] += M.T @ (Hxx @ M)
         gc = gz + Hxz.T @ a
         gc[d] += M.T @ (gx + Hxx @ a)
-        A = Iz.copy()
+        np.copyto(A, Iz)
         A[:, d] += Ix @ M
         off = gv[self.ineq] + Ix @ a
         # Scale each Z by its half-range where it is bounded (the actuator's cap for the inputs),
@@ -291,15 +420,14 @@ class RTISolver:
             Hc[np.diag_indices_from(Hc)] += self.damping
         A *= D
         if not (np.isfinite(Hc).all() and np.isfinite(gc).all() and np.isfinite(A).all() and np.isfinite(off).all()):
-            return RTIResult(w, False, "non-finite QP", np.inf)
-        prob = self.prob
+            return "non-finite QP"
         qp = self._qp
         # conic inputs: h, g, a, lba, uba, lbx, ubx (column-major; H is symmetric)
         qp.args[0][:] = Hc.ravel()
         qp.args[1][:] = gc * D
-        qp.args[2][:] = A.T.ravel()
-        qp.args[3][:] = np.clip(prob.lbg[self.ineq] - off, -_BIG, _BIG)
-        qp.args[4][:] = np.clip(prob.ubg[self.ineq] - off, -_BIG, _BIG)
+        self._a_cm[:] = A.T  # column-major A, in place
+        qp.args[3][:] = np.clip(self._lb_in - off, -_BIG, _BIG)
+        qp.args[4][:] = np.clip(self._ub_in - off, -_BIG, _BIG)
         lo = qp.args[5]
         hi = qp.args[6]
         lo[:] = np.clip((lbz - w[Zi]) / D, -_BIG, _BIG)
@@ -308,28 +436,115 @@ class RTISolver:
             qp()
         stats = qp.buf.stats()
         ok = bool(stats.get("success", False))
-        status = str(stats.get("return_status", ""))
         dz = qp.res[0]
         if not (ok and np.isfinite(dz).all()):
-            return RTIResult(w, False, f"QP: {status}", np.inf)
+            return f"QP: {stats.get('return_status', '')}"
         # Where the QP holds a bound active, put the variable exactly on it: qpOASES stops a
         # tolerance away, and a band slack left at +1e-8 would cost ρ_1 · 1e-8 per node.
         lam = qp.res[3]
         dz = np.where(lam < 0, lo, np.where(lam > 0, hi, dz))
-        wn = w.copy()
-        wn[Zi] += dz * D
-        wn[Xi] += M @ (dz[d] * D[d]) + a
+        dZ = dz * D
+        step = np.empty_like(w)
+        step[Xi] = M @ dZ[d] + a
         # The input bounds hold in the QP up to its tolerance: the actuator's word is final.
-        wn[Zi] = np.clip(wn[Zi], lbz, ubz)
-        return RTIResult(wn, True, "RTI step", float(np.abs(dz).max()))
+        step[Zi] = np.clip(w[Zi] + dZ, lbz, ubz) - w[Zi]
+        dX = step[Xi]
+        dhd = float(dX @ (Hxx @ dX) + 2.0 * dX @ (Hxz @ dZ) + dZ @ (Hzz @ dZ) + self.damping * (dz @ dz))
+        return _Direction(step, float(fv[0]), self._violation(gv), float(grad @ step), dhd,
+                          float(np.abs(dz).max()))  # fmt: skip
+
+    def step(
+        self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, nu: float = _NU_MIN,
+        *, line_search: bool = True,
+    ) -> RTIResult:  # fmt: skip
+        """One Gauss-Newton SQP step from ``w`` for the parameters ``par`` and bounds ``lbx, ubx``,
+        its length chosen by the merit line search (the full step with ``line_search=False``).
+
+        ``nu`` is the merit's penalty to start from (raised where the step needs it; the one used
+        is ``RTIResult.merit``'s).  A step that fails (a non-finite linearisation, a QP qpOASES
+        cannot solve) is tried once more with a fresh QP from the guess's inputs rolled out from x0
+        (no shooting gaps); if that fails too, or no step length passes the line search, the
+        result says so and ``w`` is returned unchanged.
+        """
+        with np.errstate(all="ignore"), _one_blas_thread():
+            w0, status = w, "RTI step"
+            dirn = self._direction(w, par, lbx, ubx)
+            if isinstance(dirn, str):
+                self._new_qp()
+                if not self.can_roll:
+                    return RTIResult(w0, False, dirn, math.inf)
+                w = self.rollout(w0, par)
+                if not np.isfinite(w).all():
+                    return RTIResult(w0, False, dirn, math.inf)
+                dirn = self._direction(w, par, lbx, ubx)
+                if isinstance(dirn, str):
+                    self._new_qp()
+                    return RTIResult(w0, False, dirn, math.inf)
+                status = "RTI step (rolled out)"
+            self.nu = nu = self._penalty(dirn, nu)
+            phi0 = dirn.f + nu * dirn.viol
+            slope = min(dirn.gtd - nu * dirn.viol, 0.0)
+            lbz, ubz = lbx[self.Z_i], ubx[self.Z_i]
+            alpha = 1.0
+            while True:
+                wn = w + alpha * dirn.d
+                wn[self.Z_i] = np.clip(wn[self.Z_i], lbz, ubz)
+                f, viol, gap = self.evaluate(wn, par)
+                phi = f + nu * viol
+                if not line_search or phi <= phi0 + _ARMIJO * alpha * slope:
+                    break
+                alpha *= 0.5
+                if alpha < _ALPHA_MIN:
+                    return RTIResult(w0, False, "line search failed", dirn.step, alpha, math.nan, (phi0, phi))
+            if not math.isfinite(phi):
+                return RTIResult(w0, False, "non-finite step", dirn.step, alpha, gap, (phi0, phi))
+            return RTIResult(wn, True, status, dirn.step, alpha, gap, (phi0, phi))
+
+    @staticmethod
+    def _penalty(dirn: _Direction, nu: float) -> float:
+        """``nu``, raised where needed so that ``d`` decreases the merit at the rate (18.36) asks:
+        ``Dφ ≤ -ρ ν ‖c‖₁`` (with the model's curvature ``d'Hd/2`` counted against it)."""
+        if dirn.viol > 0.0:
+            need = (dirn.gtd + 0.5 * max(dirn.dhd, 0.0)) / ((1.0 - _RHO) * dirn.viol)
+            if need > nu:
+                nu = 1.1 * need
+        return max(nu, _NU_MIN)
+
+    def iterate(
+        self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, *, max_iter: int = 1,
+        gap_tol: float = math.inf, rescue_gap: float = math.inf,
+    ) -> RTIResult:  # fmt: skip
+        """One MPC call: SQP steps from ``w`` until one is taken whole (``alpha = 1``) and leaves
+        the shooting gaps at or below ``gap_tol``, at most ``max_iter``.
+
+        The gaps after a full step are the error of the dynamics' linearisation over the step
+        (the QP closes the linearised gaps exactly): a large one says that the plan has moved
+        where the last linearisation no longer describes the ship, so another step is taken.
+        ``RTIResult.rescue`` is set where the call should be solved by IPOPT instead: a step
+        failed, or the gaps are still above ``rescue_gap`` after the last step (never where
+        ``rescue_gap`` is infinite).
+        """
+        if max_iter < 1:
+            raise ValueError(f"RTISolver.iterate: max_iter must be >= 1, got {max_iter!r}")
+        nu = _NU_MIN
+        for k in range(1, max_iter + 1):
+            res = self.step(w, par, lbx, ubx, nu)
+            res.iterations = k
+            if not res.ok:
+                break
+            w, nu = res.w, self.nu
+            if res.alpha == 1.0 and res.gap <= gap_tol:
+                break
+        res.rescue = math.isfinite(rescue_gap) and (not res.ok or not res.gap <= rescue_gap)
+        return res
 
     def solve(self, w, par, lbx, ubx, *, max_iter: int = 50, tol: float = 1e-9) -> RTIResult:
-        """Full steps repeated until the step is below ``tol`` (the SQP method the real-time
-        iteration truncates to one step; for tests and diagnostics)."""
+        """Steps repeated until a full one is below ``tol`` (the SQP method the real-time
+        iteration truncates; for tests and diagnostics)."""
         res = RTIResult(np.asarray(w, dtype=float).copy(), True, "", np.inf)
         for _ in range(max_iter):
             res = self.step(res.w, par, lbx, ubx)
-            if not res.ok or res.step < tol:
+            if not res.ok or (res.step < tol and res.alpha == 1.0):
                 break
         return res
 
@@ -339,12 +554,14 @@ def rti_solver(mpc, prob) -> RTISolver:
     key = id(prob)
     rt = mpc._rti.get(key)
     if rt is None:
-        rt = mpc._rti[key] = RTISolver(prob, damping=mpc.params.rti_damping)
+        p = mpc.params
+        rt = mpc._rti[key] = RTISolver(prob, damping=p.rti_damping, codegen=p.rti_codegen)
     return rt
 
 
-def rti_solve(mpc, prob, par, lbx, ubx, guess):
-    """One real-time step for :class:`baselines.nmpc.NMPC` (its ``solver="rti"``): ``(ok, status,
-    w, None)`` in the form of its IPOPT path."""
-    res = rti_solver(mpc, prob).step(np.asarray(guess, dtype=float), par, lbx, ubx)
-    return res.ok, res.status, (res.w if res.ok else None), None
+def rti_solve(mpc, prob, par, lbx, ubx, guess) -> RTIResult:
+    """One real-time call for :class:`baselines.nmpc.NMPC` (its ``solver="rti"``), with the
+    iteration budget and gap tolerances of its ``NMPCParams``."""
+    p = mpc.params
+    return rti_solver(mpc, prob).iterate(np.asarray(guess, dtype=float), par, lbx, ubx, max_iter=p.rti_max_iter,
+                                         gap_tol=p.rti_gap_tol, rescue_gap=p.rti_rescue_gap)  # fmt: skip

@@ -4,6 +4,8 @@ fallback and its interface."""
 from __future__ import annotations
 
 import json
+import math
+import shutil
 
 import gymnasium as gym
 import numpy as np
@@ -16,11 +18,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
 import usv_gym  # noqa: E402, F401
 from baselines.nmpc import NMPC, NMPCParams  # noqa: E402
-from baselines.nmpc_rt import RTISolver  # noqa: E402
+from baselines.nmpc_rt import RTISolver, compiled  # noqa: E402
 from usv_gym.scenarios import get_scenario  # noqa: E402
 
 # A CPU budget no cold start here needs: the first (IPOPT) solve must succeed for the checks below.
-RTI = NMPCParams(solver="rti", max_cpu_time=60.0)
+# The linearisation interpreted: compiling the default horizon's takes a minute; the compiled one
+# is tested equal to it below.
+RTI = NMPCParams(solver="rti", max_cpu_time=60.0, rti_codegen=False)
 
 
 def _env(scenario: str = "paper", **kw):
@@ -59,6 +63,9 @@ def test_params_are_validated():
         NMPCParams(solver="sqp")
     with pytest.raises(ValueError, match="rti_damping"):
         NMPCParams(solver="rti", rti_damping=-1.0)
+    for bad in ({"rti_max_iter": 0}, {"rti_gap_tol": 0.0}, {"rti_rescue_gap": math.nan}, {"rti_codegen": 1}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            NMPCParams(solver="rti", **bad)
 
 
 def test_iterated_step_reaches_ipopts_optimum():
@@ -121,10 +128,12 @@ def test_step_from_a_bound_gives_finite_inputs_within_limits():
 
 def test_failed_qp_falls_back_to_the_shifted_plan():
     """A QP that cannot finish (qpOASES capped at one working-set change, on the retry too) never
-    raises: the previous plan shifted one interval is applied and the diagnostics say so."""
+    raises: without the IPOPT rescue, the previous plan shifted one interval is applied and the
+    diagnostics say so."""
     env = _env()
     obs, _ = env.reset(seed=0)
-    mpc = NMPC(env, NMPCParams(solver="rti", horizon=10, max_cpu_time=60.0))
+    mpc = NMPC(env, NMPCParams(solver="rti", horizon=10, max_cpu_time=60.0, rti_codegen=False,
+                               rti_rescue_gap=math.inf))  # fmt: skip
     hold = int(round(mpc.params.period / get_scenario("paper").dt))
     for _ in range(2 * hold):  # an IPOPT solve, then a real-time step
         obs, *_ = env.step(mpc.predict(obs)[0])
@@ -185,3 +194,150 @@ def test_bench_report_compares_the_modes(tmp_path):
     rows = {line.split(" | ")[0].strip("| "): line for line in md.splitlines() if line.startswith("| paper")}
     assert rows["paper"].startswith("| paper | 1 | 100 | 103 | 100 | 103 |") and rows["paper"].endswith("| yes |")
     assert rows["paper-4x"].endswith("| no (real-time more steps outside) |")
+
+
+def test_failed_qp_is_rescued_by_ipopt():
+    """The same failing QP with the rescue on (the default): that call is solved by IPOPT from the
+    shifted last solution, its plan applied, no fallback; the next call is a real-time one."""
+    env = _env()
+    obs, _ = env.reset(seed=0)
+    mpc = NMPC(env, NMPCParams(solver="rti", horizon=10, max_cpu_time=60.0, rti_codegen=False))
+    hold = int(round(mpc.params.period / get_scenario("paper").dt))
+    for _ in range(2 * hold):
+        obs, *_ = env.step(mpc.predict(obs)[0])
+    prob = next(iter(mpc._problems.values()))
+    good = mpc._rti[id(prob)]
+    mpc._rti[id(prob)] = RTISolver(prob, max_qp_iter=1)
+    for _ in range(hold):
+        obs, *_ = env.step(mpc.predict(obs)[0])
+    assert mpc.status_log[-1] == "rescued: Solve_Succeeded" and mpc.n_rescues == 1
+    assert not mpc.diagnostics["fallback"][0] and mpc.n_fallbacks == 0
+    np.testing.assert_allclose(mpc.diagnostics["tau"][0], mpc.plan[0][0])  # the new plan's first input
+    mpc._rti[id(prob)] = good
+    mpc.predict(obs)
+    assert mpc.status_log[-1] == "RTI step"
+
+
+def _small_case(horizon: int = 6, periods: int = 10):
+    """The RTI solver and the data (parameters, bounds, warm start) of a real MPC call: the
+    paper's scenario after ``periods`` MPC periods, on a short horizon."""
+    env = _env()
+    obs, _ = env.reset(seed=1_000_000_000)
+    mpc = NMPC(env, NMPCParams(horizon=horizon))
+    prob, seen = _captured_problem(mpc, env, obs, periods=periods)
+    return prob, seen["p"], seen["lbx"], seen["ubx"], np.asarray(seen["x0"], dtype=float)
+
+
+def test_qp_step_is_one_gauss_newton_step():
+    """The condensed, scaled QP's step equals the Gauss-Newton step computed independently: the
+    full-space QP (all of U, X, S) with the NLP's cost Hessian (the cost is quadratic in w: its
+    own Hessian is the Gauss-Newton one), the constraints' Jacobian, the damping as μ/D² on the
+    inputs and slacks, solved by CasADi's own active-set QP solver; on a shifted guess, whose
+    shooting gaps are not zero (the step must close them to first order)."""
+    prob, p, lbx, ubx, w = _small_case()
+    rt = RTISolver(prob, damping=0.1)
+    nlp = prob.nlp
+    x, par = nlp["x"], nlp["p"]
+    fun = ca.Function("fun", [x, par], [nlp["g"], ca.jacobian(nlp["g"], x), ca.gradient(nlp["f"], x),
+                                        ca.hessian(nlp["f"], x)[0]])  # fmt: skip
+    g, J, grad, H = (np.asarray(a.full() if hasattr(a, "full") else a) for a in fun(w, p))
+    g, grad = g.ravel(), grad.ravel()
+    eq = prob.lbg == prob.ubg
+    assert np.abs(g[eq]).max() > 1e-3  # a guess with gaps
+    Zi = np.setdiff1d(np.arange(prob.n_w), np.asarray(prob.split(np.arange(prob.n_w, dtype=float))[1]).ravel())
+    half = np.where(np.isfinite(lbx) & np.isfinite(ubx), 0.5 * (ubx - lbx), 1.0)
+    reg = np.zeros(prob.n_w)
+    reg[Zi] = 0.1 / half[Zi] ** 2
+    Hd = H + np.diag(reg)
+    qp = ca.conic("gn", "qrqp", {"h": ca.DM(Hd).sparsity(), "a": ca.DM(J).sparsity()},
+                  {"print_iter": False, "print_header": False, "print_info": False, "constr_viol_tol": 1e-12,
+                   "dual_inf_tol": 1e-12})  # fmt: skip
+    sol = qp(h=Hd, g=grad, a=J, lba=prob.lbg - g, uba=prob.ubg - g, lbx=lbx - w, ubx=ubx - w)
+    assert qp.stats()["success"]
+    d_ref = np.asarray(sol["x"]).ravel()
+    dirn = rt.direction(w, p, lbx, ubx)
+    assert not isinstance(dirn, str), dirn
+    scale = np.maximum(np.abs(d_ref).max(), 1.0)
+    np.testing.assert_allclose(dirn.d, d_ref, rtol=0, atol=1e-7 * scale)
+    # Its model terms: ∇f'd and d'(H + μ/D²)d.
+    assert dirn.gtd == pytest.approx(grad @ d_ref, rel=1e-6, abs=1e-9)
+    assert dirn.dhd == pytest.approx(d_ref @ Hd @ d_ref, rel=1e-6, abs=1e-9)
+
+
+def test_line_search_decreases_the_merit():
+    """From guesses far from the solution (a real call's with the predicted headings moved by up
+    to ±3 rad: large gaps where the kinematics' rotation is far from linear), the full step does
+    not always decrease the l1 merit; the line search shortens it until Armijo's condition holds, so every
+    accepted step decreases the merit (at the penalty the step reports), and a step taken whole
+    is the full QP step."""
+    prob, p, lbx, ubx, w = _small_case()
+    rt = RTISolver(prob, damping=0.1)
+    rng = np.random.default_rng(0)
+    N = prob.N
+    shortened = 0
+    for _ in range(12):
+        wb = w.copy()
+        prob.split(wb)[1][:, 2] += rng.uniform(-3.0, 3.0, N)  # a view: the states' headings
+        full = rt.step(wb, p, lbx, ubx, line_search=False)
+        res = rt.step(wb, p, lbx, ubx)
+        assert res.ok, res.status
+        phi0, phi1 = res.merit
+        nu = rt.nu
+        assert phi0 == pytest.approx(rt.merit(wb, p, nu), rel=1e-12)
+        assert phi1 == pytest.approx(rt.merit(res.w, p, nu), rel=1e-12)
+        assert phi1 < phi0
+        dirn = rt.direction(wb, p, lbx, ubx)
+        slope = min(dirn.gtd - nu * dirn.viol, 0.0)  # the merit's directional derivative along d
+        assert phi1 <= phi0 + 1e-4 * res.alpha * slope  # Armijo's condition
+        if res.alpha < 1.0:
+            shortened += 1
+            # The twice longer step was refused (the step lengths halve from 1).
+            longer = wb + 2.0 * res.alpha * dirn.d
+            assert rt.merit(longer, p, nu) > phi0 + 1e-4 * 2.0 * res.alpha * slope
+        else:  # the full step (qpOASES hot-starts from the last QP: equal to its tolerance)
+            np.testing.assert_allclose(res.w, full.w, rtol=1e-9, atol=1e-9)
+    assert shortened > 0  # the backtracking was exercised
+
+
+def test_gap_rule_iterates_and_asks_for_rescue():
+    """``iterate``: one full step with an infinite gap tolerance; more steps (up to the budget)
+    while the gaps stay above a tolerance below what any step reaches; the rescue asked for
+    exactly when the gaps after the last step exceed ``rescue_gap``; each step from the last."""
+    prob, p, lbx, ubx, w = _small_case()
+    rt = RTISolver(prob, damping=0.1)
+    one = rt.iterate(w, p, lbx, ubx, max_iter=3)
+    assert one.iterations == 1 and not one.rescue
+    # (qpOASES hot-starts from the last QP: the same step to its tolerance)
+    np.testing.assert_allclose(one.w, rt.step(w, p, lbx, ubx).w, rtol=1e-9, atol=1e-9)
+    three = rt.iterate(w, p, lbx, ubx, max_iter=3, gap_tol=1e-300)
+    assert three.iterations == 3 and not three.rescue
+    w2 = rt.step(rt.step(w, p, lbx, ubx).w, p, lbx, ubx).w
+    np.testing.assert_allclose(three.w, rt.step(w2, p, lbx, ubx, rt.nu).w, rtol=1e-9, atol=1e-9)
+    assert three.gap < one.gap  # the extra steps close the linearisation's error
+    assert rt.iterate(w, p, lbx, ubx, max_iter=1, rescue_gap=0.5 * one.gap).rescue
+    assert not rt.iterate(w, p, lbx, ubx, max_iter=1, rescue_gap=2.0 * one.gap).rescue
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
+def test_compiled_linearisation_equals_the_interpreted(tmp_path, monkeypatch):
+    """The linearisation compiled to C gives CasADi's interpreter's numbers (to 1e-12) and so the
+    same real-time calls; the library is cached and loaded again without compiling."""
+    monkeypatch.setenv("USV_GYM_CACHE", str(tmp_path))
+    prob, p, lbx, ubx, w = _small_case(horizon=4)
+    plain = RTISolver(prob, damping=0.1)
+    fast = RTISolver(prob, damping=0.1, codegen=True)
+    assert plain._lin.f.is_a("SXFunction") and not fast._lin.f.is_a("SXFunction")
+    libs = list(tmp_path.glob("rti_lin_*.so"))
+    assert len(libs) == 1
+    for lin in (plain._lin, fast._lin):
+        lin.args[0][:] = w
+        lin.args[1][:] = p
+        assert lin() == 0
+    for a, b in zip(plain._lin.res, fast._lin.res):
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+    ra = plain.iterate(w, p, lbx, ubx, max_iter=3, gap_tol=1e-300)
+    rb = fast.iterate(w, p, lbx, ubx, max_iter=3, gap_tol=1e-300)
+    np.testing.assert_allclose(rb.w, ra.w, rtol=1e-10, atol=1e-10)
+    mtime = libs[0].stat().st_mtime_ns
+    again = compiled(plain._lin.f)
+    assert not again.is_a("SXFunction") and libs[0].stat().st_mtime_ns == mtime
