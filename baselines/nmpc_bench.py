@@ -27,6 +27,7 @@ import json
 import math
 import platform
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,8 @@ SUITE = (
 )  # fmt: skip
 SEED0 = 1_000_000_000  # the benchmark's first evaluation seed
 MODES = ("ipopt", "rti")
+#: The settings the report records.
+RTI_PARAMS = ("horizon", "period", "rti_damping", "rti_max_iter", "rti_gap_tol", "rti_rescue_gap", "rti_codegen")
 
 
 def _env(scenario: str, steps: int):
@@ -85,7 +88,8 @@ def time_side_by_side(scenario: str, seconds: float, repeats: int, seed: int = S
         for m in MODES:  # the episode's first call (building the problem, a cold IPOPT solve) apart
             st = mpcs[m].solve_times
             out.append({"repeat": r, "mode": m, "driver": driver, "solve": _stats(st[1:]), "call": _stats(calls[m][1:]),
-                        "first_solve": st[0], "first_call": calls[m][0], "fallbacks": mpcs[m].n_fallbacks})  # fmt: skip
+                        "first_solve": st[0], "first_call": calls[m][0], "fallbacks": mpcs[m].n_fallbacks,
+                        "rescues": mpcs[m].n_rescues, "statuses": dict(Counter(mpcs[m].status_log[1:]))})  # fmt: skip
         env.close()
     return out
 
@@ -117,7 +121,8 @@ def closed_loop_cell(scenario: str, seed: int, mode: str, seconds: float | None)
         "scenario": scenario, "seed": seed, "mode": mode, "steps": n, "seconds": n * sc.dt,
         "episode_cost": cost, "steps_outside": outside, "violated": outside > 0,
         "min_margin": float(margin.min()), "rms_e": np.sqrt((err**2).mean(axis=0)).tolist(),
-        "effort": float((tau**2).sum() * sc.dt), "fallbacks": mpc.n_fallbacks, "solves": mpc.n_solves,
+        "effort": float((tau**2).sum() * sc.dt), "fallbacks": mpc.n_fallbacks, "rescues": mpc.n_rescues,
+        "solves": mpc.n_solves, "statuses": dict(Counter(mpc.status_log)),
         "solve": _stats(mpc.solve_times), "wall_s": wall,
     }  # fmt: skip
 
@@ -128,10 +133,12 @@ def _within(a: float, b: float, rel: float = 0.05) -> bool:
 
 
 def _verdict(ok: bool, ipopt: dict[str, Any], rti: dict[str, Any]) -> str:
+    """``yes`` within 5 %; else whether the real-time mode did better (fewer steps outside, no
+    higher cost: not within 5 % of IPOPT, but no shortfall of the real-time mode) or worse."""
     if ok:
         return "yes"
     if rti["outside"] <= ipopt["outside"] and rti["cost"] <= ipopt["cost"]:
-        return "no (real-time fewer steps outside)"
+        return "no: better (real-time fewer steps outside)"
     return "no (real-time more steps outside)"
 
 
@@ -143,14 +150,15 @@ def _timing_md(timing: list[dict[str, Any]], scenario: str, seconds: float) -> l
     lines = [f"## Time per MPC call ({scenario}, {len(timing) // 2} repeats of {seconds:g} s, ms, "
              "min / median / max over repeats)", "",
              "| mode | solve median | solve p95 | solve max | call median | call p95 | call max | first call "
-             "| fallbacks |",
-             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "| fallbacks | rescues |",
+             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for m in MODES:
         rows = [t for t in timing if t["mode"] == m]
         keys = [(part, k) for part in ("solve", "call") for k in ("median", "p95", "max")]
         cells = [_spread([1e3 * r[part][k] for r in rows]) for part, k in keys]
         cells.append(_spread([1e3 * r["first_call"] for r in rows]))
-        lines.append(f"| {m} | " + " | ".join(cells) + f" | {sum(r['fallbacks'] for r in rows)} |")
+        lines.append(f"| {m} | " + " | ".join(cells) + f" | {sum(r['fallbacks'] for r in rows)} "
+                     f"| {sum(r.get('rescues', 0) for r in rows)} |")  # fmt: skip
     ratio = []
     for r in sorted({t["repeat"] for t in timing}):
         pair = {t["mode"]: t for t in timing if t["repeat"] == r}
@@ -166,8 +174,8 @@ def _timing_md(timing: list[dict[str, Any]], scenario: str, seconds: float) -> l
 def _cells_md(cells: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
     lines = ["## Closed loop, honest variant (per scenario: sums over the seeds)", "",
              "| scenario | seeds | episode cost ipopt | rti | steps outside ipopt | rti | episodes outside ipopt | rti "
-             "| min margin ipopt | rti | fallbacks ipopt | rti | within 5 % |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "| min margin ipopt | rti | fallbacks ipopt | rti | rescues rti | within 5 % |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     verdict = {}
     for scen in SUITE:
         by = {m: {c["seed"]: c for c in cells if c["scenario"] == scen and c["mode"] == m} for m in MODES}
@@ -178,13 +186,15 @@ def _cells_md(cells: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
                    "outside": sum(by[m][s]["steps_outside"] for s in seeds),
                    "violated": sum(by[m][s]["violated"] for s in seeds),
                    "margin": min(by[m][s]["min_margin"] for s in seeds),
-                   "fallbacks": sum(by[m][s]["fallbacks"] for s in seeds)} for m in MODES}  # fmt: skip
+                   "fallbacks": sum(by[m][s]["fallbacks"] for s in seeds),
+                   "rescues": sum(by[m][s].get("rescues", 0) for s in seeds)} for m in MODES}  # fmt: skip
         a, b = agg["ipopt"], agg["rti"]
         ok = _within(b["cost"], a["cost"]) and _within(b["outside"], a["outside"])
-        verdict[scen] = {"seeds": seeds, "within_5pct": ok, **{m: agg[m] for m in MODES}}
+        no_worse = ok or (b["outside"] <= a["outside"] and b["cost"] <= a["cost"])
+        verdict[scen] = {"seeds": seeds, "within_5pct": ok, "no_worse": no_worse, **{m: agg[m] for m in MODES}}
         lines.append(f"| {scen} | {len(seeds)} | {a['cost']:.4g} | {b['cost']:.4g} | {a['outside']} | {b['outside']} "
                      f"| {a['violated']} | {b['violated']} | {a['margin']:.3f} | {b['margin']:.3f} "
-                     f"| {a['fallbacks']} | {b['fallbacks']} | {_verdict(ok, a, b)} |")  # fmt: skip
+                     f"| {a['fallbacks']} | {b['fallbacks']} | {b['rescues']} | {_verdict(ok, a, b)} |")  # fmt: skip
     return lines, verdict
 
 
@@ -203,7 +213,9 @@ def write_report(out: Path, meta: dict[str, Any]) -> None:
         secs = sorted({round(c["seconds"], 3) for c in cells})
         md += lines + ["", f"Episodes of {', '.join(f'{s:g}' for s in secs)} s from seeds {SEED0}...; "
                        "within 5 %: the real-time mode's episode cost and steps outside each within 5 % of IPOPT's "
-                       "(two zeros agree)."]  # fmt: skip
+                       "(two zeros agree); \"better\": outside 5 % because the real-time mode left the band less, "
+                       "at no higher cost. Rescues: real-time calls solved by IPOPT instead "
+                       "(`NMPCParams.rti_rescue_gap`)."]  # fmt: skip
     (out / "nmpc_rt.md").write_text("\n".join(md) + "\n")
     (out / "nmpc_rt.json").write_text(json.dumps({"meta": meta, "timing": timing, "cells": cells, "summary": verdict},
                                                  indent=1))  # fmt: skip
@@ -228,8 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out
     (out / "cells").mkdir(parents=True, exist_ok=True)
     meta = {"machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
-            "params": {"horizon": NMPCParams().horizon, "period": NMPCParams().period,
-                       "rti_damping": NMPCParams().rti_damping}}  # fmt: skip
+            "params": {k: getattr(NMPCParams(), k) for k in RTI_PARAMS}}  # fmt: skip
     if not a.report:
         if not a.no_timing:
             rows = time_side_by_side(a.timing_scenario, a.timing_seconds, a.repeats)

@@ -177,7 +177,8 @@ def test_vecenv_gives_the_single_envs_actions():
 
 def test_bench_report_compares_the_modes(tmp_path):
     """The bench's summary: a scenario where the two modes' episode cost and steps outside agree
-    within 5 % reads "yes"; one where the real-time mode leaves the band more reads so."""
+    within 5 % reads "yes"; one where the real-time mode leaves the band more reads so, and one
+    where it leaves the band less reads "better" (no shortfall, though not within 5 %)."""
     from baselines import nmpc_bench as nb
 
     def cell(scen, seed, mode, outside):
@@ -186,7 +187,8 @@ def test_bench_report_compares_the_modes(tmp_path):
 
     (tmp_path / "cells").mkdir()
     cells = [cell("paper", 1, "ipopt", 100), cell("paper", 1, "rti", 103), cell("paper-4x", 1, "ipopt", 0),
-             cell("paper-4x", 1, "rti", 7)]  # fmt: skip
+             cell("paper-4x", 1, "rti", 7), cell("paper-noisy", 1, "ipopt", 80),
+             cell("paper-noisy", 1, "rti", 40)]  # fmt: skip
     for i, c in enumerate(cells):
         (tmp_path / "cells" / f"{i}.json").write_text(json.dumps(c))
     nb.write_report(tmp_path, {"machine": "test"})
@@ -194,6 +196,9 @@ def test_bench_report_compares_the_modes(tmp_path):
     rows = {line.split(" | ")[0].strip("| "): line for line in md.splitlines() if line.startswith("| paper")}
     assert rows["paper"].startswith("| paper | 1 | 100 | 103 | 100 | 103 |") and rows["paper"].endswith("| yes |")
     assert rows["paper-4x"].endswith("| no (real-time more steps outside) |")
+    assert rows["paper-noisy"].endswith("| no: better (real-time fewer steps outside) |")
+    summary = json.loads((tmp_path / "nmpc_rt.json").read_text())["summary"]
+    assert [summary[s]["no_worse"] for s in ("paper", "paper-4x", "paper-noisy")] == [True, False, True]
 
 
 def test_failed_qp_is_rescued_by_ipopt():
