@@ -251,18 +251,15 @@ def mbc_rates(x0, x1, x2, x3, T, M, q, tau_u, tau_r):  # noqa: PLR0913
 
 
 @numba.njit(cache=True, inline="always")
-def _mbc_stage(x0, x1, x2, x3, q, k):
-    """:func:`mbc_rates` with the factors ``k`` that stay fixed over the period computed once by
-    :func:`mbc_advance` (each the same subexpression, so the same numbers): 4 divisions per
-    stage instead of 9."""
+def _mbc_stage_rest(h0, sn, cs, x0, x1, x2, x3, q, k):
+    """:func:`mbc_rates` at ``x`` given ``h̄_0 = ε_2 atan β`` and its sine and cosine, with the
+    factors ``k`` that stay fixed over the period computed once by :func:`_mbc_period_factors`
+    (each the same subexpression, so the same numbers): 4 divisions per stage instead of 9."""
     e12, m22, m23, ch1, ch2, va, ra, z21, qz21, ku, tv, tr = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], \
         k[9], k[10], k[11]  # fmt: skip
     phv, fv, dav, crv, pfv, phr, fr, dar, crr, pfr = k[12], k[13], k[14], k[15], k[16], k[17], k[18], k[19], k[20], \
         k[21]  # fmt: skip
     beta = x0
-    h0 = q[10] * math.atan(beta)
-    sn = math.sin(h0)
-    cs = math.cos(h0)
     bb = 1.0 + beta * beta
     g = e12 / bb
     h1 = ch1 * (h0 + sn * cs)
@@ -285,6 +282,32 @@ def _mbc_stage(x0, x1, x2, x3, q, k):
         z21 - q[6] * (ku + tw_u),
         z22 - q[7] * (pfv + q_v - dav) - q[7] * tw_v,
         z23 - q[8] * (pfr + q_r - dar) - q[8] * tw_r,
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _mbc_stage(x0, x1, x2, x3, q, k):
+    """One RK4 stage of the MBC state: the transverse functions' ``h̄_0`` of (30) at ``β = x0``,
+    its sine and cosine, then :func:`_mbc_stage_rest`."""
+    h0 = q[10] * math.atan(x0)
+    return _mbc_stage_rest(h0, math.sin(h0), math.cos(h0), x0, x1, x2, x3, q, k)
+
+
+@numba.njit(cache=True, inline="always")
+def _mbc_stage_pair(x, y, q, kx, ky):
+    """:func:`_mbc_stage` of two vehicles' states (tuples of 4), the library calls ordered
+    ``atan, atan, sin/cos, sin/cos``: each call is a chain of dependent operations the compiler
+    does not reorder, so two independent ones in a row let the processor overlap them.  Each
+    state sees exactly the operations of :func:`_mbc_stage`."""
+    hx = q[10] * math.atan(x[0])
+    hy = q[10] * math.atan(y[0])
+    sx = math.sin(hx)
+    cx = math.cos(hx)
+    sy = math.sin(hy)
+    cy = math.cos(hy)
+    return (
+        _mbc_stage_rest(hx, sx, cx, x[0], x[1], x[2], x[3], q, kx),
+        _mbc_stage_rest(hy, sy, cy, y[0], y[1], y[2], y[3], q, ky),
     )
 
 
@@ -317,7 +340,38 @@ def _mbc_rk4(x0, x1, x2, x3, q, k, dt):
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def _axpy4(x, a, d):
+    """``x + a d`` for 4-tuples (an RK4 stage's argument)."""
+    return (x[0] + a * d[0], x[1] + a * d[1], x[2] + a * d[2], x[3] + a * d[3])
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_sum4(x, dt, a, b, c, d):
+    """``x + dt/6 (a + 2b + 2c + d)`` for 4-tuples, as :func:`_mbc_rk4` writes it."""
+    return (
+        x[0] + dt / 6.0 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]),
+        x[1] + dt / 6.0 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]),
+        x[2] + dt / 6.0 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]),
+        x[3] + dt / 6.0 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3]),
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _mbc_rk4_pair(x, y, q, kx, ky, dtx, dty):
+    """:func:`_mbc_rk4` of two states (4-tuples) at once, stage by stage (:func:`_mbc_stage_pair`)."""
+    ax, ay = _mbc_stage_pair(x, y, q, kx, ky)
+    bx, by = _mbc_stage_pair(_axpy4(x, 0.5 * dtx, ax), _axpy4(y, 0.5 * dty, ay), q, kx, ky)
+    cx, cy = _mbc_stage_pair(_axpy4(x, 0.5 * dtx, bx), _axpy4(y, 0.5 * dty, by), q, kx, ky)
+    dx, dy = _mbc_stage_pair(_axpy4(x, dtx, cx), _axpy4(y, dty, cy), q, kx, ky)
+    return _rk4_sum4(x, dtx, ax, bx, cx, dx), _rk4_sum4(y, dty, ay, by, cy, dy)
+
+
+# error_model="numpy": no division of the advance can be by zero (1 + β² >= 1, ε_1 ε_2 > 0 by
+# MBCParams, m22 > 0 by VesselParams, m23 > 0 checked when the controller packs its model), so
+# numba's zero-division checks, a branch after every division of every stage, only split the
+# stages into blocks the compiler cannot schedule across; without them the numbers are the same.
+@numba.njit(cache=True, error_model="numpy")
 def mbc_advance(x, T, M, q, tau_u, tau_r, h, substeps):  # noqa: PLR0913
     """The MBC state ``x`` (4,) advanced over ``h`` in place: ``substeps`` RK4 steps of
     :func:`mbc_rates` with the sample ``T`` frozen and the applied ``τ`` held (the stages in
@@ -330,25 +384,25 @@ def mbc_advance(x, T, M, q, tau_u, tau_r, h, substeps):  # noqa: PLR0913
     x[0], x[1], x[2], x[3] = x0, x1, x2, x3
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def mbc_advance_pair(x, y, Tx, Ty, Mx, My, q, taux, tauy, hx, hy, substeps):  # noqa: PLR0913
-    """:func:`mbc_advance` of two vehicles' states ``x`` and ``y`` at once, step for step.
+    """:func:`mbc_advance` of two vehicles' states ``x`` and ``y`` at once, stage by stage.
 
     Each stage is one long chain of dependent operations (``atan``, ``sin``, ``cos`` of β, then
-    the laws); two independent chains side by side let the processor overlap them.  Each state
-    sees exactly the operations of :func:`mbc_advance`, so the numbers are the same.
+    the laws); the two vehicles' stages side by side, their library calls paired
+    (:func:`_mbc_stage_pair`), let the processor overlap the two chains.  Each state sees
+    exactly the operations of :func:`mbc_advance`, so the numbers are the same.
     """
     dtx = hx / substeps
     dty = hy / substeps
     kx = _mbc_period_factors(Tx, Mx, q, taux[0], taux[1])
     ky = _mbc_period_factors(Ty, My, q, tauy[0], tauy[1])
-    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
-    y0, y1, y2, y3 = y[0], y[1], y[2], y[3]
+    sx = (x[0], x[1], x[2], x[3])
+    sy = (y[0], y[1], y[2], y[3])
     for _ in range(substeps):
-        x0, x1, x2, x3 = _mbc_rk4(x0, x1, x2, x3, q, kx, dtx)
-        y0, y1, y2, y3 = _mbc_rk4(y0, y1, y2, y3, q, ky, dty)
-    x[0], x[1], x[2], x[3] = x0, x1, x2, x3
-    y[0], y[1], y[2], y[3] = y0, y1, y2, y3
+        sx, sy = _mbc_rk4_pair(sx, sy, q, kx, ky, dtx, dty)
+    x[0], x[1], x[2], x[3] = sx
+    y[0], y[1], y[2], y[3] = sy
 
 
 # -- ANNC, §4 ---------------------------------------------------------------------------------------
