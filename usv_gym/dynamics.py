@@ -165,8 +165,15 @@ def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
 
     Scalars in, a tuple out, so the RK4 stages stay in registers; ``P`` is the packed row
     (:meth:`VesselParams.packed`).  This is the one compiled form of eq. (1): the engine, the
-    plant kernel and the benchmark's limit kernel all call it.
+    plant kernel and the benchmark's limit kernel all call it (:func:`_vessel_rates_cs` with the
+    heading's cosine and sine).
     """
+    return _vessel_rates_cs(math.cos(psi), math.sin(psi), u, v, r, tau_u, tau_r, tw0, tw1, tw2, P)
+
+
+@numba.njit(cache=True, inline="always")
+def _vessel_rates_cs(c, s, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
+    """:func:`vessel_rates` given ``c = cos ψ`` and ``s = sin ψ``."""
     m11, m22, m23, m33 = P[0], P[1], P[2], P[3]
     au, av, ar = abs(u), abs(v), abs(r)
     d11 = -(P[4] + P[5] * au + P[6] * u * u)
@@ -174,8 +181,6 @@ def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
     d23 = -(P[10] + P[11] * av + P[12] * ar)
     d32 = -(P[13] + P[14] * av + P[15] * ar)
     d33 = -(P[16] + P[17] * av + P[18] * ar)
-    c = math.cos(psi)
-    s = math.sin(psi)
     # Row 1 of eq. (1): m11 u̇ = (m22 v + m23 r) r - d11 u + τ_u + τ_wu.
     du = ((m22 * v + m23 * r) * r - d11 * u + tau_u + tw0) / m11
     # Rows 2-3: the (v, r) block [[m22, m23], [m23, m33]] solved in closed form (m̄33 = det).
@@ -183,6 +188,40 @@ def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
     rr = -(m22 - m11) * u * v - m23 * u * r - (d32 * v + d33 * r) + tau_r + tw2
     det = m22 * m33 - m23 * m23
     return u * c - v * s, u * s + v * c, r, du, (m33 * rv - m23 * rr) / det, (m22 * rr - m23 * rv) / det
+
+
+@numba.njit(cache=True, inline="always")
+def _rates_pair(xa, xb, tua, tra, tub, trb, wa, wb, Pa, Pb):  # noqa: PLR0913
+    """:func:`vessel_rates` of two vehicles (6-tuples ``(η, ν)``, loads ``wa``, ``wb``), the
+    heading's cosine and sine of both first: each library call is a chain of dependent
+    operations the compiler keeps in order, so two independent ones in a row can overlap."""
+    ca = math.cos(xa[2])
+    sa = math.sin(xa[2])
+    cb = math.cos(xb[2])
+    sb = math.sin(xb[2])
+    return (
+        _vessel_rates_cs(ca, sa, xa[3], xa[4], xa[5], tua, tra, wa[0], wa[1], wa[2], Pa),
+        _vessel_rates_cs(cb, sb, xb[3], xb[4], xb[5], tub, trb, wb[0], wb[1], wb[2], Pb),
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _axpy6(x, a, d):
+    """``x + a d`` on the position/heading and velocity parts an RK4 stage reads (6-tuples)."""
+    return (x[0] + a * d[0], x[1] + a * d[1], x[2] + a * d[2], x[3] + a * d[3], x[4] + a * d[4], x[5] + a * d[5])
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_sum6(x, g, a, b, c, d):
+    """``x + g (a + 2b + 2c + d)`` for 6-tuples, as :func:`_rk4_substep` writes it."""
+    return (
+        x[0] + g * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]),
+        x[1] + g * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]),
+        x[2] + g * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]),
+        x[3] + g * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3]),
+        x[4] + g * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4]),
+        x[5] + g * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5]),
+    )
 
 
 @numba.njit(cache=True, inline="always")
@@ -234,20 +273,31 @@ def rk4_vehicle(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, 
 @numba.njit(cache=True)
 def rk4_sine1_pair(xa, xb, tua, tra, tub, trb, t0a, t0b, h_a, h_b, substeps, Pa, Pb, dpa, dpb):  # noqa: PLR0913
     """:func:`rk4_vehicle` of two vehicles under the paper's load (kind ``DK_SINE1``, the same
-    number of substeps) at once, substep for substep: each RK4 stage is a chain of dependent
-    operations, and two independent chains side by side let the processor overlap them.  Each
-    state sees exactly the operations of :func:`rk4_vehicle`, so the numbers are the same.
+    number of substeps) at once, stage by stage: each RK4 stage is a chain of dependent
+    operations, and the two vehicles' stages side by side (their library calls paired,
+    :func:`_rates_pair`) let the processor overlap the two chains.  Each state sees exactly the
+    operations of :func:`rk4_vehicle`, so the numbers are the same.
     ``xa``, ``xb`` are 6-tuples ``(η, ν)``; returns the two new 6-tuples."""
     dta = h_a / substeps
     dtb = h_b / substeps
-    a0, a1, a2, a3, a4, a5 = xa
-    b0, b1, b2, b3, b4, b5 = xb
     for step in range(substeps):
-        a0, a1, a2, a3, a4, a5 = _rk4_substep(a0, a1, a2, a3, a4, a5, tua, tra, t0a, dta, step, Pa, DK_SINE1, 0, dpa,
-                                              _NO_WAVES)  # fmt: skip
-        b0, b1, b2, b3, b4, b5 = _rk4_substep(b0, b1, b2, b3, b4, b5, tub, trb, t0b, dtb, step, Pb, DK_SINE1, 0, dpb,
-                                              _NO_WAVES)  # fmt: skip
-    return (a0, a1, a2, a3, a4, a5), (b0, b1, b2, b3, b4, b5)
+        s0a = step * dta
+        s0b = step * dtb
+        ta = t0a + s0a
+        tb = t0b + s0b
+        wa = disturbance_value(DK_SINE1, 0, dpa, _NO_WAVES, ta, s0a)
+        wb = disturbance_value(DK_SINE1, 0, dpb, _NO_WAVES, tb, s0b)
+        a, e = _rates_pair(xa, xb, tua, tra, tub, trb, wa, wb, Pa, Pb)
+        wa = disturbance_value(DK_SINE1, 0, dpa, _NO_WAVES, ta + 0.5 * dta, s0a + 0.5 * dta)
+        wb = disturbance_value(DK_SINE1, 0, dpb, _NO_WAVES, tb + 0.5 * dtb, s0b + 0.5 * dtb)
+        b, f = _rates_pair(_axpy6(xa, 0.5 * dta, a), _axpy6(xb, 0.5 * dtb, e), tua, tra, tub, trb, wa, wb, Pa, Pb)
+        c, g = _rates_pair(_axpy6(xa, 0.5 * dta, b), _axpy6(xb, 0.5 * dtb, f), tua, tra, tub, trb, wa, wb, Pa, Pb)
+        wa = disturbance_value(DK_SINE1, 0, dpa, _NO_WAVES, ta + dta, s0a + dta)
+        wb = disturbance_value(DK_SINE1, 0, dpb, _NO_WAVES, tb + dtb, s0b + dtb)
+        d, h = _rates_pair(_axpy6(xa, dta, c), _axpy6(xb, dtb, g), tua, tra, tub, trb, wa, wb, Pa, Pb)
+        xa = _rk4_sum6(xa, dta / 6.0, a, b, c, d)
+        xb = _rk4_sum6(xb, dtb / 6.0, e, f, g, h)
+    return xa, xb
 
 
 # One compiled RK4 per disturbance kind (the kind a constant, so each holds only its terms and
