@@ -271,7 +271,8 @@ class ReferenceController:
             start = self._no_start  # the kernel also restarts any vehicle whose time is 0
         else:
             start = np.asarray(episode_start, dtype=np.bool_).reshape(n)
-        self._user_references(ci.t, scenarios)
+        if self._any_user:
+            self._user_references(ci.t, scenarios)
         out = np.empty((n, 6))
         action = np.empty((n, 2), dtype=np.float32)
         # Compiled code raises no floating-point warnings; overflow shows up as the flags in ``out``.

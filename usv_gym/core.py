@@ -463,6 +463,11 @@ class Engine:
     def controller_input(self) -> ControllerInput:
         """Copies (C-contiguous float64) of the measured ``t, η, ν`` and the applied ``τ``."""
         S = self.S
+        if self.n == 1:
+            # One vehicle (the single env, once per step): one copy of its row, four views of it,
+            # each C-contiguous (a leading axis of length 1 is contiguous whatever its stride).
+            m = S[:, :15].copy()
+            return ControllerInput(m[:, 0], m[:, 7:10], m[:, 10:13], m[:, 13:15])
         return ControllerInput(S[:, 0].copy(), S[:, 7:10].copy(), S[:, 10:13].copy(), S[:, 13:15].copy())
 
     # -- step ---------------------------------------------------------------------------------

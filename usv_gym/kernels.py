@@ -169,3 +169,13 @@ def barrier_batch(e, low, up, dlow, dup, ddlow, ddup, out):
             barrier(e[i, a], low[i, a], up[i, a], dlow[i, a], dup[i, a], ddlow[i, a], ddup[i, a], tmp)
             for k in range(7):
                 out[k, i, a] = tmp[k]
+
+
+@numba.njit(cache=True)
+def all_finite(x):
+    """Whether every element of the 1-D array ``x`` is finite: ``np.isfinite(x).all()`` in one
+    compiled loop (no temporary array; raises no floating-point warnings)."""
+    for j in range(x.shape[0]):
+        if not math.isfinite(x[j]):
+            return False
+    return True

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from usv_gym.kernels import all_finite
+
 __all__ = [
     "RESET_OPTIONS",
     "check_action",
@@ -77,15 +79,23 @@ def check_action(action: Any, n: int | None = None, *, clip: bool = True) -> np.
     return np.clip(a, -1.0, 1.0) if clip else a
 
 
+_F32 = np.dtype(np.float32)
+
+
 def check_observation(observation: Any, n: int, dim: int) -> np.ndarray:
     """An observation for ``n`` vehicles of ``dim`` elements: shape ``(dim,)`` (only when ``n`` is
     1) or ``(n, dim)``, real and finite; returned as float32 ``(n, dim)``."""
-    if type(observation) is np.ndarray and observation.dtype == np.float32 and observation.shape in ((n, dim), (dim,)):
+    if type(observation) is np.ndarray and observation.dtype is _F32:
         # An env's own observation (the common case): the same checks as below, on the array as is.
-        if observation.ndim == 2 or n == 1:
+        shape = observation.shape
+        if shape == (dim,) and n == 1:
+            if not all_finite(observation):  # one compiled loop: no temporary array, no reduction call
+                raise ValueError(f"observation must be finite, got {_short(observation)}")
+            return observation[None]
+        if shape == (n, dim):
             if not np.isfinite(observation).all():
                 raise ValueError(f"observation must be finite, got {_short(observation)}")
-            return observation.reshape(n, dim)
+            return observation
     shape = (dim,) if n == 1 and np.ndim(observation) == 1 else (n, dim)
     try:
         raw = _real_array("observation", observation, shape)

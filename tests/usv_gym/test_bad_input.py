@@ -403,3 +403,26 @@ def test_any_invalid_substeps_rejected(substeps):
     """Property: every substep count that is not an int ≥ 1 is rejected at construction, naming substeps."""
     with pytest.raises(ValueError, match=r"Scenario\.substeps"):
         Scenario(substeps=substeps)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("where", [0, 7, 20])
+def test_single_observation_check_refuses_any_non_finite_element(bad, where):
+    """The single env's observation check (a compiled loop) refuses a NaN or ±inf anywhere, also
+    among huge finite values, accepts those huge values alone, and never warns."""
+    import warnings
+
+    from usv_gym.validation import check_observation
+
+    big = np.full(21, 3e38, np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(check_observation(big, 1, 21), big[None])
+        obs = big.copy()
+        obs[where] = bad
+        with pytest.raises(ValueError, match="observation must be finite"):
+            check_observation(obs, 1, 21)
+        strided = np.zeros(42, np.float32)[::2]  # not contiguous: the same answer
+        strided[where] = bad
+        with pytest.raises(ValueError, match="observation must be finite"):
+            check_observation(strided, 1, 21)
