@@ -53,6 +53,7 @@ class FusedLoop:
         self.engine = engine
         self.tau_ref: np.ndarray | None = None
         self.action: np.ndarray | None = None
+        self._packed: tuple[int, Any] | None = None  # (engine's scenario epoch, controller's packed list)
 
     def sample(self, start: np.ndarray | None = None) -> None:
         """The controller's sample of the engine's current measurement (its ordinary step,
@@ -77,7 +78,12 @@ class FusedLoop:
             raise RuntimeError("FusedLoop.sample() must run before the first step (after the reset)")
         e, c = self.engine, self.controller
         n = e.n
-        c._pack(e.scenarios)  # resets may have changed scenarios
+        # Resets may have changed scenarios; comparing N of them costs more than it is worth when
+        # the engine has packed none since the controller last packed them.
+        packed = self._packed
+        if packed is None or packed[0] != e.scenario_epoch or packed[1] is not c._scenarios:
+            c._pack(e.scenarios)
+            self._packed = (e.scenario_epoch, c._scenarios)
         if c._any_user:  # user references at each vehicle's time after this period
             t_next = np.where(e._all_active if active is None else active, (e.k + 1) * e.dt, e.t)
             c._user_references(t_next, e.scenarios)

@@ -369,6 +369,9 @@ class Engine:
         self.rep = np.zeros((n, N_REPORT))
         self._all_active = np.ones(n, dtype=np.bool_)
         self._any_gm = False
+        #: Counts the scenario packings (one per vehicle per reset): a caller that packed its own
+        #: copy of :attr:`scenarios` knows them unchanged while this stays the same.
+        self.scenario_epoch = 0
         for i, s in enumerate(scenarios):
             self._pack(i, s)
 
@@ -397,11 +400,13 @@ class Engine:
         return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
 
     def __setstate__(self, state: dict) -> None:
+        state.setdefault("scenario_epoch", 0)
         self.__dict__.update(state)
         self._bind_views()
 
     def _pack(self, i: int, s: Scenario) -> None:
         self.scenarios[i] = s
+        self.scenario_epoch += 1
         self.dt[i] = s.dt
         self.substeps[i] = s.substeps
         self.P[i] = s.vessel.packed()
