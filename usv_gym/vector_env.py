@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
@@ -53,6 +54,28 @@ from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
 __all__ = ["UnderactuatedUSVVectorEnv"]
 
 _FAULT_NAMES = np.array([FAULTS[k] for k in sorted(FAULTS)], dtype=object)  # fault code -> info["fault"]
+
+
+@numba.njit(cache=True)
+def _step_outcome(rep, restarted, k, limit, terminate_on_violation, faults, terminated, truncated, reward):  # noqa: PLR0913
+    """Per env, from its fresh report row: the fault code, ``terminated`` (a fault, or a violation
+    when the env terminates on one), ``truncated`` (at its step limit, not terminated) and the
+    reward; an env that restarted this step instead of stepping gets 0, False, False, 0.  One
+    pass over the rows (the report's columns are strided: a numpy expression per column reads
+    all ``N`` rows again)."""
+    for i in range(rep.shape[0]):
+        if restarted[i]:
+            faults[i] = 0
+            terminated[i] = False
+            truncated[i] = False
+            reward[i] = 0.0
+        else:
+            f = np.int64(rep[i, R_FAULT])
+            term = f != 0 or (rep[i, R_VIOL] > 0 and terminate_on_violation)
+            faults[i] = f
+            terminated[i] = term
+            truncated[i] = k[i] >= limit[i] and not term
+            reward[i] = rep[i, R_REWARD]
 
 
 class UnderactuatedUSVVectorEnv(VectorEnv):
@@ -182,13 +205,16 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         # ``None`` when every vehicle steps: the engine then writes every row of fresh buffers
         # instead of copying the last ones first (the same numbers, without the copy).
         obs, rep = advance(~restarted if restarted.any() else None)
-        faults = np.where(restarted, 0, rep[:, R_FAULT].astype(np.int64))
-        terminated = ~restarted & ((faults != 0) | ((rep[:, R_VIOL] > 0) & self.terminate_on_violation))
         limit = self._horizon_steps
         if self.max_episode_steps is not None:
             limit = np.minimum(limit, self.max_episode_steps)
-        truncated = ~restarted & (self.engine.k >= limit) & ~terminated
-        reward = np.where(restarted, 0.0, rep[:, R_REWARD])
+        n = self.num_envs
+        faults = np.empty(n, dtype=np.int64)
+        terminated = np.empty(n, dtype=np.bool_)
+        truncated = np.empty(n, dtype=np.bool_)
+        reward = np.empty(n)
+        _step_outcome(rep, restarted, self.engine.k, limit, self.terminate_on_violation, faults, terminated,
+                      truncated, reward)  # fmt: skip
         self._done = terminated | truncated
         return obs, reward, terminated, truncated, self._infos(rep, faults)
 
