@@ -487,7 +487,11 @@ def _deriv(kind, x, T, M, q, n1, n2, tu, tr, dx, lw, sc, Qi):
         annc_deriv(x, T, M, q, n1, n2, tu, tr, dx, lw, sc, Qi)
 
 
-@numba.njit(cache=True)
+# error_model="numpy", as for the MBC advance: every divisor of the sample is positive for
+# validated parameters (bounds, the barrier's p and 1/(e_low + e), 1/(e_up - e) with e kept inside
+# the band, the model's masses, ε_1 ε_2, the actuator scale), so the zero-division checks only
+# branch; an overflow still shows up as the non-finite flags.
+@numba.njit(cache=True, error_model="numpy")
 def controller_step(  # noqa: PLR0913
     kind, t, eta, nu, tau_applied, ref_kind, ref_par, ref_ext, bnd, M, q, n1, n2, c1, c2,
     state, x0, T, t_prev, start, substeps, scale, tau_out, act_out, beta_dot_out, flags,
