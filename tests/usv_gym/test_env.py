@@ -135,7 +135,10 @@ def test_pickle_and_deepcopy_mid_episode_continue_identically(how):
 
 def _engine_state(env) -> dict:
     eng = env.unwrapped.engine
-    state = {k: copy.deepcopy(v) for k, v in vars(eng).items() if k != "dist"}
+    # scenario_epoch counts the engine's scenario packings for the consumers' caches (the fused
+    # closed loop): it only ever grows, so a cache keyed on it can never match a stale packing
+    skip = ("dist", "scenario_epoch")
+    state = {k: copy.deepcopy(v) for k, v in vars(eng).items() if k not in skip}
     state.update({f"dist.{k}": getattr(eng.dist, k).copy() for k in eng.dist.__dataclass_fields__})
     return state
 
