@@ -3,6 +3,7 @@
     python -m agents.sweep agents/sweeps/main.yml --out runs/main [--address ADDR] [--workers N]
                            [--only-train | --only-eval] [--families F ...] [--results DIR]
     python -m agents.sweep agents/sweeps/main.yml --out runs/main --collect agents/results/sweep-main
+    python -m agents.sweep agents/sweeps/main.yml --out runs/main --ship agents/trained
 
 A sweep file (YAML, loaded with ``yaml.safe_load`` into :class:`SweepSpec`)::
 
@@ -52,6 +53,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from agents import seeds as seeding
@@ -424,6 +426,60 @@ def collect(out: str | Path, dest: str | Path) -> list[Path]:
     return runs
 
 
+#: What :func:`ship` copies of a family's representative run: the pickle-free agent and its records.
+AGENT_FILES = ("manifest.json", "policy.npz", "vecnormalize.npz", "reference_actions.npz", "meta.json",
+               "progress*.csv", "monitor/*.csv")  # fmt: skip
+SHIP_FILE = "shipped.json"
+
+
+def ship(out: str | Path, dest: str | Path, families: Sequence[str] | None = None) -> list[Path]:
+    """Copy each family's median training seed (:func:`agents.stats.median_seed`: the seed whose
+    mean episode cost over every evaluated episode of the family is the median of its seeds') from
+    the sweep directory ``out`` to ``dest/<family>/``, the agent's files with its normalisation,
+    and ``shipped.json`` saying which seed it is, out of which, with each seed's mean cost.
+
+    A family is shipped only once every seed of the sweep has a finished run and evaluation rows
+    (a median of a partial set would change as the sweep goes on); ``dest/<family>`` is replaced.
+    Returns the directories written."""
+    from agents import stats
+
+    out, dest = Path(out), Path(dest)
+    spec = json.loads((out / "sweep.json").read_text()) if (out / "sweep.json").exists() else None
+    rows = [r for p in sorted((out / "eval").glob("*/seed-*/*.csv")) for r in stats.read_episodes(p)]
+    names = sorted({str(r["family"]) for r in rows}) if families is None else list(families)
+    written = []
+    for fam in names:
+        fam_rows = [r for r in rows if r["family"] == fam]
+        seeds = sorted({int(r["train_seed"]) for r in fam_rows})
+        want = None if spec is None else sorted(int(s) for s in spec.get("seeds", []))
+        done = [s for s in seeds if is_done(_run_dir(out, fam, s))]
+        if not fam_rows or (want is not None and (done != want or seeds != want)):
+            if families is not None:
+                raise ValueError(f"family {fam!r}: finished and evaluated seeds {done}, the sweep has {want}; "
+                                 "finish the sweep before shipping")  # fmt: skip
+            continue
+        pick = stats.median_seed(fam_rows, fam)
+        src, tgt = _run_dir(out, fam, pick), dest / fam
+        if tgt.exists():
+            shutil.rmtree(tgt)
+        for pattern in AGENT_FILES:
+            for f in src.glob(pattern):
+                (tgt / f.relative_to(src)).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(f, tgt / f.relative_to(src))
+        means = {str(s): float(np.mean([float(r["episode_cost"]) for r in fam_rows if int(r["train_seed"]) == s]))
+                 for s in seeds}  # fmt: skip
+        info = {
+            "family": fam,
+            "train_seed": pick,
+            "seeds": seeds,
+            "mean_episode_cost": means,
+            "rule": "median of the seeds' mean episode cost over every evaluated episode (the lower median)",
+        }
+        (tgt / SHIP_FILE).write_text(json.dumps(info, indent=1) + "\n")
+        written.append(tgt)
+    return written
+
+
 # -- driver --------------------------------------------------------------------------------------
 def _schedule(
     spec: SweepSpec,
@@ -575,6 +631,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--results", type=Path, help="also write aggregate.json and aggregate.png here")
     p.add_argument("--collect", type=Path, metavar="DEST",
                    help="only copy finished runs' small artefacts, evaluation CSVs, aggregate to DEST")  # fmt: skip
+    p.add_argument("--ship", type=Path, metavar="DEST",
+                   help="only copy each finished family's median-seed agent to DEST/<family> "
+                        "(e.g. agents/trained)")  # fmt: skip
     return p
 
 
@@ -587,6 +646,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.collect is not None:
         runs = collect(args.out, args.collect)
         print(f"copied {len(runs)} finished run(s) from {args.out} to {args.collect}")
+        return 0
+    if args.ship is not None:
+        for d in ship(args.out, args.ship, args.families):
+            info = json.loads((d / SHIP_FILE).read_text())
+            print(f"{info['family']}: seed {info['train_seed']} of {info['seeds']} -> {d}")
         return 0
     try:
         spec = load_sweep(args.sweep)

@@ -59,6 +59,14 @@ families:
     options: {expert: nmpc, iterations: 5, steps_per_iteration: 6400, beta0: 1.0, beta_decay: 0.5, epochs: 120,
               batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *lab
+  - name: ppo-residual-mbc-degraded
+    kind: sb3
+    algo: ppo
+    env: UnderactuatedUSV-ResidualMBC-v0
+    # the recipe of the first single-seed residual agent (agents/hyperparams/ppo.yml: the degraded
+    # paper mix, full-cap residual, 1.8 M steps), now over the sweep's 5 seeds
+    timesteps: 1800000
+    scenarios: *paper
   - name: dagger-nmpc-held-paper
     kind: dagger
     algo: ppo

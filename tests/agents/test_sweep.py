@@ -135,3 +135,54 @@ def test_cli_on_local_ray_then_rerun_skips(tmp_path):
     second = subprocess.run(cmd, capture_output=True, text=True)
     assert second.returncode == 0, second.stderr[-3000:]
     assert "skipped   ppo-tiny/seed-31" in second.stdout and "evaluated" not in second.stdout
+
+
+def _fake_sweep(out, costs, done_seeds=None):
+    """A sweep directory as the driver leaves it: sweep.json with the seeds, a finished run per seed
+    (its agent files stand-ins), an evaluation CSV per seed and scenario with the given costs."""
+    seeds = sorted(costs)
+    out.mkdir(parents=True)
+    (out / "sweep.json").write_text(json.dumps({"seeds": seeds}))
+    for s in seeds if done_seeds is None else done_seeds:
+        run = out / "runs" / "fam" / f"seed-{s}"
+        (run / "monitor").mkdir(parents=True)
+        for name in ("manifest.json", "policy.npz", "vecnormalize.npz", "reference_actions.npz", "meta.json",
+                     "progress.csv", "monitor/0.monitor.csv", "DONE", "run.json"):  # fmt: skip
+            (run / name).write_text(f"{name} of seed {s}")
+    for s, by_scenario in costs.items():
+        for scen, episode_costs in by_scenario.items():
+            f = out / "eval" / "fam" / f"seed-{s}" / f"{scen}.csv"
+            f.parent.mkdir(parents=True, exist_ok=True)
+            rows = ["family,train_seed,scenario,seed,episode_cost,violated"]
+            rows += [f"fam,{s},{scen},{1_000_000_000 + k},{c},{int(c > 0)}" for k, c in enumerate(episode_costs)]
+            f.write_text("\n".join(rows) + "\n")
+
+
+def test_ship_copies_the_median_seed_with_its_record(tmp_path):
+    # mean cost over every episode of every scenario: seed 1 -> 10, 2 -> 2.5, 3 -> 6, 4 -> 100, 5 -> 4;
+    # sorted 2.5 (2), 4 (5), 6 (3), 10 (1), 100 (4): the median is seed 3.  Only the agent's files go
+    # (not DONE / run.json), a stale copy is replaced, and shipped.json names the pick and the means.
+    costs = {1: {"a": [10, 10], "b": [10]}, 2: {"a": [0, 5], "b": [5, 0]}, 3: {"a": [6, 6], "b": [6]},
+             4: {"a": [100], "b": [100]}, 5: {"a": [4, 4], "b": [4, 4]}}  # fmt: skip
+    out, dest = tmp_path / "o", tmp_path / "trained"
+    _fake_sweep(out, costs)
+    (dest / "fam").mkdir(parents=True)
+    (dest / "fam" / "stale.txt").write_text("from an older sweep")
+    [d] = sw.ship(out, dest)
+    assert d == dest / "fam"
+    assert (d / "policy.npz").read_text() == "policy.npz of seed 3"
+    assert (d / "monitor" / "0.monitor.csv").read_text() == "monitor/0.monitor.csv of seed 3"
+    assert not (d / "DONE").exists() and not (d / "run.json").exists() and not (d / "stale.txt").exists()
+    info = json.loads((d / sw.SHIP_FILE).read_text())
+    assert info["train_seed"] == 3 and info["seeds"] == [1, 2, 3, 4, 5]
+    assert info["mean_episode_cost"] == {"1": 10.0, "2": 2.5, "3": 6.0, "4": 100.0, "5": 4.0}
+
+
+def test_ship_waits_for_every_seed(tmp_path):
+    # a family with a seed not finished is skipped when shipping everything and refused by name
+    # (the median of a partial set would move as the sweep goes on)
+    out = tmp_path / "o"
+    _fake_sweep(out, {1: {"a": [1]}, 2: {"a": [2]}, 3: {"a": [3]}}, done_seeds=[1, 3])
+    assert sw.ship(out, tmp_path / "t") == []
+    with pytest.raises(ValueError, match="finish the sweep"):
+        sw.ship(out, tmp_path / "t", families=["fam"])
