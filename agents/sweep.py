@@ -435,8 +435,9 @@ SHIP_FILE = "shipped.json"
 def ship(out: str | Path, dest: str | Path, families: Sequence[str] | None = None) -> list[Path]:
     """Copy each family's median training seed (:func:`agents.stats.median_seed`: the seed whose
     mean episode cost over every evaluated episode of the family is the median of its seeds') from
-    the sweep directory ``out`` to ``dest/<family>/``, the agent's files with its normalisation,
-    and ``shipped.json`` saying which seed it is, out of which, with each seed's mean cost.
+    the sweep directory ``out`` to ``dest/<family>/``, the agent's files with its normalisation
+    and its monitor logs (flat: ``<rank>.monitor.csv``), and ``shipped.json`` saying which seed it
+    is, out of which, with each seed's mean cost.
 
     A family is shipped only once every seed of the sweep has a finished run and evaluation rows
     (a median of a partial set would change as the sweep goes on); ``dest/<family>`` is replaced.
@@ -462,10 +463,10 @@ def ship(out: str | Path, dest: str | Path, families: Sequence[str] | None = Non
         src, tgt = _run_dir(out, fam, pick), dest / fam
         if tgt.exists():
             shutil.rmtree(tgt)
+        tgt.mkdir(parents=True)
         for pattern in AGENT_FILES:
             for f in src.glob(pattern):
-                (tgt / f.relative_to(src)).parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(f, tgt / f.relative_to(src))
+                shutil.copy2(f, tgt / f.name)  # flat: the package data pattern is trained/*/*
         means = {str(s): float(np.mean([float(r["episode_cost"]) for r in fam_rows if int(r["train_seed"]) == s]))
                  for s in seeds}  # fmt: skip
         info = {

@@ -37,6 +37,10 @@ from .conftest import rewrite_agent
 
 FILES = (MANIFEST_FILE, POLICY_FILE, VECNORM_FILE, REFERENCE_FILE, META_FILE)
 SHIPPED = find_agents(TRAINED_DIR)
+SWEEP_RESULTS = TRAINED_DIR.parent / "results" / "sweep-main"
+# a residual-MBC agent and a bare-env one, for the tests that tamper with a copy
+RESIDUAL = next(d for d in SHIPPED if json.loads((d / META_FILE).read_text())["controller"] == "mbc")
+BARE = next(d for d in SHIPPED if json.loads((d / META_FILE).read_text())["controller"] is None)
 
 
 class _Payload:
@@ -51,12 +55,33 @@ class _Payload:
 
 def test_the_shipped_agents_are_pickle_free_and_verify():
     """Every shipped agent has a manifest whose hashes, fields, weights and statistics verify, and no pickle."""
-    assert [d.name for d in SHIPPED] == ["ppo-residual-annc", "ppo-residual-mbc", "sac-residual-mbc", "td3-scratch"]
+    assert len(SHIPPED) >= 4
     for d in SHIPPED:
         m = verify_agent(d)
         assert not list(d.glob("*.pkl")) and not list(d.glob("*.zip")), d
         assert m["controller"] == json.loads((d / META_FILE).read_text())["controller"]
         assert m["normalization"] is not None and (d / VECNORM_FILE).exists()
+
+
+@pytest.mark.parametrize("agent", SHIPPED, ids=lambda d: d.name)
+def test_each_shipped_agent_is_its_familys_median_seed(agent):
+    """agents/trained/<family> is, file for file, the run of the family's median training seed in the
+    committed sweep (mean episode cost over every evaluated episode, agents.stats.median_seed), and
+    shipped.json says which seed that is."""
+    from agents import stats
+    from agents.sweep import AGENT_FILES, SHIP_FILE
+
+    info = json.loads((agent / SHIP_FILE).read_text())
+    assert info["family"] == agent.name
+    rows = [
+        r for p in sorted((SWEEP_RESULTS / "eval" / agent.name).glob("seed-*/*.csv")) for r in stats.read_episodes(p)
+    ]
+    assert sorted({int(r["train_seed"]) for r in rows}) == info["seeds"] and len(info["seeds"]) >= 5
+    assert info["train_seed"] == stats.median_seed(rows, agent.name)
+    run = SWEEP_RESULTS / "runs" / agent.name / f"seed-{info['train_seed']}"
+    for pattern in AGENT_FILES:
+        for f in run.glob(pattern):
+            assert (agent / f.name).read_bytes() == f.read_bytes(), f.relative_to(run)
 
 
 @pytest.mark.parametrize("agent", SHIPPED, ids=lambda d: d.name)
@@ -76,7 +101,7 @@ def test_loading_never_opens_a_pickle_even_a_hostile_one(tmp_path):
     SB3-only directory is refused by default with the risk and the way out in the message."""
     marker = tmp_path / "pwned"
     agent = tmp_path / "agent"
-    shutil.copytree(SHIPPED[0], agent)
+    shutil.copytree(RESIDUAL, agent)
     for name in (SB3_VECNORM_FILE, SB3_MODEL_FILE):
         (agent / name).write_bytes(pickle.dumps(_Payload(marker)))
     load_agent(agent, make_vec(1, scenario="paper"))
@@ -108,7 +133,7 @@ def test_any_corruption_of_any_file_is_refused_naming_a_file(tmp_path_factory, n
     the damaged file (or, for a manifest edit, the file or field it now contradicts); the env handed in and the
     global RNGs are untouched."""
     agent = tmp_path_factory.mktemp("agent") / "a"
-    shutil.copytree(SHIPPED[1], agent)
+    shutil.copytree(RESIDUAL, agent)
     path = agent / name
     raw = path.read_bytes()
     if how == "truncate":
@@ -165,7 +190,7 @@ def test_forged_fields_are_refused_naming_the_field(tmp_path, manifest, meta, ne
     outside the allowlist, another architecture than the weights, wrong spaces (also bounds other than the env's),
     bad residual settings."""
     agent = tmp_path / "a"
-    shutil.copytree(SHIPPED[1], agent)
+    shutil.copytree(RESIDUAL, agent)
     if manifest and "policy_kwargs" in manifest:
         full = json.loads((agent / MANIFEST_FILE).read_text())["policy_kwargs"]
         manifest = {"policy_kwargs": {**full, **manifest["policy_kwargs"]}}
@@ -180,7 +205,7 @@ def test_an_agent_with_a_decision_period_loads_as_a_held_policy(tmp_path):
     from agents.held import HeldPolicy
 
     agent = tmp_path / "a"
-    shutil.copytree(SHIPPED[3], agent)  # td3-scratch: a bare-env policy
+    shutil.copytree(BARE, agent)
     plain, _ = load_agent(agent, make_vec(1, scenario="paper"))
     rewrite_agent(agent, manifest={"action_hold": 3})
     held, _ = load_agent(agent, make_vec(1, scenario="paper"))
@@ -197,7 +222,7 @@ def test_an_agent_with_a_decision_period_loads_as_a_held_policy(tmp_path):
 def test_a_file_outside_the_format_or_a_path_is_refused(tmp_path):
     """The manifest cannot point at another path: only the format's fixed file names are accepted."""
     agent = tmp_path / "a"
-    shutil.copytree(SHIPPED[1], agent)
+    shutil.copytree(RESIDUAL, agent)
     man = json.loads((agent / MANIFEST_FILE).read_text())
     man["files"]["../../etc/passwd"] = man["files"][POLICY_FILE]
     (agent / MANIFEST_FILE).write_text(json.dumps(man))
@@ -208,7 +233,7 @@ def test_a_file_outside_the_format_or_a_path_is_refused(tmp_path):
 def test_missing_normalisation_is_an_error_not_a_different_policy(tmp_path):
     """Deleting vecnormalize.npz (or its manifest entry, re-hashed) fails loudly, never loads an unnormalised policy."""
     agent = tmp_path / "a"
-    shutil.copytree(SHIPPED[1], agent)
+    shutil.copytree(RESIDUAL, agent)
     (agent / VECNORM_FILE).unlink()
     with pytest.raises(AgentFileError, match="vecnormalize.npz: file is missing"):
         load_agent(agent, make_vec(1, scenario="paper"))

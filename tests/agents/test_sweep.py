@@ -171,7 +171,7 @@ def test_ship_copies_the_median_seed_with_its_record(tmp_path):
     [d] = sw.ship(out, dest)
     assert d == dest / "fam"
     assert (d / "policy.npz").read_text() == "policy.npz of seed 3"
-    assert (d / "monitor" / "0.monitor.csv").read_text() == "monitor/0.monitor.csv of seed 3"
+    assert (d / "0.monitor.csv").read_text() == "monitor/0.monitor.csv of seed 3"  # flat, as packaged
     assert not (d / "DONE").exists() and not (d / "run.json").exists() and not (d / "stale.txt").exists()
     info = json.loads((d / sw.SHIP_FILE).read_text())
     assert info["train_seed"] == 3 and info["seeds"] == [1, 2, 3, 4, 5]
