@@ -212,6 +212,24 @@ def _expert_nmpc(venv):
     return PerEnvExpert(venv, NMPC)
 
 
+def nmpc_expert(params: dict[str, Any], *, family: str = "") -> Callable[[Any], Any]:
+    """The honest NMPC expert with other settings than the default (a sweep family's
+    ``expert_params``: :class:`baselines.nmpc.NMPCParams` fields), one per env.  The fields are
+    checked here, before any env is built: an unknown name or a bad value is a ``ValueError``
+    naming it.  A larger ``tighten`` makes the teacher keep a wider predicted margin, room the
+    student's imitation error can use without leaving the bounds."""
+    from baselines.nmpc import NMPC, NMPCParams
+
+    where = f"family {family}: " if family else ""
+    if not isinstance(params, dict):
+        raise ValueError(f"{where}expert_params must be a mapping of NMPCParams fields, got {params!r}")
+    unknown = set(params) - set(NMPCParams.__dataclass_fields__)
+    if unknown:
+        raise ValueError(f"{where}expert_params: unknown NMPCParams fields {sorted(unknown)}")
+    p = NMPCParams(**params)
+    return lambda venv: PerEnvExpert(venv, lambda env: NMPC(env, p))
+
+
 #: Experts by name: ``factory(venv) -> predictor``, bound to the unnormalised training env.
 #: ``nmpc`` is the honest MPC (:class:`baselines.NMPC`: believed model, measured state, load
 #: observer), one instance per env (:class:`PerEnvExpert`); every label at an MPC period costs
@@ -316,6 +334,14 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
     expert_name = opts.pop("expert", "mbc")
     if expert_name not in EXPERTS:
         raise ValueError(f"family {fam.name}: expert = {expert_name!r} is invalid: expected one of {sorted(EXPERTS)}")
+    expert_params = opts.pop("expert_params", None)
+    expert_factory = EXPERTS[expert_name]
+    if expert_params is not None:
+        expert_factory = nmpc_expert(expert_params, family=fam.name) if expert_name == "nmpc" else None
+        if expert_factory is None:
+            raise ValueError(
+                f"family {fam.name}: expert_params applies to expert nmpc only, got expert {expert_name!r}"
+            )
     known = set(DAggerConfig.__dataclass_fields__)
     if set(opts) - known:
         raise ValueError(
@@ -366,7 +392,7 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
             fh.write(",".join(str(v) for v in row.values()) + "\n")
 
     t0 = time.perf_counter()
-    model, norm, data, log = dagger(venv, EXPERTS[expert_name], dcfg, seed=seed, net_arch=pi,
+    model, norm, data, log = dagger(venv, expert_factory, dcfg, seed=seed, net_arch=pi,
                                   activation=cfg.policy_kwargs.activation_fn, model=model, norm=norm, data=data,
                                   start_iteration=start_it, on_iteration=checkpoint)  # fmt: skip
     session["wall_time_s"] = time.perf_counter() - t0
@@ -375,7 +401,7 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
         "name": fam.name, "algo": "ppo", "algo_class": "stable_baselines3.ppo.ppo.PPO", "env_id": cfg.env_id,
         "controller": None, "residual_kwargs": {}, "seed": seed, "train_seeds": [seed, seed + cfg.n_envs - 1],
         "eval_seed_range": [seeding.EVAL_SEEDS.start, seeding.EVAL_SEEDS.stop], "trainer": "dagger",
-        "expert": expert_name, "dagger": asdict(dcfg), "action_hold": dcfg.hold,
+        "expert": expert_name, "expert_params": expert_params, "dagger": asdict(dcfg), "action_hold": dcfg.hold,
         "timesteps": len(data), "num_timesteps": len(data),
         "wall_time_s": sum(s.get("wall_time_s", 0.0) for s in sessions), "sessions": sessions,
         "versions": versions(), "config_path": fam.config, "config": cfg.to_dict(),

@@ -59,6 +59,19 @@ families:
     options: {expert: nmpc, iterations: 5, steps_per_iteration: 6400, beta0: 1.0, beta_decay: 0.5, epochs: 120,
               batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *lab
+  - name: dagger-nmpc-held-tight-lab
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-held-lab.yml
+    timesteps: 32000
+    # dagger-nmpc-held-lab with a teacher that keeps a wider predicted margin (tighten 0.15, the
+    # default 0.05): the honest NMPC so tightened still holds cybership-lab (0 steps outside on
+    # evaluation seed 1e9, 5th-percentile margin 0.15; at 0.3 it no longer does: 351), and its
+    # student has three times the room for its imitation error
+    options: {expert: nmpc, expert_params: {tighten: 0.15}, iterations: 5, steps_per_iteration: 6400, beta0: 1.0,
+              beta_decay: 0.5, epochs: 120, batch_size: 256, lr: 0.001, hold: 5}
+    scenarios: *lab
   - name: ppo-residual-mbc-degraded
     kind: sb3
     algo: ppo

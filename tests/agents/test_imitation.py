@@ -277,3 +277,35 @@ def test_nmpc_expert_with_a_hold_of_one_mpc_period_labels_fresh_solves_only():
         for j, (o, a) in enumerate(rows):
             np.testing.assert_array_equal(arr["obs"][2 * j + i], o)
             np.testing.assert_array_equal(arr["actions"][2 * j + i], a)
+
+
+def test_expert_params_give_each_env_an_nmpc_with_those_settings_and_bad_ones_are_refused(tmp_path):
+    # expert_params (NMPCParams fields) reach every env's own NMPC; an unknown field, a bad value and expert_params on a non-MPC expert fail before any env is built
+    pytest.importorskip("casadi")
+    from agents import sweep as sw
+    from agents.envs import make_vec
+    from agents.imitation import nmpc_expert
+
+    venv = make_vec(2, scenario="cybership-lab", max_episode_steps=12)
+    expert = nmpc_expert({"tighten": 0.3, "horizon": 10})(venv)
+    assert [(e.params.tighten, e.params.horizon) for e in expert.experts] == [(0.3, 10), (0.3, 10)]
+    assert expert.experts[0].env is venv.envs[0] and expert.experts[1].env is venv.envs[1]
+    with pytest.raises(ValueError, match=r"unknown NMPCParams fields \['colour'\]"):
+        nmpc_expert({"colour": 1})
+    with pytest.raises(ValueError, match="tighten"):
+        nmpc_expert({"tighten": 1.5})
+    cfg = tmp_path / "bare.yml"
+    cfg.write_text(
+        "UnderactuatedUSV-v0:\n  n_timesteps: 400\n  n_envs: 2\n"
+        "  env_kwargs: {scenario: paper, max_episode_steps: 60}\n"
+        "  policy_kwargs: {net_arch: {pi: [16], vf: [8]}, activation_fn: tanh}\n"
+    )
+    raw = {"name": "d", "seeds": [51],
+           "families": [{"name": "dagger-mbc", "kind": "dagger", "algo": "ppo", "env": "UnderactuatedUSV-v0",
+                         "config": str(cfg), "options": {"expert": "mbc", "expert_params": {"tighten": 0.3},
+                                                         "iterations": 1, "steps_per_iteration": 200}}],
+           "evaluation": {"scenarios": ["paper"], "episodes": 1, "baselines": [], "max_steps": 20}}  # fmt: skip
+    [fam] = sw.parse_sweep(raw).families
+    with pytest.raises(ValueError, match="expert_params applies to expert nmpc only"):
+        sw._trainer("dagger")(fam, sw._load_cfg(fam), seed=51, out=tmp_path / "o", resume=False)
+    assert not (tmp_path / "o").exists()  # refused before anything was written
