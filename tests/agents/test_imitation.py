@@ -280,7 +280,8 @@ def test_nmpc_expert_with_a_hold_of_one_mpc_period_labels_fresh_solves_only():
 
 
 def test_expert_params_give_each_env_an_nmpc_with_those_settings_and_bad_ones_are_refused(tmp_path):
-    # expert_params (NMPCParams fields) reach every env's own NMPC; an unknown field, a bad value and expert_params on a non-MPC expert fail before any env is built
+    # expert_params (NMPCParams fields) reach every env's own NMPC; an unknown field, a bad value
+    # and expert_params on a non-MPC expert fail before any env is built
     pytest.importorskip("casadi")
     from agents import sweep as sw
     from agents.envs import make_vec
