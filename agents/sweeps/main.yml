@@ -67,7 +67,7 @@ families:
     timesteps: 32000
     # dagger-nmpc-held-lab with a teacher that keeps a wider predicted margin (tighten 0.15, the
     # default 0.05): the honest NMPC so tightened still holds cybership-lab (0 steps outside on
-    # evaluation seed 1e9, 5th-percentile margin 0.15; at 0.3 it no longer does: 351), and its
+    # evaluation seed 1e9, 5th-percentile margin 0.15; at 0.2 it no longer does: 82, 351 at 0.3), and its
     # student has three times the room for its imitation error
     options: {expert: nmpc, expert_params: {tighten: 0.15}, iterations: 5, steps_per_iteration: 6400, beta0: 1.0,
               beta_decay: 0.5, epochs: 120, batch_size: 256, lr: 0.001, hold: 5}
