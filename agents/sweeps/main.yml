@@ -32,8 +32,8 @@ families:
     timesteps: 300000
     options: {cost_budget: 10.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
     scenarios: &paper [paper, paper-limited, paper-saturated, paper-noisy, paper-mismatch, paper-2x, paper-4x,
-                       paper-figure-eight, paper-fast, paper-strong-current, paper-strong-waves, paper-6x, paper-high-noise,
-                       paper-damping-low, paper-damping-high, paper-initial-edge, cybership-lab]
+                       paper-figure-eight, paper-fast, paper-strong-current, paper-strong-waves, paper-6x,
+                       paper-high-noise, paper-damping-low, paper-damping-high, paper-initial-edge, cybership-lab]
   - name: dagger-nmpc-lab
     kind: dagger
     algo: ppo
