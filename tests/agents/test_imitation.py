@@ -95,23 +95,30 @@ def test_bad_config_is_refused():
         DAggerConfig(iterations=0)
 
 
+def _dagger_sweep(tmp_path, options, mix=None):
+    """A one-family, one-seed sweep of kind dagger on a tiny bare-env config (400 steps, 2 envs)."""
+    cfg = tmp_path / "bare.yml"
+    mix_kw = "" if mix is None else f"mix: {mix}, "
+    cfg.write_text(
+        "UnderactuatedUSV-v0:\n  n_timesteps: 400\n  n_envs: 2\n"
+        f"  env_kwargs: {{scenario: paper, {mix_kw}max_episode_steps: 60}}\n"
+        "  policy_kwargs: {net_arch: {pi: [16], vf: [8]}, activation_fn: tanh}\n"
+    )
+    return {"name": "d", "seeds": [51],
+            "families": [{"name": "dagger-mbc", "kind": "dagger", "algo": "ppo", "env": "UnderactuatedUSV-v0",
+                          "config": str(cfg), "options": options}],
+            "evaluation": {"scenarios": ["paper"], "episodes": 1, "baselines": [], "max_steps": 20}}  # fmt: skip
+
+
 def test_mbc_expert_through_the_sweep_is_saved_loaded_and_resumed(tmp_path):
     # the dagger kind on the real env with MBC as expert (reads the env like it does alone): the
     # student saved as an agent, evaluated through agents.io; removing DONE resumes after the last
     # finished iteration instead of starting over
     from agents import sweep as sw
 
-    cfg = tmp_path / "bare.yml"
-    cfg.write_text(
-        "UnderactuatedUSV-v0:\n  n_timesteps: 400\n  n_envs: 2\n"
-        "  env_kwargs: {scenario: paper, mix: paper-wide, max_episode_steps: 60}\n"
-        "  policy_kwargs: {net_arch: {pi: [16], vf: [8]}, activation_fn: tanh}\n"
+    raw = _dagger_sweep(
+        tmp_path, {"expert": "mbc", "iterations": 2, "steps_per_iteration": 200, "epochs": 2}, mix="paper-wide"
     )
-    raw = {"name": "d", "seeds": [51],
-           "families": [{"name": "dagger-mbc", "kind": "dagger", "algo": "ppo", "env": "UnderactuatedUSV-v0",
-                         "config": str(cfg), "options": {"expert": "mbc", "iterations": 2,
-                                                         "steps_per_iteration": 200, "epochs": 2}}],
-           "evaluation": {"scenarios": ["paper"], "episodes": 1, "baselines": [], "max_steps": 20}}  # fmt: skip
     out = tmp_path / "o"
     sw.run_sweep(sw.parse_sweep(raw), out, use_ray=False, report=lambda _: None)
     run = out / "runs" / "dagger-mbc" / "seed-51"
@@ -295,17 +302,9 @@ def test_expert_params_give_each_env_an_nmpc_with_those_settings_and_bad_ones_ar
         nmpc_expert({"colour": 1})
     with pytest.raises(ValueError, match="tighten"):
         nmpc_expert({"tighten": 1.5})
-    cfg = tmp_path / "bare.yml"
-    cfg.write_text(
-        "UnderactuatedUSV-v0:\n  n_timesteps: 400\n  n_envs: 2\n"
-        "  env_kwargs: {scenario: paper, max_episode_steps: 60}\n"
-        "  policy_kwargs: {net_arch: {pi: [16], vf: [8]}, activation_fn: tanh}\n"
+    raw = _dagger_sweep(
+        tmp_path, {"expert": "mbc", "expert_params": {"tighten": 0.3}, "iterations": 1, "steps_per_iteration": 200}
     )
-    raw = {"name": "d", "seeds": [51],
-           "families": [{"name": "dagger-mbc", "kind": "dagger", "algo": "ppo", "env": "UnderactuatedUSV-v0",
-                         "config": str(cfg), "options": {"expert": "mbc", "expert_params": {"tighten": 0.3},
-                                                         "iterations": 1, "steps_per_iteration": 200}}],
-           "evaluation": {"scenarios": ["paper"], "episodes": 1, "baselines": [], "max_steps": 20}}  # fmt: skip
     [fam] = sw.parse_sweep(raw).families
     with pytest.raises(ValueError, match="expert_params applies to expert nmpc only"):
         sw._trainer("dagger")(fam, sw._load_cfg(fam), seed=51, out=tmp_path / "o", resume=False)
