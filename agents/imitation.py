@@ -14,8 +14,10 @@ The NMPC as expert (``expert: nmpc``) is one stateful controller per env (:class
 asked at every env step on the state the rollout reached, whoever acted: it solves every MPC
 period (0.1 s, warm-started from its previous solution) and returns its held input in between,
 and its load observer integrates the force actually applied.  The label of a step is therefore
-the input the NMPC would apply there; the student sees only the env's observation (no observer
-state, no previous input), so what it cannot infer from one observation it averages.
+the input the NMPC would apply there.  The student sees the env's observation, so what it cannot
+infer from one observation it averages; with the option ``observer: true`` it also reads the
+NMPC's load estimate and the last applied input (:class:`agents.observer.ObserverVecEnv`, the
+same estimate by the same code), the information the teacher decides on beyond the observation.
 
 The student is an SB3 ``ActorCriticPolicy`` (its deterministic action is the mean head) inside a
 PPO model, with a ``VecNormalize`` observation normaliser, saved by :func:`agents.io.save_agent`:
@@ -190,7 +192,9 @@ class PerEnvExpert:
         self._taken = [0] * len(self.experts)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = np.asarray(observation)
+        from usv_gym.core import OBS_DIM
+
+        obs = np.asarray(observation)[:, :OBS_DIM]  # the env's own elements (ObserverVecEnv appends more)
         start = np.zeros(len(obs), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
         acts = [np.asarray(e.predict(obs[i], episode_start=start[i : i + 1])[0], np.float32).reshape(-1)
                 for i, e in enumerate(self.experts)]  # fmt: skip
@@ -335,6 +339,10 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
     if expert_name not in EXPERTS:
         raise ValueError(f"family {fam.name}: expert = {expert_name!r} is invalid: expected one of {sorted(EXPERTS)}")
     expert_params = opts.pop("expert_params", None)
+    observer = opts.pop("observer", False)  # the student reads the NMPC's load estimate and last input
+    if not isinstance(observer, bool) or (observer and expert_name != "nmpc"):
+        raise ValueError(f"family {fam.name}: option observer must be true or false, and true needs expert nmpc; "
+                         f"got {observer!r} with expert {expert_name!r}")  # fmt: skip
     expert_factory = EXPERTS[expert_name]
     if expert_params is not None:
         expert_factory = nmpc_expert(expert_params, family=fam.name) if expert_name == "nmpc" else None
@@ -358,6 +366,14 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
                     mix=ek.mix, max_episode_steps=ek.max_episode_steps,
                     terminate_on_violation=ek.terminate_on_violation)  # fmt: skip
     venv.seed(seed)
+    t_obs = None
+    if observer:
+        from agents.observer import ObserverVecEnv
+        from baselines.nmpc import NMPCParams
+
+        # the teacher's own time constant: the student reads exactly the estimate the teacher uses
+        t_obs = NMPCParams(**(expert_params or {})).observer_time_constant
+        venv = ObserverVecEnv(venv, t_obs)
     arch = cfg.policy_kwargs.net_arch
     pi = tuple(dict(arch)["pi"]) if arch and not isinstance(arch[0], int) else tuple(arch)
     model = norm = data = None
@@ -402,6 +418,7 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
         "controller": None, "residual_kwargs": {}, "seed": seed, "train_seeds": [seed, seed + cfg.n_envs - 1],
         "eval_seed_range": [seeding.EVAL_SEEDS.start, seeding.EVAL_SEEDS.stop], "trainer": "dagger",
         "expert": expert_name, "expert_params": expert_params, "dagger": asdict(dcfg), "action_hold": dcfg.hold,
+        "observer_time_constant": t_obs,
         "timesteps": len(data), "num_timesteps": len(data),
         "wall_time_s": sum(s.get("wall_time_s", 0.0) for s in sessions), "sessions": sessions,
         "versions": versions(), "config_path": fam.config, "config": cfg.to_dict(),
@@ -422,9 +439,11 @@ def bench(
 ) -> dict:
     """Inference time per control step of the student beside ``reference``'s ``predict`` (an
     expert of :data:`EXPERTS`; an MPC's time includes its solves) on the same scenario, one env,
-    interleaved repeats: min/median/max of each and of their ratio per repeat."""
+    interleaved repeats: min/median/max of each and of their ratio per repeat.  A student that
+    reads the NMPC's load estimate is timed with its observer's updates."""
     from agents.evaluate import make_eval_venv
     from agents.io import load_agent, read_meta
+    from agents.observer import find_observer
 
     if reference not in EXPERTS:
         raise ValueError(f"reference = {reference!r} is invalid: expected one of {sorted(EXPERTS)}")
@@ -451,6 +470,7 @@ def bench(
                 def act(o, s, ctrl=ctrl):
                     return ctrl.predict(o, episode_start=s)[0]
 
+            observer = find_observer(env)
             obs = env.reset()
             start = np.ones(1, bool)
             spent = 0.0
@@ -458,7 +478,9 @@ def bench(
                 t = time.perf_counter()
                 a = act(obs, start)
                 spent += time.perf_counter() - t
+                before = observer.spent_s if observer is not None else 0.0
                 obs, _, d, _ = env.step(a)
+                spent += observer.spent_s - before if observer is not None else 0.0
                 start = d
             times[who].append(spent / steps)
             if who != "student" and hasattr(ref_ctrl, "take_solve_times"):

@@ -9,7 +9,10 @@ file                       what
                            arguments (JSON; classes by name from a fixed allowlist), env id,
                            base controller and residual settings, the decision period
                            (``action_hold``: env periods per decision, absent = 1; see
-                           :class:`agents.held.HeldPolicy`), observation and action spaces,
+                           :class:`agents.held.HeldPolicy`), the load observer's time
+                           constant where the policy reads its estimate
+                           (``observer_time_constant``, absent = none; see
+                           :class:`agents.observer.ObserverVecEnv`), observation and action spaces,
                            package versions, and the SHA-256 and size of every file
 ``policy.npz``             the policy's weights (``numpy.load(allow_pickle=False)``)
 ``vecnormalize.npz``       the ``VecNormalize`` statistics (mean, var, count of observations
@@ -398,6 +401,7 @@ def write_agent(
         "controller": controller,
         "residual_kwargs": _encode(meta.get("residual_kwargs") or {}, "residual_kwargs"),
         "action_hold": _action_hold(meta.get("action_hold", 1)),
+        "observer_time_constant": _observer_time_constant(meta.get("observer_time_constant")),
         "observation_space": _space_to_json(obs_space),
         "action_space": _space_to_json(act_space),
         "normalization": normalization,
@@ -412,6 +416,14 @@ def _action_hold(hold: Any) -> int:
     if isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) or hold < 1:
         raise ValueError(f"meta action_hold must be an integer >= 1 (env periods per decision), got {hold!r}")
     return int(hold)
+
+
+def _observer_time_constant(value: Any) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"meta observer_time_constant must be a number > 0 (s) or None, got {value!r}")
+    return float(value)
 
 
 def save_agent(model: BaseAlgorithm, out: str | Path, *, meta: dict[str, Any]) -> Path:
@@ -489,6 +501,9 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
     hold = r.get("action_hold", int, optional=True)
     if hold is not None and (isinstance(hold, bool) or hold < 1):
         r.fail("action_hold", f"must be an integer >= 1 (env periods per decision), got {hold!r}")
+    tobs = r.get("observer_time_constant", (int, float), optional=True)
+    if tobs is not None and (not math.isfinite(tobs) or tobs <= 0):
+        r.fail("observer_time_constant", f"must be a number > 0 (s) or null, got {tobs!r}")
     obs_space = _space_from_json(r, "observation_space")
     act_space = _space_from_json(r, "action_space")
     if act_space != spaces.Box(-1.0, 1.0, (2,), np.float32):
@@ -665,6 +680,10 @@ def _wrap(path: Path, m: dict[str, Any], venv: VecEnv) -> VecEnv:
             if "needs an UnderactuatedUSV-v0 env" in str(exc):
                 raise ValueError(f"{path}: {exc}") from None
             raise AgentFileError(f"{path / MANIFEST_FILE}: field 'residual_kwargs' is invalid ({exc})") from None
+    if m.get("observer_time_constant") is not None:
+        from agents.observer import ObserverVecEnv
+
+        env = ObserverVecEnv(env, m["observer_time_constant"])
     return env
 
 
@@ -754,7 +773,8 @@ def load_sb3_agent(
         raise AgentFileError(
             f"{model_file}: cannot be loaded by Stable-Baselines3 ({type(exc).__name__}: {exc})"
         ) from None
-    env = _wrap(path, {"controller": controller, "residual_kwargs": meta.get("residual_kwargs") or {}}, venv)
+    env = _wrap(path, {"controller": controller, "residual_kwargs": meta.get("residual_kwargs") or {},
+                       "observer_time_constant": meta.get("observer_time_constant")}, venv)  # fmt: skip
     check_spaces(str(path), model.observation_space, model.action_space, env)
     vn_file = path / SB3_VECNORM_FILE
     normalized = (meta.get("config") or {}).get("normalize") is not None

@@ -50,11 +50,11 @@ import casadi as ca
 import numpy as np
 
 from baselines import casadi_plant as cp
+from baselines.observer import LoadObserver
 from baselines.policy import checked_read, make_reader
 from usv_gym import _validate as _v
 from usv_gym.core import ControllerInput
 from usv_gym.disturbances import DisturbanceState, disturbance_force
-from usv_gym.dynamics import rk4_period
 from usv_gym.scenarios import Scenario
 
 __all__ = ["NMPCParams", "NMPC"]
@@ -338,6 +338,7 @@ class NMPC:
         self.n_fallbacks = 0
         self.n_rescues = 0  # real-time calls handed to IPOPT (NMPCParams.rti_rescue_gap)
         self._n = 0
+        self.observer = LoadObserver(0, p.observer_time_constant)
 
     # -- per-vehicle state -------------------------------------------------------------------------
     def _setup(self, scenarios: list[Scenario]) -> None:
@@ -353,8 +354,7 @@ class NMPC:
         self.hold = np.array([max(1, round(self.params.period / s.dt)) for s in scenarios], dtype=np.int64)
         self.cap = np.array([s.actuator.cap for s in scenarios], dtype=float)
         self.scale = np.array([s.actuator.scale for s in scenarios], dtype=float)
-        self._obs_dist = DisturbanceState.zeros(1)  # the observer's constant-load model
-        self._obs_dist.G[0] = np.eye(3)
+        self.observer = LoadObserver(n, self.params.observer_time_constant)
         self.reset()
 
     def reset(self, mask: np.ndarray | None = None) -> None:
@@ -366,20 +366,18 @@ class NMPC:
             self.plan: list[np.ndarray | None] = [None] * n
             self.warm: list[dict | None] = [None] * n
             self.plan_step = np.zeros(n, dtype=np.int64)
-            self.d_hat = np.zeros((n, 3))
-            self.prev: list[tuple[float, np.ndarray, np.ndarray] | None] = [None] * n
+            self.observer.reset()
             self.last_status = ["" for _ in range(n)]
             self.last_time = np.zeros(n)
             self.fallback = np.zeros(n, dtype=bool)
             self.slack = np.zeros(n)
             return
+        self.observer.reset(mask)
         for i in idx:
             self.tau[i] = 0.0
             self.plan[i] = None
             self.warm[i] = None
             self.plan_step[i] = 0
-            self.d_hat[i] = 0.0
-            self.prev[i] = None
             self.fallback[i] = False
             self.slack[i] = 0.0
 
@@ -396,6 +394,7 @@ class NMPC:
                 raise ValueError(f"set_params keeps the problem's shape: {n} is {getattr(self.params, n)!r}, "
                                  f"got {getattr(params, n)!r}")  # fmt: skip
         self.params = params
+        self.observer.time_constant = params.observer_time_constant
         self._problems.clear()
         self._rti.clear()
 
@@ -410,20 +409,10 @@ class NMPC:
                 rti_solver(self, self._problems[key])
         return self._problems[key]
 
-    # -- the observer (honest variant) -------------------------------------------------------------
-    def _observe(self, i: int, ci: ControllerInput, s: Scenario) -> None:
-        prev = self.prev[i]
-        if prev is not None and ci.t[i] > prev[0]:
-            h = float(ci.t[i] - prev[0])
-            d = self._obs_dist
-            d.c[0] = self.d_hat[i]
-            model = s.controller_model
-            # The env's own compiled plant, with the observer's constant load.
-            _, nu = rk4_period(prev[1][None], prev[2][None], ci.tau[i : i + 1], np.array([prev[0]]), h, s.substeps,
-                               model.packed()[None], d)  # fmt: skip
-            innov = model.mass_matrix() @ (ci.nu[i] - nu[0])
-            self.d_hat[i] += innov / self.params.observer_time_constant
-        self.prev[i] = (float(ci.t[i]), ci.eta[i].copy(), ci.nu[i].copy())
+    @property
+    def d_hat(self) -> np.ndarray:
+        """The observer's load estimates (n, 3), N, N, N·m (:class:`baselines.observer.LoadObserver`)."""
+        return self.observer.d_hat
 
     # -- one solve ---------------------------------------------------------------------------------
     def _horizon_data(self, i: int, t0: float, s: Scenario, prob: _Problem, h: float):
@@ -540,7 +529,7 @@ class NMPC:
                     self._truth[i].record(s.horizon_steps + self.params.horizon * int(self.hold[i]) + 1)
         for i, s in enumerate(scenarios):
             if not self.oracle:
-                self._observe(i, ci, s)
+                self.observer.update(i, ci, s)
             k = int(round(ci.t[i] / s.dt))
             if k % self.hold[i] == 0:
                 if self.oracle:
