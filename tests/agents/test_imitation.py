@@ -309,3 +309,17 @@ def test_expert_params_give_each_env_an_nmpc_with_those_settings_and_bad_ones_ar
     with pytest.raises(ValueError, match="expert_params applies to expert nmpc only"):
         sw._trainer("dagger")(fam, sw._load_cfg(fam), seed=51, out=tmp_path / "o", resume=False)
     assert not (tmp_path / "o").exists()  # refused before anything was written
+
+
+@pytest.mark.parametrize("observer", [True, 1, "yes"])
+def test_the_observer_option_needs_the_nmpc_expert_and_a_bool(tmp_path, observer):
+    # the student reads the NMPC's own estimate, so only an NMPC teacher has one to read; a value
+    # other than true/false is refused, before anything is written
+    from agents import sweep as sw
+
+    expert = "mbc" if observer is True else "nmpc"
+    raw = _dagger_sweep(tmp_path, {"expert": expert, "observer": observer, "iterations": 1, "steps_per_iteration": 200})
+    [fam] = sw.parse_sweep(raw).families
+    with pytest.raises(ValueError, match="option observer must be true or false, and true needs expert nmpc"):
+        sw._trainer("dagger")(fam, sw._load_cfg(fam), seed=51, out=tmp_path / "o", resume=False)
+    assert not (tmp_path / "o").exists()
