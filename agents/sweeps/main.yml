@@ -91,6 +91,18 @@ families:
     options: {expert: nmpc, iterations: 4, steps_per_iteration: 6000, beta0: 1.0, beta_decay: 0.5, epochs: 120,
               batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *paper
+  - name: dagger-nmpc-held-tight-obs-lab
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-held-lab.yml
+    timesteps: 32000
+    # dagger-nmpc-held-tight-lab whose student also reads what its teacher decides on beyond the
+    # observation: the NMPC's load estimate and the last applied input (agents.observer); on the
+    # first 1 280 labels of training seed 3000 the fitted action MSE was 0.045 against 0.095 without
+    options: {expert: nmpc, expert_params: {tighten: 0.15}, observer: true, iterations: 5, steps_per_iteration: 6400,
+              beta0: 1.0, beta_decay: 0.5, epochs: 120, batch_size: 256, lr: 0.001, hold: 5}
+    scenarios: *lab
   - name: lagppo-scratch-lab
     kind: lagppo
     algo: ppo
