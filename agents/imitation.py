@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from usv_gym.core import OBS_DIM
+
 __all__ = ["DAggerConfig", "Dataset", "PerEnvExpert", "dagger", "train_dagger", "student_actions", "EXPERTS", "main"]
 
 
@@ -192,8 +194,6 @@ class PerEnvExpert:
         self._taken = [0] * len(self.experts)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        from usv_gym.core import OBS_DIM
-
         obs = np.asarray(observation)[:, :OBS_DIM]  # the env's own elements (ObserverVecEnv appends more)
         start = np.zeros(len(obs), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
         acts = [np.asarray(e.predict(obs[i], episode_start=start[i : i + 1])[0], np.float32).reshape(-1)

@@ -72,10 +72,6 @@ class ObserverVecEnv(VecEnvWrapper):
         self.spent_s = 0.0  # wall time of the observer's updates: part of the policy's inference
 
 
-    @property
-    def time_constant(self) -> float:
-        return self.observer.time_constant
-
     def _augment(self, obs: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         ci, scenarios = self._read()
