@@ -111,6 +111,19 @@ families:
     timesteps: 300000
     options: {cost_budget: 10.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
     scenarios: *lab
+  - name: dagger-rti-held-tight-lab
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-rti-lab.yml
+    timesteps: 320000
+    # dagger-nmpc-held-tight-lab taught by the NMPC's real-time mode (solver rti, the same
+    # tightening 0.15: on cybership-lab's evaluation seeds 10^9 ... 10^9 + 3 it keeps 0, 0, 0 and
+    # 35 steps outside, about 7 ms a call): ten times the labels in less wall time, behaviour
+    # cloning on 8 000 solves, then 7 DAgger rounds of 8 000 (beta 0.5 ... 0.0078); 64 000 a run
+    options: {expert: nmpc, expert_params: {tighten: 0.15, solver: rti}, iterations: 8, steps_per_iteration: 40000,
+              beta0: 1.0, beta_decay: 0.5, epochs: 60, batch_size: 256, lr: 0.001, hold: 5}
+    scenarios: *lab
 evaluation:
   scenarios: [cybership-lab]
   episodes: 5
