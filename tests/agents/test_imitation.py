@@ -254,25 +254,28 @@ def test_with_a_hold_only_the_decision_steps_are_labelled_and_the_student_holds(
     assert len(arr["obs"]) == 2 * decide.sum()
 
 
-def test_nmpc_expert_with_a_hold_of_one_mpc_period_labels_fresh_solves_only():
+@pytest.mark.parametrize("solver", ["ipopt", "rti"])
+def test_nmpc_expert_with_a_hold_of_one_mpc_period_labels_fresh_solves_only(solver):
     # hold 5 (the MPC period over the env's on the lab ship), β = 1: the env sees exactly the lone
-    # NMPC's closed loop, and the dataset has one row per solve: its state and the solve's input
+    # NMPC's closed loop, and the dataset has one row per solve: its state and the solve's input;
+    # the same with the real-time mode as teacher (expert_params {solver: rti})
     pytest.importorskip("casadi")
     from agents.envs import make_vec
-    from agents.imitation import EXPERTS
-    from baselines.nmpc import NMPC
+    from agents.imitation import EXPERTS, nmpc_expert
+    from baselines.nmpc import NMPC, NMPCParams
 
     kw = {"scenario": "cybership-lab", "mix": "lab", "max_episode_steps": 12}
     venv = make_vec(2, **kw)
     venv.seed(7)
     cfg = DAggerConfig(iterations=1, steps_per_iteration=40, beta0=1.0, epochs=1, batch_size=16, hold=5)
-    _, _, data, log = dagger(venv, EXPERTS["nmpc"], cfg, seed=7, net_arch=(8,))
+    factory = EXPERTS["nmpc"] if solver == "ipopt" else nmpc_expert({"solver": solver})
+    _, _, data, log = dagger(venv, factory, cfg, seed=7, net_arch=(8,))
     arr = data.arrays()
     assert log[0]["expert_solves"] == 2 * (3 + 2) == len(arr["obs"])
     for i in range(2):
         lone = make_vec(1, **kw)
         lone.seed(7 + i)
-        mpc = NMPC(lone)
+        mpc = NMPC(lone, NMPCParams(solver=solver))
         obs, start = lone.reset(), np.ones(1, bool)
         rows = []
         for k in range(20):
