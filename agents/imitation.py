@@ -43,7 +43,17 @@ import torch as th
 
 from usv_gym.core import OBS_DIM
 
-__all__ = ["DAggerConfig", "Dataset", "PerEnvExpert", "dagger", "train_dagger", "student_actions", "EXPERTS", "main"]
+__all__ = [
+    "DAggerConfig",
+    "Dataset",
+    "PerEnvExpert",
+    "dagger",
+    "train_dagger",
+    "student_actions",
+    "EXPERTS",
+    "reference_factory",
+    "main",
+]
 
 
 @dataclass(frozen=True)
@@ -434,21 +444,35 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
     venv.close()
 
 
+def reference_factory(meta: dict[str, Any], reference: str) -> Callable[[Any], Any]:
+    """The per-env factory of the policy a student is timed beside: an expert of :data:`EXPERTS`
+    with its default settings, or ``"teacher"``: the expert that labelled this student, with the
+    settings it was trained under (``expert`` and ``expert_params`` of its ``meta.json``)."""
+    if reference == "teacher":
+        name, params = meta.get("expert"), meta.get("expert_params")
+        if name not in EXPERTS:
+            raise ValueError(f"reference 'teacher' needs an agent trained by imitation (meta.json field 'expert' "
+                             f"one of {sorted(EXPERTS)}), got expert = {name!r}")  # fmt: skip
+        return nmpc_expert(params) if params is not None else EXPERTS[name]
+    if reference not in EXPERTS:
+        raise ValueError(f"reference = {reference!r} is invalid: expected 'teacher' or one of {sorted(EXPERTS)}")
+    return EXPERTS[reference]
+
+
 def bench(
     agent_dir: str | Path, *, scenario: str | None = None, steps: int = 2000, repeats: int = 5, reference: str = "mbc"
 ) -> dict:
-    """Inference time per control step of the student beside ``reference``'s ``predict`` (an
-    expert of :data:`EXPERTS`; an MPC's time includes its solves) on the same scenario, one env,
+    """Inference time per control step of the student beside ``reference``'s ``predict`` (see
+    :func:`reference_factory`; an MPC's time includes its solves) on the same scenario, one env,
     interleaved repeats: min/median/max of each and of their ratio per repeat.  A student that
     reads the NMPC's load estimate is timed with its observer's updates."""
     from agents.evaluate import make_eval_venv
     from agents.io import load_agent, read_meta
     from agents.observer import find_observer
 
-    if reference not in EXPERTS:
-        raise ValueError(f"reference = {reference!r} is invalid: expected one of {sorted(EXPERTS)}")
     th.set_num_threads(1)
     meta = read_meta(agent_dir)
+    factory = reference_factory(meta, reference)
     scen = scenario or meta["config"]["env_kwargs"]["scenario"]
     times: dict[str, list[float]] = {"student": [], reference: []}
     solves: list[float] = []
@@ -464,7 +488,7 @@ def bench(
                     return a
             else:
                 env = base
-                ctrl = EXPERTS[reference](base)
+                ctrl = factory(base)
                 ref_ctrl = ctrl
 
                 def act(o, s, ctrl=ctrl):
@@ -506,7 +530,12 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--scenario")
     b.add_argument("--steps", type=int, default=2000)
     b.add_argument("--repeats", type=int, default=5)
-    b.add_argument("--reference", default="mbc", choices=sorted(EXPERTS), help="the policy timed beside it")
+    b.add_argument(
+        "--reference",
+        default="mbc",
+        choices=["teacher", *sorted(EXPERTS)],
+        help="the policy timed beside it; teacher: the expert that labelled it, with its settings",
+    )
     args = p.parse_args(argv)
     if args.steps < 1 or args.repeats < 1:
         raise SystemExit("--steps and --repeats must be >= 1")

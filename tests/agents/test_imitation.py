@@ -326,3 +326,23 @@ def test_the_observer_option_needs_the_nmpc_expert_and_a_bool(tmp_path, observer
     with pytest.raises(ValueError, match="option observer must be true or false, and true needs expert nmpc"):
         sw._trainer("dagger")(fam, sw._load_cfg(fam), seed=51, out=tmp_path / "o", resume=False)
     assert not (tmp_path / "o").exists()
+
+
+def test_bench_reference_teacher_is_the_expert_with_the_settings_it_labelled_under():
+    # `bench --reference teacher` times a student beside the expert that labelled it, as it was
+    # configured (expert_params), not the default NMPC; a non-imitation agent has no teacher
+    pytest.importorskip("casadi")
+    from agents.envs import make_vec
+    from agents.imitation import EXPERTS, reference_factory
+
+    venv = make_vec(1, scenario="cybership-lab", max_episode_steps=12)
+    meta = {"expert": "nmpc", "expert_params": {"solver": "rti", "tighten": 0.15}}
+    [mpc] = reference_factory(meta, "teacher")(venv).experts
+    assert (mpc.params.solver, mpc.params.tighten) == ("rti", 0.15)
+    [default] = reference_factory(meta, "nmpc")(venv).experts
+    assert (default.params.solver, default.params.tighten) == ("ipopt", 0.05)
+    assert reference_factory({"expert": "mbc", "expert_params": None}, "teacher") is EXPERTS["mbc"]
+    with pytest.raises(ValueError, match="reference 'teacher' needs an agent trained by imitation"):
+        reference_factory({"algo": "ppo"}, "teacher")
+    with pytest.raises(ValueError, match="reference = 'lqr' is invalid"):
+        reference_factory(meta, "lqr")
