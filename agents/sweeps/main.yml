@@ -124,18 +124,6 @@ families:
     options: {expert: nmpc, expert_params: {tighten: 0.15, solver: rti}, iterations: 8, steps_per_iteration: 40000,
               beta0: 1.0, beta_decay: 0.5, epochs: 60, batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *lab
-  - name: dagger-rti-held-paper
-    kind: dagger
-    algo: ppo
-    env: UnderactuatedUSV-v0
-    config: dagger-rti-paper.yml
-    timesteps: 320000
-    # dagger-nmpc-held-paper taught by the NMPC's real-time mode (its IPOPT teacher's rounds ran
-    # past the run budget on the students' states): behaviour cloning on 8 000 solves, then 7
-    # DAgger rounds of 8 000 (beta 0.5 ... 0.0078); 64 000 a run
-    options: {expert: nmpc, expert_params: {solver: rti}, iterations: 8, steps_per_iteration: 40000, beta0: 1.0,
-              beta_decay: 0.5, epochs: 60, batch_size: 256, lr: 0.001, hold: 5}
-    scenarios: *paper
 evaluation:
   scenarios: [cybership-lab]
   episodes: 5
