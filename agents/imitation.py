@@ -51,6 +51,7 @@ __all__ = [
     "train_dagger",
     "student_actions",
     "EXPERTS",
+    "make_expert",
     "reference_factory",
     "main",
 ]
@@ -251,6 +252,21 @@ def nmpc_expert(params: dict[str, Any], *, family: str = "") -> Callable[[Any], 
 EXPERTS: dict[str, Callable[[Any], Any]] = {"mbc": _expert_mbc, "annc": _expert_annc, "nmpc": _expert_nmpc}
 
 
+def make_expert(name: str, params: dict[str, Any] | None = None, *, family: str = "") -> Callable[[Any], Any]:
+    """The per-env factory of expert ``name`` of :data:`EXPERTS`, with ``params``
+    (:class:`baselines.nmpc.NMPCParams` fields, the NMPC only; see :func:`nmpc_expert`) or its
+    defaults.  Checked before any env is built: an unknown name, or settings for an expert other
+    than the NMPC, is a ``ValueError`` naming it (and ``family``, a sweep family's name)."""
+    where = f"family {family}: " if family else ""
+    if name not in EXPERTS:
+        raise ValueError(f"{where}expert = {name!r} is invalid: expected one of {sorted(EXPERTS)}")
+    if params is None:
+        return EXPERTS[name]
+    if name != "nmpc":
+        raise ValueError(f"{where}expert_params applies to expert nmpc only, got expert {name!r}")
+    return nmpc_expert(params, family=family)
+
+
 def dagger(
     venv,
     expert_factory: Callable[[Any], Any],
@@ -346,20 +362,12 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
         raise ValueError(f"family {fam.name}: kind dagger needs the bare env UnderactuatedUSV-v0, got {cfg.env_id}")
     opts = dict(fam.options)
     expert_name = opts.pop("expert", "mbc")
-    if expert_name not in EXPERTS:
-        raise ValueError(f"family {fam.name}: expert = {expert_name!r} is invalid: expected one of {sorted(EXPERTS)}")
     expert_params = opts.pop("expert_params", None)
+    factory = make_expert(expert_name, expert_params, family=fam.name)
     observer = opts.pop("observer", False)  # the student reads the NMPC's load estimate and last input
     if not isinstance(observer, bool) or (observer and expert_name != "nmpc"):
         raise ValueError(f"family {fam.name}: option observer must be true or false, and true needs expert nmpc; "
                          f"got {observer!r} with expert {expert_name!r}")  # fmt: skip
-    expert_factory = EXPERTS[expert_name]
-    if expert_params is not None:
-        expert_factory = nmpc_expert(expert_params, family=fam.name) if expert_name == "nmpc" else None
-        if expert_factory is None:
-            raise ValueError(
-                f"family {fam.name}: expert_params applies to expert nmpc only, got expert {expert_name!r}"
-            )
     known = set(DAggerConfig.__dataclass_fields__)
     if set(opts) - known:
         raise ValueError(
@@ -418,7 +426,7 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
             fh.write(",".join(str(v) for v in row.values()) + "\n")
 
     t0 = time.perf_counter()
-    model, norm, data, log = dagger(venv, expert_factory, dcfg, seed=seed, net_arch=pi,
+    model, norm, data, log = dagger(venv, factory, dcfg, seed=seed, net_arch=pi,
                                   activation=cfg.policy_kwargs.activation_fn, model=model, norm=norm, data=data,
                                   start_iteration=start_it, on_iteration=checkpoint)  # fmt: skip
     session["wall_time_s"] = time.perf_counter() - t0
@@ -453,7 +461,7 @@ def reference_factory(meta: dict[str, Any], reference: str) -> Callable[[Any], A
         if name not in EXPERTS:
             raise ValueError(f"reference 'teacher' needs an agent trained by imitation (meta.json field 'expert' "
                              f"one of {sorted(EXPERTS)}), got expert = {name!r}")  # fmt: skip
-        return nmpc_expert(params) if params is not None else EXPERTS[name]
+        return make_expert(name, params)
     if reference not in EXPERTS:
         raise ValueError(f"reference = {reference!r} is invalid: expected 'teacher' or one of {sorted(EXPERTS)}")
     return EXPERTS[reference]
