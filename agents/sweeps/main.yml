@@ -124,6 +124,17 @@ families:
     options: {expert: nmpc, expert_params: {tighten: 0.15, solver: rti}, iterations: 8, steps_per_iteration: 40000,
               beta0: 1.0, beta_decay: 0.5, epochs: 60, batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *lab
+  - name: dagger-rti-held-tight-deep-lab
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-rti-lab-deep.yml
+    timesteps: 320000
+    # dagger-rti-held-tight-lab with a 256x256x256 student fitted for 100 epochs a round: its
+    # errors are one excursion while the bounds shrink, which a closer fit of the teacher narrows
+    options: {expert: nmpc, expert_params: {tighten: 0.15, solver: rti}, iterations: 8, steps_per_iteration: 40000,
+              beta0: 1.0, beta_decay: 0.5, epochs: 100, batch_size: 256, lr: 0.001, hold: 5}
+    scenarios: *lab
 evaluation:
   scenarios: [cybership-lab]
   episodes: 5
