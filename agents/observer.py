@@ -71,7 +71,6 @@ class ObserverVecEnv(VecEnvWrapper):
         self._features = np.zeros((venv.num_envs, k), np.float32)
         self.spent_s = 0.0  # wall time of the observer's updates: part of the policy's inference
 
-
     def _augment(self, obs: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         ci, scenarios = self._read()
