@@ -4,9 +4,11 @@ Importing the package registers the residual env ids (and ``UnderactuatedUSV-v0`
 ``usv_gym``):
 
 * ``UnderactuatedUSV-ResidualMBC-v0``: :class:`agents.residual.ResidualWrapper` around MBC;
-* ``UnderactuatedUSV-ResidualANNC-v0``: the same around ANNC.
+* ``UnderactuatedUSV-ResidualANNC-v0``: the same around ANNC;
+* ``UnderactuatedUSV-ResidualAgent-v0``: the same around a trained agent, given as
+  ``controller_kwargs={"path": DIR}`` (:class:`agents.agent_controller.AgentController`).
 
-Both take the keyword arguments of :func:`agents.residual.make_residual_env` (``scenario``,
+All take the keyword arguments of :func:`agents.residual.make_residual_env` (``scenario``,
 ``scale``, ``saturation``, ``controller_kwargs`` and any env argument).
 """
 
@@ -39,12 +41,14 @@ if _NEEDED:  # say so at once, not as a ModuleNotFoundError deep in a CLI
 
 RESIDUAL_MBC_ID = "UnderactuatedUSV-ResidualMBC-v0"
 RESIDUAL_ANNC_ID = "UnderactuatedUSV-ResidualANNC-v0"
+RESIDUAL_AGENT_ID = "UnderactuatedUSV-ResidualAgent-v0"
 #: Env id -> reference controller of its residual wrapper (None: the bare env).
-ENV_CONTROLLERS: dict[str, str | None] = {usv_gym.ENV_ID: None, RESIDUAL_MBC_ID: "mbc", RESIDUAL_ANNC_ID: "annc"}
+ENV_CONTROLLERS: dict[str, str | None] = {usv_gym.ENV_ID: None, RESIDUAL_MBC_ID: "mbc", RESIDUAL_ANNC_ID: "annc",
+                                          RESIDUAL_AGENT_ID: "agent"}  # fmt: skip
 
-for _id, _ctrl in ((RESIDUAL_MBC_ID, "mbc"), (RESIDUAL_ANNC_ID, "annc")):
+for _id, _ctrl in ((RESIDUAL_MBC_ID, "mbc"), (RESIDUAL_ANNC_ID, "annc"), (RESIDUAL_AGENT_ID, "agent")):
     if _id not in registry:
         # No max_episode_steps here: the inner env carries the scenario's own time limit.
         register(id=_id, entry_point="agents.residual:make_residual_env", kwargs={"controller": _ctrl})
 
-__all__ = ["RESIDUAL_MBC_ID", "RESIDUAL_ANNC_ID", "ENV_CONTROLLERS"]
+__all__ = ["RESIDUAL_MBC_ID", "RESIDUAL_ANNC_ID", "RESIDUAL_AGENT_ID", "ENV_CONTROLLERS"]

@@ -203,7 +203,10 @@ class EnvKwargs:
     :data:`agents.mixes.MIXES`; ``max_episode_steps`` the training time limit (``None``: the
     scenario's horizon).  Residual ids only: ``scale`` (N, N·m) or ``None`` for ``scale_fraction``
     of the actuator scale, ``saturation`` or ``None``, ``presaturate`` (see
-    :class:`agents.residual.ResidualCore`)."""
+    :class:`agents.residual.ResidualCore`).  ``UnderactuatedUSV-ResidualAgent-v0`` only (and
+    required there): ``base_agent``, the directory of the trained agent the residual acts around
+    (:class:`agents.agent_controller.AgentController`; a relative path is looked up from the
+    working directory, then from the project root)."""
 
     scenario: str = "paper"
     mix: str | None = None
@@ -213,6 +216,7 @@ class EnvKwargs:
     scale_fraction: PosNum | None = None
     saturation: Pair | None = None
     presaturate: bool = False
+    base_agent: str | None = None
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
@@ -229,10 +233,12 @@ class EnvKwargs:
             out["scale_fraction"] = self.scale_fraction
         if self.presaturate:
             out["presaturate"] = True
+        if self.base_agent is not None:
+            out["controller_kwargs"] = {"path": self.base_agent}
         return out
 
 
-_RESIDUAL_ENV_KEYS = ("scale", "scale_fraction", "saturation", "presaturate")
+_RESIDUAL_ENV_KEYS = ("scale", "scale_fraction", "saturation", "presaturate", "base_agent")
 
 
 @dataclass(frozen=True, config=_CONFIG)
@@ -341,7 +347,12 @@ ALGO_KEYS: dict[str, type] = {"sac": SACKeys, "tqc": TQCKeys, "crossq": CrossQKe
 #: The policy each algorithm trains with (rl_zoo3's name).
 POLICIES = {a: ("MlpLstmPolicy" if a == "ppo_lstm" else "MlpPolicy") for a in ALGOS}
 #: The env ids an entry may be keyed by: the bare env and the residual ids.
-ENV_IDS = ("UnderactuatedUSV-v0", "UnderactuatedUSV-ResidualMBC-v0", "UnderactuatedUSV-ResidualANNC-v0")
+ENV_IDS = (
+    "UnderactuatedUSV-v0",
+    "UnderactuatedUSV-ResidualMBC-v0",
+    "UnderactuatedUSV-ResidualANNC-v0",
+    "UnderactuatedUSV-ResidualAgent-v0",
+)
 RESIDUAL_IDS = ENV_IDS[1:]
 
 
@@ -363,8 +374,10 @@ class AgentConfig:
 
     @property
     def controller(self) -> str | None:
-        """``"mbc"``, ``"annc"`` or ``None`` (the bare env)."""
-        return {"UnderactuatedUSV-ResidualMBC-v0": "mbc", "UnderactuatedUSV-ResidualANNC-v0": "annc"}.get(self.env_id)
+        """``"mbc"``, ``"annc"``, ``"agent"`` (a trained agent, ``env_kwargs.base_agent``) or ``None``
+        (the bare env)."""
+        return {"UnderactuatedUSV-ResidualMBC-v0": "mbc", "UnderactuatedUSV-ResidualANNC-v0": "annc",
+                "UnderactuatedUSV-ResidualAgent-v0": "agent"}.get(self.env_id)  # fmt: skip
 
     def algo_kwargs(self, n_actions: int = 2) -> dict[str, Any]:
         """The SB3 constructor keywords (schedules and action noise built)."""
@@ -504,6 +517,13 @@ def parse_entry(algo: str, env_id: str, raw: Any, *, source: str = "<config>") -
                 raise ValueError(f"{where}: unknown key env_kwargs.{k} (value {env_raw[k]!r}): the bare env has no "
                                  "residual")  # fmt: skip
     env_kwargs = _validate(where, EnvKwargs, env_raw, prefix="env_kwargs.")
+    agent_id = env_id == "UnderactuatedUSV-ResidualAgent-v0"
+    if agent_id and env_kwargs.base_agent is None:
+        raise ValueError(f"{where}: missing key env_kwargs.base_agent: {env_id} needs the directory of the trained "
+                         "agent its residual acts around")  # fmt: skip
+    if not agent_id and env_kwargs.base_agent is not None:
+        raise ValueError(f"{where}: unknown key env_kwargs.base_agent (value {env_kwargs.base_agent!r}): only "
+                         "UnderactuatedUSV-ResidualAgent-v0 acts around a trained agent")  # fmt: skip
     norm_raw = raw.get("normalize", True)
     if isinstance(norm_raw, bool):
         normalize = NormalizeConfig() if norm_raw else None

@@ -103,8 +103,11 @@ CONTROLLER_OF: dict[str, str | None] = {
     "UnderactuatedUSV-v0": None,
     "UnderactuatedUSV-ResidualMBC-v0": "mbc",
     "UnderactuatedUSV-ResidualANNC-v0": "annc",
+    "UnderactuatedUSV-ResidualAgent-v0": "agent",
 }
-RESIDUAL_KEYS = ("scale", "saturation", "scale_fraction", "presaturate")
+RESIDUAL_KEYS = ("scale", "saturation", "scale_fraction", "presaturate", "controller_kwargs")
+#: The subdirectory holding a residual agent's base agent (a complete agent directory itself).
+BASE_DIR = "base"
 #: Tolerance on the replayed reference actions (the policy's output is in [-1, 1]).
 REFERENCE_ATOL = 1e-5
 _N_REFERENCE = 32
@@ -370,6 +373,8 @@ def write_agent(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / MANIFEST_FILE).unlink(missing_ok=True)  # the directory is unfinished until the new manifest lands
+    if controller == "agent":
+        meta = {**meta, "residual_kwargs": _embed_base(out, meta.get("residual_kwargs") or {})}
     params = policy._get_constructor_parameters()
     obs_space, act_space = params.pop("observation_space"), params.pop("action_space")
     params.pop("lr_schedule", None)  # only used by the optimizer, which a loaded policy never steps
@@ -410,6 +415,32 @@ def write_agent(
     }
     _write_json(out / MANIFEST_FILE, manifest)
     return out
+
+
+def _embed_base(out: Path, residual: dict[str, Any]) -> dict[str, Any]:
+    """Copy the base agent of a residual agent into ``out/base`` (verified first, unless it is
+    already there) and point ``controller_kwargs`` at it with its manifest's SHA-256, so the
+    directory is complete on its own and a replaced base is detected at load."""
+    import shutil
+
+    from agents.agent_controller import resolve_base
+
+    ck = dict(residual.get("controller_kwargs") or {})
+    if "path" not in ck:
+        raise ValueError("a residual agent around a trained agent needs residual_kwargs.controller_kwargs.path")
+    dest = out / BASE_DIR
+    src = Path(ck["path"]) if ck["path"] == BASE_DIR and dest.is_dir() else resolve_base(ck["path"])
+    if src.resolve() != dest.resolve():
+        files = read_manifest(src)["files"]  # a broken base is refused before anything is copied
+        if dest.exists():
+            shutil.rmtree(dest)
+        dest.mkdir()
+        for name in [*files, MANIFEST_FILE]:  # the format's files only (no logs, no SB3 pickles)
+            shutil.copy2(src / name, dest / name)
+    m = read_manifest(dest)
+    if m["controller"] is not None:
+        raise ValueError(f"base agent {src}: is itself a residual agent; a base must act on the bare env")
+    return {**residual, "controller_kwargs": {"path": BASE_DIR, "sha256": sha256(dest / MANIFEST_FILE)}}
 
 
 def _action_hold(hold: Any) -> int:
@@ -498,6 +529,20 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
         r.fail("residual_kwargs", f"has unknown keys {unknown}; known: {list(RESIDUAL_KEYS)}")
     if controller is None and any(v is not None for v in residual.values()):
         r.fail("residual_kwargs", "must be empty for the bare env")
+    ck = residual.get("controller_kwargs")
+    if controller == "agent":
+        if not (isinstance(ck, dict) and ck.get("path") == BASE_DIR and isinstance(ck.get("sha256"), str)
+                and set(ck) == {"path", "sha256"}):  # fmt: skip
+            r.fail("residual_kwargs", f"controller_kwargs must be {{'path': {BASE_DIR!r}, 'sha256': <hex>}} "
+                                      f"for a residual around a trained agent, got {ck!r}")  # fmt: skip
+        if not (path / BASE_DIR / MANIFEST_FILE).is_file():
+            raise AgentFileError(f"{path / BASE_DIR}: the base agent is missing (a residual agent carries its base)")
+        if sha256(path / BASE_DIR / MANIFEST_FILE) != ck["sha256"]:
+            field = "residual_kwargs.controller_kwargs.sha256"
+            raise AgentFileError(f"{path / BASE_DIR / MANIFEST_FILE}: SHA-256 differs from {MANIFEST_FILE} "
+                                 f"field '{field}' (the base agent was replaced)")  # fmt: skip
+    elif ck is not None:
+        r.fail("residual_kwargs", f"controller_kwargs is only for a residual around a trained agent, got {ck!r}")
     hold = r.get("action_hold", int, optional=True)
     if hold is not None and (isinstance(hold, bool) or hold < 1):
         r.fail("action_hold", f"must be an integer >= 1 (env periods per decision), got {hold!r}")
@@ -674,8 +719,11 @@ def _wrap(path: Path, m: dict[str, Any], venv: VecEnv) -> VecEnv:
         raise ValueError(f"{path}: agents act in an SB3 VecEnv of UnderactuatedUSV-v0 envs, got {type(venv).__name__}")
     env: VecEnv = venv
     if m["controller"]:
+        kwargs = dict(m["residual_kwargs"])
+        if m["controller"] == "agent":  # its base travels with it, in its own subdirectory
+            kwargs["controller_kwargs"] = {"path": str(path / BASE_DIR)}
         try:
-            env = ResidualVecEnv(env, m["controller"], **m["residual_kwargs"])
+            env = ResidualVecEnv(env, m["controller"], **kwargs)
         except ValueError as exc:
             if "needs an UnderactuatedUSV-v0 env" in str(exc):
                 raise ValueError(f"{path}: {exc}") from None
@@ -832,6 +880,8 @@ def convert_sb3_agent(src: str | Path, out: str | Path | None = None, *, trust: 
         for f in src.iterdir():
             if f.is_file() and f.name not in (SB3_MODEL_FILE, SB3_VECNORM_FILE, MANIFEST_FILE):
                 shutil.copy2(f, out / f.name)
+        if (src / BASE_DIR).is_dir():  # a residual agent's base travels with it
+            shutil.copytree(src / BASE_DIR, out / BASE_DIR, dirs_exist_ok=True)
     write_agent(out, algo=algo, policy=model.policy, vecnormalize=vn, meta=meta)
     if out == src:
         (src / SB3_MODEL_FILE).unlink()

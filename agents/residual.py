@@ -91,7 +91,8 @@ class _CheckedController:
 
 
 def _controller(controller: Any, env: Any, kwargs: dict | None) -> Any:
-    """``"mbc"``, ``"annc"``, ``"package.module:Factory"``, a class or factory called as
+    """``"mbc"``, ``"annc"``, ``"agent"`` (a trained agent, ``controller_kwargs={"path": DIR}``:
+    :class:`agents.agent_controller.AgentController`), ``"package.module:Factory"``, a class or factory called as
     ``controller(env, **kwargs)``, or a controller object; anything but the paper's controllers
     must follow the reference-controller protocol (``step(ci, scenarios, episode_start=None)``
     returning ``τ`` of shape ``(N, 2)``, reading the env only through ``baselines.read_env``)."""
@@ -99,6 +100,12 @@ def _controller(controller: Any, env: Any, kwargs: dict | None) -> Any:
         key = controller.lower()
         if key in CONTROLLERS:
             return CONTROLLERS[key](env, **(kwargs or {}))
+        if key == "agent":  # a trained agent as the base: controller_kwargs {"path": its directory}
+            from agents.agent_controller import AgentController
+
+            if not kwargs or "path" not in kwargs:
+                raise ValueError("controller 'agent' needs controller_kwargs={'path': <trained agent directory>}")
+            return _CheckedController(AgentController(env, **kwargs))
         if ":" not in controller:
             raise ValueError(
                 f"controller must be one of {sorted(CONTROLLERS)} or 'package.module:Factory', got {controller!r}"

@@ -35,7 +35,7 @@ from usv_gym.dynamics import rk4_sine1_pair, rk4_vehicle
 from usv_gym.references import ReferenceValues
 from usv_gym.scenarios import Scenario
 
-__all__ = ["OBS_LAYOUT", "OBS_DIM", "RewardWeights", "Engine", "ControllerInput", "time_functions", "FAULTS"]
+__all__ = ["OBS_LAYOUT", "OBS_DIM", "observe", "RewardWeights", "Engine", "ControllerInput", "time_functions", "FAULTS"]
 
 #: Observation elements: (name, unit, meaning). Errors use the *measured* state.
 OBS_LAYOUT: tuple[tuple[str, str, str], ...] = (
@@ -206,6 +206,28 @@ def _plant_one(i, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, om
                     substeps[i], P[i], dk[i], slots[i], dp, wv)  # fmt: skip
     for j in range(6):
         xs[i, j] = x[j]
+
+
+def observe(ci: ControllerInput, scenarios: list[Scenario]) -> np.ndarray:
+    """The observation (:data:`OBS_LAYOUT`, float32 ``(N, OBS_DIM)``) the env shows at the
+    measurement ``ci`` of vehicles following ``scenarios``: the engine's own kernel on the
+    reference and bounds at ``ci.t`` and the measured ``η, ν``, so a controller that reads the env
+    through its measurement (``baselines.read_env``) sees what an agent on the env sees.
+
+    Raises ``ValueError`` when the arrays and the scenarios disagree in number."""
+    n = len(scenarios)
+    if ci.t.shape != (n,) or ci.eta.shape != (n, 3) or ci.nu.shape != (n, 3):
+        raise ValueError(f"observe: need one scenario per vehicle, got {n} scenario(s) and a measurement of shapes "
+                         f"t {ci.t.shape}, eta {ci.eta.shape}, nu {ci.nu.shape}")  # fmt: skip
+    ref, bnd = time_functions(scenarios, np.asarray(ci.t, float))
+    r9 = np.ascontiguousarray(np.concatenate([ref.eta, ref.deta, ref.ddeta], axis=1))
+    low, up = np.ascontiguousarray(bnd.low), np.ascontiguousarray(bnd.up)
+    eta, nu = np.ascontiguousarray(ci.eta, float), np.ascontiguousarray(ci.nu, float)
+    obs = np.zeros((n, OBS_DIM), np.float32)
+    z = np.zeros(3)
+    for i in range(n):  # not ``exact``: with the true position measured the formula is the same
+        _observe_into(obs[i], eta[i], nu[i], r9[i], low[i], up[i], z, False)
+    return obs
 
 
 @numba.njit(cache=True)

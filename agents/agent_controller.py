@@ -1,0 +1,113 @@
+"""A trained agent as a reference controller: the base of a residual policy around a learned one.
+
+:class:`AgentController` follows the reference-controller protocol of :mod:`agents.residual`
+(``step(ci, scenarios, episode_start) -> τ``, N and N·m): from the measurement it rebuilds the
+observation the env shows (:func:`usv_gym.core.observe`, the engine's own kernel, so equal to
+the env's float for float), normalises it with the agent's saved statistics, asks the agent's
+policy (deterministic) at its decision steps (``action_hold``; held in between) and returns
+``τ = a ∘ actuator.scale``.  The residual wrapper's observed base action
+``clip(τ / actuator.scale, -1, 1)`` is then ``a`` itself, and a zero residual reproduces the
+agent's own rollout (tested).
+
+The base is any agent directory of the bare env (``agents.io``), typically a distilled NMPC
+student (:mod:`agents.imitation`): a residual trained around it by Lagrangian PPO corrects the
+student's imitation errors where they cost steps outside the bounds.  Residual agents and agents
+reading the NMPC's load observer are refused as bases (their inputs are not the measurement).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+import usv_gym
+from baselines.policy import make_reader
+from usv_gym.core import ControllerInput, observe
+from usv_gym.scenarios import Scenario
+
+__all__ = ["AgentController", "resolve_base"]
+
+
+def resolve_base(path: str | Path) -> Path:
+    """``path`` as given if it is a directory, else relative to the project root (the directory
+    holding the ``agents`` package), so a shipped base such as ``agents/trained/NAME`` is found
+    from any working directory; a ``ValueError`` saying where it looked otherwise."""
+    p = Path(path)
+    if p.is_dir():
+        return p
+    root = Path(__file__).resolve().parent.parent / p
+    if not p.is_absolute() and root.is_dir():
+        return root
+    raise ValueError(f"base agent {str(path)!r}: no such directory (looked in {Path.cwd()} and {root.parent}); "
+                     "give the directory of a trained agent of UnderactuatedUSV-v0")  # fmt: skip
+
+
+class AgentController:
+    """The agent in ``path`` acting on ``env``'s vehicles through their measurement.
+
+    Parameters
+    ----------
+    env
+        The env whose vehicles it controls (anything ``baselines.read_env`` reads); used for the
+        number of vehicles and the observation space, never stepped.
+    path
+        An agent directory of the bare env ``UnderactuatedUSV-v0`` (``agents.io`` format).
+
+    Raises
+    ------
+    ValueError
+        The directory is not a valid agent, is a residual agent, or reads the NMPC's observer.
+    """
+
+    name = "agent"
+
+    def __init__(self, env: Any, path: str | Path) -> None:
+        from agents.io import load_agent, read_manifest
+
+        self.path = resolve_base(path)
+        m = read_manifest(self.path)
+        if m["controller"] is not None or m.get("observer_time_constant") is not None:
+            what = "a residual agent" if m["controller"] is not None else "an agent reading the NMPC's load observer"
+            raise ValueError(f"base agent {self.path}: is {what}; a base must act on the bare env's observation")
+        self.n = make_reader(env).n
+        self.hold = int(m.get("action_hold") or 1)
+        # A stand-in env of the same spaces receives the saved normalisation, read off and dropped.
+        stand_in = DummyVecEnv([lambda: usv_gym.make("paper")])
+        policy, norm = load_agent(self.path, stand_in)
+        self.policy = getattr(policy, "policy", policy)  # the deciding policy behind a hold
+        self._norm: tuple[np.ndarray, np.ndarray, float] | None = None
+        if isinstance(norm, VecNormalize) and norm.norm_obs:
+            self._norm = (norm.obs_rms.mean.copy(), np.sqrt(norm.obs_rms.var + norm.epsilon), float(norm.clip_obs))
+        stand_in.close()
+        self._count = np.zeros(self.n, np.int64)
+        self._held = np.zeros((self.n, 2), np.float32)
+
+    def _normalize(self, obs: np.ndarray) -> np.ndarray:
+        """SB3's ``VecNormalize.normalize_obs`` with the saved statistics, the same arithmetic."""
+        if self._norm is None:
+            return obs
+        mean, std, clip = self._norm
+        return np.clip((obs - mean) / std, -clip, clip).astype(np.float32)
+
+    def step(
+        self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``τ`` (N, 2) in N, N·m for the coming period; ``episode_start`` marks the rows whose
+        episode begins at this measurement (their hold schedule restarts, as the agent's own)."""
+        n = len(scenarios)
+        if n != self.n:
+            raise ValueError(f"AgentController was built for {self.n} vehicle(s), got {n}")
+        if episode_start is None:
+            episode_start = np.zeros(n, bool)
+        self._count[np.asarray(episode_start, bool).reshape(n)] = 0
+        decide = self._count % self.hold == 0
+        if decide.any():
+            obs = self._normalize(observe(ci, scenarios)[decide])
+            act = np.asarray(self.policy.predict(obs, deterministic=True)[0], np.float32).reshape(-1, 2)
+            self._held[decide] = act
+        self._count += 1
+        scale = np.array([s.actuator.scale for s in scenarios], float)
+        return self._held.astype(float) * scale
