@@ -403,7 +403,8 @@ SHIPPED = (
     DONE_FILE,
     "progress*.csv",
     "monitor/*.csv",
-)  # the pickle-free agent of agents.io, and its records
+    "base/*",
+)  # the pickle-free agent of agents.io (with the base of a residual around an agent), and its records
 
 
 def collect(out: str | Path, dest: str | Path) -> list[Path]:
@@ -467,6 +468,8 @@ def ship(out: str | Path, dest: str | Path, families: Sequence[str] | None = Non
         for pattern in AGENT_FILES:
             for f in src.glob(pattern):
                 shutil.copy2(f, tgt / f.name)  # flat: the package data pattern is trained/*/*
+        if (src / "base").is_dir():  # a residual around a trained agent carries its base (trained/*/base/*)
+            shutil.copytree(src / "base", tgt / "base")
         means = {str(s): float(np.mean([float(r["episode_cost"]) for r in fam_rows if int(r["train_seed"]) == s]))
                  for s in seeds}  # fmt: skip
         info = {

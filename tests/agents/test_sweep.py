@@ -178,6 +178,22 @@ def test_ship_copies_the_median_seed_with_its_record(tmp_path):
     assert info["mean_episode_cost"] == {"1": 10.0, "2": 2.5, "3": 6.0, "4": 100.0, "5": 4.0}
 
 
+def test_collect_and_ship_keep_a_residual_agents_base_beside_it(tmp_path):
+    # a residual around a trained agent is incomplete without base/: both copies keep it as a subdirectory
+    out = tmp_path / "o"
+    _fake_sweep(out, {1: {"a": [1]}, 2: {"a": [2]}, 3: {"a": [3]}})
+    for s in (1, 2, 3):
+        base = out / "runs" / "fam" / f"seed-{s}" / "base"
+        base.mkdir()
+        (base / "manifest.json").write_text(f"base manifest of seed {s}")
+    sw.collect(out, tmp_path / "c")
+    assert (tmp_path / "c" / "runs" / "fam" / "seed-1" / "base" / "manifest.json").read_text() == (
+        "base manifest of seed 1"
+    )
+    [d] = sw.ship(out, tmp_path / "t")
+    assert (d / "base" / "manifest.json").read_text() == "base manifest of seed 2"
+
+
 def test_ship_waits_for_every_seed(tmp_path):
     # a family with a seed not finished is skipped when shipping everything and refused by name
     # (the median of a partial set would move as the sweep goes on)
