@@ -135,6 +135,17 @@ families:
     options: {expert: nmpc, expert_params: {tighten: 0.15, solver: rti}, iterations: 8, steps_per_iteration: 40000,
               beta0: 1.0, beta_decay: 0.5, epochs: 100, batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *lab
+  - name: lagppo-residual-student-lab
+    kind: lagppo
+    algo: ppo
+    env: UnderactuatedUSV-ResidualAgent-v0
+    config: lagppo-student-lab.yml
+    timesteps: 600000
+    # a Lagrangian residual around the shipped student of dagger-rti-held-tight-deep-lab (the
+    # base is that directory, carried inside each trained agent): the student's imitation errors
+    # are short excursions in the transient, which a correction of 0.3 of the actuator can undo
+    options: {cost_budget: 2.0, lambda_init: 1.0, lambda_lr: 0.002, lambda_max: 20.0}
+    scenarios: *lab
 evaluation:
   scenarios: [cybership-lab]
   episodes: 5
