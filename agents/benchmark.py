@@ -46,7 +46,7 @@ import numpy as np
 from agents import seeds as seeding
 from agents.custom import load_scenario
 from agents.evaluate import METRICS, SOLVE_METRICS, PolicySpec, baseline_policy, custom_policy, evaluate, trained_policy
-from agents.io import AgentFileError, read_meta, verify_agent
+from agents.io import BASE_DIR, AgentFileError, read_meta, verify_agent
 from usv_gym.scenarios import Scenario, get_scenario
 
 __all__ = ["SUITES", "DEGRADED", "TRAINED_DIR", "find_agents", "run", "summarise", "target_check", "main"]
@@ -530,6 +530,14 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _base_name(spec: PolicySpec) -> str:
+    """The benchmark name of a trained residual's base: MBC, ANNC, or (a residual around a trained
+    agent) the name its base agent has as a policy of its own."""
+    if spec.controller == "agent":
+        return str(read_meta(Path(spec.path) / BASE_DIR).get("name", BASE_DIR))
+    return {"mbc": "MBC", "annc": "ANNC"}[spec.controller]
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.episodes < 1:
@@ -583,9 +591,7 @@ def main(argv: list[str] | None = None) -> int:
         w.writerows(rows)
     (args.out / "episodes.json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
     summary = summarise(rows)
-    bases = {
-        s.name: {"mbc": "MBC", "annc": "ANNC"}[s.controller] for s in specs if s.kind == "trained" and s.controller
-    }
+    bases = {s.name: _base_name(s) for s in specs if s.kind == "trained" and s.controller}
     targets = target_check(summary, bases)
     meta = {"horizon": "scenario's" if args.max_steps is None else f"{args.max_steps} steps", "t_steady": args.t_steady,
             "seeds": seeds, "suite": args.suite, "policies": names,

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from agents.envs import draw_degraded
-from agents.evaluate import baseline_policy, evaluate, trained_policy
+from agents.evaluate import PolicySpec, baseline_policy, evaluate, trained_policy
+from agents.io import BASE_DIR
 from agents.seeds import VALIDATION_SEEDS
 
 __all__ = ["validation_scenarios", "main"]
@@ -35,7 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     spec = trained_policy(args.agent)
     scens, seeds = validation_scenarios(args.episodes)
-    policies = [spec] + ([baseline_policy(spec.controller)] if spec.controller else [])
+    if spec.controller == "agent":  # a residual around a trained agent: that agent is the base
+        base = trained_policy(Path(args.agent) / BASE_DIR)
+        policies = [spec, PolicySpec(name=f"{base.name} (base)", kind="trained", path=base.path)]
+    else:
+        policies = [spec] + ([baseline_policy(spec.controller)] if spec.controller else [])
     res = {pol.name: evaluate(pol, scens, seeds, max_steps=args.max_steps) for pol in policies}
     print(f"{'scenario':28s}" + "".join(f"{name:>14s}" for name in res))
     for i, s in enumerate(scens):

@@ -100,13 +100,21 @@ def test_the_base_acts_only_at_its_decision_steps_and_holds_in_between():
     assert not np.array_equal(taus[0], taus[5]) or not np.array_equal(taus[5], taus[10])
 
 
-def test_a_residual_agent_carries_its_base_and_refuses_a_replaced_one(tmp_path):
+@pytest.fixture(scope="module")
+def residual_agent(tmp_path_factory):
+    """A residual around the shipped student, trained for 256 steps through the CLI (read-only)."""
     from agents.train import main
 
-    cfg = write_config(tmp_path, TINY, "tiny.yml")
-    out = tmp_path / "run"
+    tmp = tmp_path_factory.mktemp("residual_agent")
+    cfg = write_config(tmp, TINY, "tiny.yml")
+    out = tmp / "run"
     assert main(["--algo", "ppo", "--env", AGENT_ID, "--seed", "3", "--out", str(out), "--config", str(cfg),
                  "--no-progress"]) == 0  # fmt: skip
+    return out
+
+
+def test_a_residual_agent_carries_its_base_and_refuses_a_replaced_one(tmp_path, residual_agent):
+    out = residual_agent
     man = json.loads((out / MANIFEST_FILE).read_text())
     assert man["controller"] == "agent" and man["residual_kwargs"]["controller_kwargs"]["path"] == "base"
     assert sorted(p.name for p in (out / "base").iterdir()) == sorted(
@@ -151,3 +159,13 @@ def test_the_config_asks_for_a_base_exactly_where_there_is_one():
     cfg = parse_entry("ppo", AGENT_ID, {"n_timesteps": 10, "env_kwargs": {"base_agent": STUDENT}})
     assert cfg.controller == "agent"
     assert cfg.env_kwargs.residual_kwargs()["controller_kwargs"] == {"path": STUDENT}
+
+
+def test_the_benchmark_and_validation_pair_a_residual_with_its_base_agent(residual_agent, capsys):
+    from agents.benchmark import _base_name
+    from agents.evaluate import trained_policy
+    from agents.validate import main
+
+    assert _base_name(trained_policy(residual_agent)) == "dagger-rti-held-tight-deep-lab"
+    assert main([str(residual_agent), "--episodes", "1", "--max-steps", "20"]) == 0
+    assert "dagger-rti-held-tight-deep-lab (base)" in capsys.readouterr().out
