@@ -22,6 +22,9 @@ file                       what
                            was saved: the loader replays them to prove the rebuilt policy is
                            the saved one
 ``meta.json``              the training record (command, seeds, config, wall time)
+``base/``                  a residual around a trained agent only: the base agent, a complete
+                           agent directory of its own, pinned by the SHA-256 of its manifest
+                           (``residual_kwargs.controller_kwargs``); verified the same way
 =========================  ==================================================================
 
 :func:`load_agent` checks everything before it builds anything: every listed file exists and
