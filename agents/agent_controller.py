@@ -11,8 +11,10 @@ agent's own rollout (tested).
 
 The base is any agent directory of the bare env (``agents.io``), typically a distilled NMPC
 student (:mod:`agents.imitation`): a residual trained around it by Lagrangian PPO corrects the
-student's imitation errors where they cost steps outside the bounds.  Residual agents and agents
-reading the NMPC's load observer are refused as bases (their inputs are not the measurement).
+student's imitation errors where they cost steps outside the bounds.  A student reading the
+reference ahead (``preview_horizons``) gets it from the same function its training env appended it
+with (:func:`agents.preview.preview_features`).  Residual agents and agents reading the NMPC's
+load observer are refused as bases (their inputs are not the measurement).
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ class AgentController:
             raise ValueError(f"base agent {self.path}: is {what}; a base must act on the bare env's observation")
         self.n = make_reader(env).n
         self.hold = int(m.get("action_hold") or 1)
+        self.preview = None if m.get("preview_horizons") is None else tuple(m["preview_horizons"])
         # A stand-in env of the same spaces receives the saved normalisation, read off and dropped.
         stand_in = DummyVecEnv([lambda: usv_gym.make("paper")])
         policy, norm = load_agent(self.path, stand_in)
@@ -105,7 +108,14 @@ class AgentController:
         self._count[np.asarray(episode_start, bool).reshape(n)] = 0
         decide = self._count % self.hold == 0
         if decide.any():
-            obs = self._normalize(observe(ci, scenarios)[decide])
+            obs = observe(ci, scenarios)
+            if self.preview is not None:
+                from agents.preview import preview_features
+
+                ahead = [preview_features(float(ci.t[i]), float(ci.eta[i, 2]), s.reference, self.preview)
+                         for i, s in enumerate(scenarios)]  # fmt: skip
+                obs = np.concatenate([obs, np.asarray(ahead, np.float32)], axis=1)
+            obs = self._normalize(obs[decide])
             act = np.asarray(self.policy.predict(obs, deterministic=True)[0], np.float32).reshape(-1, 2)
             self._held[decide] = act
         self._count += 1

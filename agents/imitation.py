@@ -18,6 +18,8 @@ the input the NMPC would apply there.  The student sees the env's observation, s
 infer from one observation it averages; with the option ``observer: true`` it also reads the
 NMPC's load estimate and the last applied input (:class:`agents.observer.ObserverVecEnv`, the
 same estimate by the same code), the information the teacher decides on beyond the observation.
+With ``preview: [h_1, ..., h_K]`` (s) it reads the reference ahead, which the NMPC plans against
+over its horizon (:class:`agents.preview.PreviewVecEnv`).
 
 The student is an SB3 ``ActorCriticPolicy`` (its deterministic action is the mean head) inside a
 PPO model, with a ``VecNormalize`` observation normaliser, saved by :func:`agents.io.save_agent`:
@@ -368,6 +370,11 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
     if not isinstance(observer, bool) or (observer and expert_name != "nmpc"):
         raise ValueError(f"family {fam.name}: option observer must be true or false, and true needs expert nmpc; "
                          f"got {observer!r} with expert {expert_name!r}")  # fmt: skip
+    preview = opts.pop("preview", None)  # the student reads the reference ahead (agents.preview)
+    if preview is not None:
+        from agents.preview import check_horizons
+
+        preview = list(check_horizons(preview, f"family {fam.name}: option preview"))
     known = set(DAggerConfig.__dataclass_fields__)
     if set(opts) - known:
         raise ValueError(
@@ -392,6 +399,10 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
         # the teacher's own time constant: the student reads exactly the estimate the teacher uses
         t_obs = NMPCParams(**(expert_params or {})).observer_time_constant
         venv = ObserverVecEnv(venv, t_obs)
+    if preview is not None:
+        from agents.preview import PreviewVecEnv
+
+        venv = PreviewVecEnv(venv, preview)
     arch = cfg.policy_kwargs.net_arch
     pi = tuple(dict(arch)["pi"]) if arch and not isinstance(arch[0], int) else tuple(arch)
     model = norm = data = None
@@ -436,7 +447,7 @@ def train_dagger(fam, cfg, *, seed: int, out, resume: bool) -> None:
         "controller": None, "residual_kwargs": {}, "seed": seed, "train_seeds": [seed, seed + cfg.n_envs - 1],
         "eval_seed_range": [seeding.EVAL_SEEDS.start, seeding.EVAL_SEEDS.stop], "trainer": "dagger",
         "expert": expert_name, "expert_params": expert_params, "dagger": asdict(dcfg), "action_hold": dcfg.hold,
-        "observer_time_constant": t_obs,
+        "observer_time_constant": t_obs, "preview_horizons": preview,
         "timesteps": len(data), "num_timesteps": len(data),
         "wall_time_s": sum(s.get("wall_time_s", 0.0) for s in sessions), "sessions": sessions,
         "versions": versions(), "config_path": fam.config, "config": cfg.to_dict(),
@@ -473,10 +484,11 @@ def bench(
     """Inference time per control step of the student beside ``reference``'s ``predict`` (see
     :func:`reference_factory`; an MPC's time includes its solves) on the same scenario, one env,
     interleaved repeats: min/median/max of each and of their ratio per repeat.  A student that
-    reads the NMPC's load estimate is timed with its observer's updates."""
+    reads the NMPC's load estimate or the reference ahead is timed with those wrappers' work."""
     from agents.evaluate import make_eval_venv
     from agents.io import load_agent, read_meta
     from agents.observer import find_observer
+    from agents.preview import find_preview
 
     th.set_num_threads(1)
     meta = read_meta(agent_dir)
@@ -502,7 +514,8 @@ def bench(
                 def act(o, s, ctrl=ctrl):
                     return ctrl.predict(o, episode_start=s)[0]
 
-            observer = find_observer(env)
+            # the wrappers' own work is part of the student's inference
+            extras = [w for w in (find_observer(env), find_preview(env)) if w is not None]
             obs = env.reset()
             start = np.ones(1, bool)
             spent = 0.0
@@ -510,9 +523,9 @@ def bench(
                 t = time.perf_counter()
                 a = act(obs, start)
                 spent += time.perf_counter() - t
-                before = observer.spent_s if observer is not None else 0.0
+                before = sum(w.spent_s for w in extras)
                 obs, _, d, _ = env.step(a)
-                spent += observer.spent_s - before if observer is not None else 0.0
+                spent += sum(w.spent_s for w in extras) - before
                 start = d
             times[who].append(spent / steps)
             if who != "student" and hasattr(ref_ctrl, "take_solve_times"):

@@ -12,7 +12,9 @@ file                       what
                            :class:`agents.held.HeldPolicy`), the load observer's time
                            constant where the policy reads its estimate
                            (``observer_time_constant``, absent = none; see
-                           :class:`agents.observer.ObserverVecEnv`), observation and action spaces,
+                           :class:`agents.observer.ObserverVecEnv`), the preview times where the
+                           policy reads the reference ahead (``preview_horizons``, absent = none;
+                           see :class:`agents.preview.PreviewVecEnv`), observation and action spaces,
                            package versions, and the SHA-256 and size of every file
 ``policy.npz``             the policy's weights (``numpy.load(allow_pickle=False)``)
 ``vecnormalize.npz``       the ``VecNormalize`` statistics (mean, var, count of observations
@@ -410,6 +412,7 @@ def write_agent(
         "residual_kwargs": _encode(meta.get("residual_kwargs") or {}, "residual_kwargs"),
         "action_hold": _action_hold(meta.get("action_hold", 1)),
         "observer_time_constant": _observer_time_constant(meta.get("observer_time_constant")),
+        "preview_horizons": _preview_horizons(meta.get("preview_horizons")),
         "observation_space": _space_to_json(obs_space),
         "action_space": _space_to_json(act_space),
         "normalization": normalization,
@@ -458,6 +461,12 @@ def _observer_time_constant(value: Any) -> float | None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise ValueError(f"meta observer_time_constant must be a number > 0 (s) or None, got {value!r}")
     return float(value)
+
+
+def _preview_horizons(value: Any) -> list[float] | None:
+    from agents.preview import check_horizons
+
+    return None if value is None else list(check_horizons(value, "meta preview_horizons"))
 
 
 def save_agent(model: BaseAlgorithm, out: str | Path, *, meta: dict[str, Any]) -> Path:
@@ -552,6 +561,15 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
     tobs = r.get("observer_time_constant", (int, float), optional=True)
     if tobs is not None and (not math.isfinite(tobs) or tobs <= 0):
         r.fail("observer_time_constant", f"must be a number > 0 (s) or null, got {tobs!r}")
+    preview = r.get("preview_horizons", list, optional=True)
+    if preview is not None:
+        from agents.preview import check_horizons
+
+        try:
+            check_horizons(preview)
+        except ValueError:
+            r.fail("preview_horizons", f"must be a non-empty, strictly increasing list of times > 0 (s) or null, "
+                                       f"got {preview!r:.100}")  # fmt: skip
     obs_space = _space_from_json(r, "observation_space")
     act_space = _space_from_json(r, "action_space")
     if act_space != spaces.Box(-1.0, 1.0, (2,), np.float32):
@@ -735,6 +753,10 @@ def _wrap(path: Path, m: dict[str, Any], venv: VecEnv) -> VecEnv:
         from agents.observer import ObserverVecEnv
 
         env = ObserverVecEnv(env, m["observer_time_constant"])
+    if m.get("preview_horizons") is not None:
+        from agents.preview import PreviewVecEnv
+
+        env = PreviewVecEnv(env, m["preview_horizons"])
     return env
 
 
@@ -825,7 +847,8 @@ def load_sb3_agent(
             f"{model_file}: cannot be loaded by Stable-Baselines3 ({type(exc).__name__}: {exc})"
         ) from None
     env = _wrap(path, {"controller": controller, "residual_kwargs": meta.get("residual_kwargs") or {},
-                       "observer_time_constant": meta.get("observer_time_constant")}, venv)  # fmt: skip
+                       "observer_time_constant": meta.get("observer_time_constant"),
+                       "preview_horizons": meta.get("preview_horizons")}, venv)  # fmt: skip
     check_spaces(str(path), model.observation_space, model.action_space, env)
     vn_file = path / SB3_VECNORM_FILE
     normalized = (meta.get("config") or {}).get("normalize") is not None

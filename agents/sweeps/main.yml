@@ -135,6 +135,19 @@ families:
     options: {expert: nmpc, expert_params: {tighten: 0.15, solver: rti}, iterations: 8, steps_per_iteration: 40000,
               beta0: 1.0, beta_decay: 0.5, epochs: 100, batch_size: 256, lr: 0.001, hold: 5}
     scenarios: *lab
+  - name: dagger-rti-held-tight-deep-preview-lab
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-rti-lab-deep.yml
+    timesteps: 320000
+    # dagger-rti-held-tight-deep-lab whose student also reads the reference over the teacher's
+    # 3 s horizon (agents.preview): the lab mix draws the line-ellipse switch in U(5, 15) s, the
+    # teacher turns before it, and the students' first excursions come in the 3 s before it
+    options: {expert: nmpc, expert_params: {tighten: 0.15, solver: rti}, iterations: 8, steps_per_iteration: 40000,
+              beta0: 1.0, beta_decay: 0.5, epochs: 100, batch_size: 256, lr: 0.001, hold: 5,
+              preview: [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}
+    scenarios: *lab
   - name: lagppo-residual-student-lab
     kind: lagppo
     algo: ppo

@@ -1,0 +1,136 @@
+"""The env with the reference ahead appended: what an MPC sees over its horizon and one
+observation does not tell.
+
+An MPC plans against the reference over its whole horizon (the honest NMPC: 30 intervals of
+0.1 s, so 3 s).  Where the reference changes course it turns the ship *before* the change, the
+more so when the sway axis is unactuated: a sway error is corrected only by turning, and the yaw
+moment is limited.  The env's observation shows the reference's velocity now
+(:data:`usv_gym.OBS_LAYOUT`, ``u_d, v_d, r_d``), not when it will bend; in a training mix whose
+switching times are drawn (the ``lab`` mix's line-ellipse switches at ``t_c`` ∈ U(5, 15) s) a
+student distilled from the MPC must average the teacher's early turn over the episodes where the
+bend comes and those where it does not.  :class:`PreviewVecEnv` appends the reference ahead,
+so the teacher's decision is a function of what the student sees.
+
+For each preview time ``h`` (s) of ``horizons``, three elements are appended, in this order:
+
+=====  ==============================================================================
+3k     Δx_b(h) = ( cos ψ ·Δx_d + sin ψ ·Δy_d)  (m), Δ = η_d(t + h) − η_d(t)
+3k+1   Δy_b(h) = (−sin ψ ·Δx_d + cos ψ ·Δy_d)  (m)
+3k+2   Δψ_d(h) = ψ_d(t + h) − ψ_d(t)  (rad)
+=====  ==============================================================================
+
+with ψ the *measured* heading, the frame of the observation's ``u_d, v_d`` and ``e_b``.  Each is
+clipped to ±:data:`usv_gym.core.OBS_CLIP`.  The reference is the scenario's own
+(:meth:`usv_gym.references.Reference.evaluate`), so the elements are exact, noise-free functions
+of the reference and the time, and the measured heading.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from baselines.policy import make_reader
+from usv_gym.core import OBS_CLIP
+
+__all__ = ["PreviewVecEnv", "DEFAULT_HORIZONS", "check_horizons", "preview_features", "find_preview"]
+
+#: The honest NMPC's horizon (3 s) in steps of its half second.
+DEFAULT_HORIZONS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+
+
+def check_horizons(horizons: object, where: str = "preview") -> tuple[float, ...]:
+    """``horizons`` as a tuple of floats: a non-empty, strictly increasing list of finite times
+    > 0 (s); else a ``ValueError`` naming ``where`` and the value."""
+    ok = isinstance(horizons, (list, tuple)) and len(horizons) > 0
+    if ok:
+        ok = all(not isinstance(h, bool) and isinstance(h, (int, float)) and math.isfinite(h) and h > 0
+                 for h in horizons)  # fmt: skip
+    if ok:
+        ok = all(b > a for a, b in zip(horizons, horizons[1:]))
+    if not ok:
+        raise ValueError(f"{where} must be a non-empty, strictly increasing list of times > 0 (s), got {horizons!r}")
+    return tuple(float(h) for h in horizons)
+
+
+def preview_features(t: float, psi: float, reference, horizons: Sequence[float]) -> np.ndarray:
+    """The appended elements (see the module docstring) of one vehicle at time ``t`` (s) with
+    measured heading ``psi`` (rad) following ``reference``: float64 ``(3 len(horizons),)``."""
+    times = t + np.concatenate([[0.0], np.asarray(horizons, float)])
+    eta = reference.evaluate(times).eta
+    d = eta[1:] - eta[0]
+    c, s = math.cos(psi), math.sin(psi)
+    out = np.empty((len(horizons), 3))
+    out[:, 0] = c * d[:, 0] + s * d[:, 1]
+    out[:, 1] = -s * d[:, 0] + c * d[:, 1]
+    out[:, 2] = d[:, 2]
+    out = out.reshape(-1)
+    out[~np.isfinite(out)] = 0.0  # a user reference's NaN never reaches a policy
+    return np.clip(out, -OBS_CLIP, OBS_CLIP)
+
+
+class PreviewVecEnv(VecEnvWrapper):
+    """An SB3 ``VecEnv`` of bare ``UnderactuatedUSV-v0`` envs with the reference ahead appended
+    to every observation (three elements per preview time, see the module docstring).
+
+    Parameters
+    ----------
+    venv
+        The envs (a ``DummyVecEnv`` of the bare env); read through
+        :func:`baselines.policy.make_reader`, the path every reference controller reads by.
+    horizons
+        Preview times (s), strictly increasing and > 0; default :data:`DEFAULT_HORIZONS`.
+
+    Notes
+    -----
+    The ``terminal_observation`` of an ended episode carries the elements of that episode's last
+    observation before it (by the time they could be read the env has reset to a new reference).
+    """
+
+    def __init__(self, venv: VecEnv, horizons: Sequence[float] = DEFAULT_HORIZONS) -> None:
+        if not isinstance(venv, VecEnv):
+            raise ValueError(f"PreviewVecEnv wraps an SB3 VecEnv, got {type(venv).__name__}")
+        self.horizons = check_horizons(horizons, "PreviewVecEnv horizons")
+        self._read = make_reader(venv)
+        base = venv.observation_space
+        k = 3 * len(self.horizons)
+        low = np.concatenate([base.low, np.full(k, -OBS_CLIP, np.float32)])
+        high = np.concatenate([base.high, np.full(k, OBS_CLIP, np.float32)])
+        super().__init__(venv, observation_space=spaces.Box(low, high, dtype=np.float32))
+        self._features = np.zeros((venv.num_envs, k), np.float32)
+        self.spent_s = 0.0  # wall time of the preview: part of the policy's inference
+
+    def _augment(self, obs: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        ci, scenarios = self._read()
+        for i, s in enumerate(scenarios):
+            self._features[i] = preview_features(float(ci.t[i]), float(ci.eta[i, 2]), s.reference, self.horizons)
+        out = np.concatenate([np.asarray(obs, np.float32), self._features], axis=1)
+        self.spent_s += time.perf_counter() - t0
+        return out
+
+    def reset(self) -> np.ndarray:
+        return self._augment(self.venv.reset())
+
+    def step_wait(self):
+        last = self._features.copy()
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for i in np.flatnonzero(dones):
+            term = infos[i].get("terminal_observation")
+            if term is not None:
+                infos[i]["terminal_observation"] = np.concatenate([np.asarray(term, np.float32), last[i]])
+        return self._augment(obs), rewards, dones, infos
+
+
+def find_preview(env) -> PreviewVecEnv | None:
+    """The :class:`PreviewVecEnv` among ``env``'s SB3 wrappers, or None."""
+    while env is not None:
+        if isinstance(env, PreviewVecEnv):
+            return env
+        env = getattr(env, "venv", None)
+    return None
