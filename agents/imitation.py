@@ -318,7 +318,9 @@ def dagger(
         n_steps = max(cfg.steps_per_iteration // n_envs, 1)
         mismatch = []
         for _ in range(n_steps):
-            a_exp = np.asarray(expert.predict(raw, episode_start=start)[0], np.float32)
+            # the expert reads the env's own elements (the wrappers of agents.observer and
+            # agents.preview append more, for the student only)
+            a_exp = np.asarray(expert.predict(raw[:, :OBS_DIM], episode_start=start)[0], np.float32)
             count[start] = 0
             decide = count % cfg.hold == 0  # the rows that choose an action (all of them with hold 1)
             with th.no_grad():
