@@ -487,10 +487,9 @@ def bench(
     :func:`reference_factory`; an MPC's time includes its solves) on the same scenario, one env,
     interleaved repeats: min/median/max of each and of their ratio per repeat.  A student that
     reads the NMPC's load estimate or the reference ahead is timed with those wrappers' work."""
+    from agents.appended import appended_wrappers
     from agents.evaluate import make_eval_venv
     from agents.io import load_agent, read_meta
-    from agents.observer import find_observer
-    from agents.preview import find_preview
 
     th.set_num_threads(1)
     meta = read_meta(agent_dir)
@@ -517,7 +516,7 @@ def bench(
                     return ctrl.predict(o, episode_start=s)[0]
 
             # the wrappers' own work is part of the student's inference
-            extras = [w for w in (find_observer(env), find_preview(env)) if w is not None]
+            extras = appended_wrappers(env)
             obs = env.reset()
             start = np.ones(1, bool)
             spent = 0.0

@@ -23,23 +23,20 @@ third):
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
-from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv
 
+from agents.appended import AppendedVecEnv
 from baselines.observer import LoadObserver
-from baselines.policy import make_reader
 from usv_gym.core import OBS_CLIP
 
-__all__ = ["ObserverVecEnv", "OBSERVER_FEATURES", "find_observer"]
+__all__ = ["ObserverVecEnv", "OBSERVER_FEATURES"]
 
 #: Names of the appended elements, in order.
 OBSERVER_FEATURES = ("d_hat_u", "d_hat_v", "d_hat_r", "tau_u_prev", "tau_r_prev")
 
 
-class ObserverVecEnv(VecEnvWrapper):
+class ObserverVecEnv(AppendedVecEnv):
     """An SB3 ``VecEnv`` of bare ``UnderactuatedUSV-v0`` envs with :data:`OBSERVER_FEATURES`
     appended to every observation.
 
@@ -59,21 +56,10 @@ class ObserverVecEnv(VecEnvWrapper):
     """
 
     def __init__(self, venv: VecEnv, time_constant: float = 0.5) -> None:
-        if not isinstance(venv, VecEnv):
-            raise ValueError(f"ObserverVecEnv wraps an SB3 VecEnv, got {type(venv).__name__}")
-        self._read = make_reader(venv)
+        super().__init__(venv, len(OBSERVER_FEATURES))
         self.observer = LoadObserver(venv.num_envs, time_constant)
-        base = venv.observation_space
-        k = len(OBSERVER_FEATURES)
-        low = np.concatenate([base.low, np.full(k, -OBS_CLIP, np.float32)])
-        high = np.concatenate([base.high, np.full(k, OBS_CLIP, np.float32)])
-        super().__init__(venv, observation_space=spaces.Box(low, high, dtype=np.float32))
-        self._features = np.zeros((venv.num_envs, k), np.float32)
-        self.spent_s = 0.0  # wall time of the observer's updates: part of the policy's inference
 
-    def _augment(self, obs: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        ci, scenarios = self._read()
+    def _compute(self, ci, scenarios, out) -> None:
         start = ci.t == 0.0
         if start.any():
             self.observer.reset(start)
@@ -81,28 +67,4 @@ class ObserverVecEnv(VecEnvWrapper):
             self.observer.update(i, ci, s)
             sc = np.asarray(s.actuator.scale, float)
             f = np.concatenate([self.observer.d_hat[i] / sc[[0, 0, 1]], ci.tau[i] / sc])
-            self._features[i] = np.clip(f, -OBS_CLIP, OBS_CLIP)
-        out = np.concatenate([np.asarray(obs, np.float32), self._features], axis=1)
-        self.spent_s += time.perf_counter() - t0
-        return out
-
-    def reset(self) -> np.ndarray:
-        return self._augment(self.venv.reset())
-
-    def step_wait(self):
-        last = self._features.copy()
-        obs, rewards, dones, infos = self.venv.step_wait()
-        for i in np.flatnonzero(dones):
-            term = infos[i].get("terminal_observation")
-            if term is not None:
-                infos[i]["terminal_observation"] = np.concatenate([np.asarray(term, np.float32), last[i]])
-        return self._augment(obs), rewards, dones, infos
-
-
-def find_observer(env) -> ObserverVecEnv | None:
-    """The :class:`ObserverVecEnv` among ``env``'s SB3 wrappers, or None."""
-    while env is not None:
-        if isinstance(env, ObserverVecEnv):
-            return env
-        env = getattr(env, "venv", None)
-    return None
+            out[i] = np.clip(f, -OBS_CLIP, OBS_CLIP)

@@ -28,17 +28,15 @@ of the reference and the time, and the measured heading.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 
 import numpy as np
-from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv
 
-from baselines.policy import make_reader
+from agents.appended import AppendedVecEnv
 from usv_gym.core import OBS_CLIP
 
-__all__ = ["PreviewVecEnv", "DEFAULT_HORIZONS", "check_horizons", "preview_features", "find_preview"]
+__all__ = ["PreviewVecEnv", "DEFAULT_HORIZONS", "check_horizons", "preview_features"]
 
 #: The honest NMPC's horizon (3 s) in steps of its half second.
 DEFAULT_HORIZONS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
@@ -74,7 +72,7 @@ def preview_features(t: float, psi: float, reference, horizons: Sequence[float])
     return np.clip(out, -OBS_CLIP, OBS_CLIP)
 
 
-class PreviewVecEnv(VecEnvWrapper):
+class PreviewVecEnv(AppendedVecEnv):
     """An SB3 ``VecEnv`` of bare ``UnderactuatedUSV-v0`` envs with the reference ahead appended
     to every observation (three elements per preview time, see the module docstring).
 
@@ -93,44 +91,9 @@ class PreviewVecEnv(VecEnvWrapper):
     """
 
     def __init__(self, venv: VecEnv, horizons: Sequence[float] = DEFAULT_HORIZONS) -> None:
-        if not isinstance(venv, VecEnv):
-            raise ValueError(f"PreviewVecEnv wraps an SB3 VecEnv, got {type(venv).__name__}")
         self.horizons = check_horizons(horizons, "PreviewVecEnv horizons")
-        self._read = make_reader(venv)
-        base = venv.observation_space
-        k = 3 * len(self.horizons)
-        low = np.concatenate([base.low, np.full(k, -OBS_CLIP, np.float32)])
-        high = np.concatenate([base.high, np.full(k, OBS_CLIP, np.float32)])
-        super().__init__(venv, observation_space=spaces.Box(low, high, dtype=np.float32))
-        self._features = np.zeros((venv.num_envs, k), np.float32)
-        self.spent_s = 0.0  # wall time of the preview: part of the policy's inference
+        super().__init__(venv, 3 * len(self.horizons))
 
-    def _augment(self, obs: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        ci, scenarios = self._read()
+    def _compute(self, ci, scenarios, out) -> None:
         for i, s in enumerate(scenarios):
-            self._features[i] = preview_features(float(ci.t[i]), float(ci.eta[i, 2]), s.reference, self.horizons)
-        out = np.concatenate([np.asarray(obs, np.float32), self._features], axis=1)
-        self.spent_s += time.perf_counter() - t0
-        return out
-
-    def reset(self) -> np.ndarray:
-        return self._augment(self.venv.reset())
-
-    def step_wait(self):
-        last = self._features.copy()
-        obs, rewards, dones, infos = self.venv.step_wait()
-        for i in np.flatnonzero(dones):
-            term = infos[i].get("terminal_observation")
-            if term is not None:
-                infos[i]["terminal_observation"] = np.concatenate([np.asarray(term, np.float32), last[i]])
-        return self._augment(obs), rewards, dones, infos
-
-
-def find_preview(env) -> PreviewVecEnv | None:
-    """The :class:`PreviewVecEnv` among ``env``'s SB3 wrappers, or None."""
-    while env is not None:
-        if isinstance(env, PreviewVecEnv):
-            return env
-        env = getattr(env, "venv", None)
-    return None
+            out[i] = preview_features(float(ci.t[i]), float(ci.eta[i, 2]), s.reference, self.horizons)
