@@ -65,9 +65,12 @@ def test_the_appended_elements_are_the_reference_ahead_in_the_measured_headings_
                 np.testing.assert_allclose(obs[i, OBS_DIM + 3 * k : OBS_DIM + 3 * k + 3], _body(d, psi),
                                            rtol=1e-6, atol=1e-6)  # fmt: skip
                 checked += 1
+        last = obs
         obs, _, done, infos = env.step(rng.uniform(-1, 1, (2, 2)).astype(np.float32))
-        for i in np.flatnonzero(done):
-            assert infos[i]["terminal_observation"].shape == env.observation_space.shape
+        for i in np.flatnonzero(done):  # the env has reset: the ended episode keeps its last preview
+            term = infos[i]["terminal_observation"]
+            assert term.shape == env.observation_space.shape
+            np.testing.assert_array_equal(term[OBS_DIM:], last[i, OBS_DIM:])
     assert checked == 150 * 2 * len(DEFAULT_HORIZONS)
 
 
