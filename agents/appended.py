@@ -14,7 +14,7 @@ from baselines.policy import make_reader
 from usv_gym.core import OBS_CLIP, ControllerInput
 from usv_gym.scenarios import Scenario
 
-__all__ = ["AppendedVecEnv", "appended_wrappers"]
+__all__ = ["AppendedVecEnv"]
 
 
 class AppendedVecEnv(VecEnvWrapper):
@@ -61,13 +61,3 @@ class AppendedVecEnv(VecEnvWrapper):
             if term is not None:
                 infos[i]["terminal_observation"] = np.concatenate([np.asarray(term, np.float32), last[i]])
         return self._augment(obs), rewards, dones, infos
-
-
-def appended_wrappers(env) -> list[AppendedVecEnv]:
-    """The :class:`AppendedVecEnv` wrappers among ``env``'s SB3 wrappers, outermost first."""
-    found = []
-    while env is not None:
-        if isinstance(env, AppendedVecEnv):
-            found.append(env)
-        env = getattr(env, "venv", None)
-    return found

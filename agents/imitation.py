@@ -480,20 +480,41 @@ def reference_factory(meta: dict[str, Any], reference: str) -> Callable[[Any], A
     return EXPERTS[reference]
 
 
+def taught_meta(agent_dir: str | Path) -> dict[str, Any]:
+    """The ``meta.json`` of the agent in ``agent_dir`` that was taught: its own, or for a residual
+    around a trained agent its base's (whose teacher :func:`reference_factory` then names)."""
+    from agents.io import BASE_DIR, read_meta
+
+    meta = read_meta(agent_dir)
+    return read_meta(Path(agent_dir) / BASE_DIR) if meta.get("controller") == "agent" else meta
+
+
+def _timed_parts(env) -> list[Any]:
+    """The wrappers of ``env`` whose own work is part of the policy's inference (their
+    ``spent_s``): the appended observations (:mod:`agents.appended`) and a residual's base
+    controller, which run inside the env step."""
+    parts = []
+    while env is not None:
+        if hasattr(env, "spent_s"):
+            parts.append(env)
+        env = getattr(env, "venv", None)
+    return parts
+
+
 def bench(
     agent_dir: str | Path, *, scenario: str | None = None, steps: int = 2000, repeats: int = 5, reference: str = "mbc"
 ) -> dict:
     """Inference time per control step of the student beside ``reference``'s ``predict`` (see
     :func:`reference_factory`; an MPC's time includes its solves) on the same scenario, one env,
     interleaved repeats: min/median/max of each and of their ratio per repeat.  A student that
-    reads the NMPC's load estimate or the reference ahead is timed with those wrappers' work."""
-    from agents.appended import appended_wrappers
+    reads the NMPC's load estimate or the reference ahead is timed with those wrappers' work; a
+    residual around a trained agent with its base's steps, beside the teacher of that base."""
     from agents.evaluate import make_eval_venv
     from agents.io import load_agent, read_meta
 
     th.set_num_threads(1)
     meta = read_meta(agent_dir)
-    factory = reference_factory(meta, reference)
+    factory = reference_factory(taught_meta(agent_dir), reference)
     scen = scenario or meta["config"]["env_kwargs"]["scenario"]
     times: dict[str, list[float]] = {"student": [], reference: []}
     solves: list[float] = []
@@ -515,8 +536,7 @@ def bench(
                 def act(o, s, ctrl=ctrl):
                     return ctrl.predict(o, episode_start=s)[0]
 
-            # the wrappers' own work is part of the student's inference
-            extras = appended_wrappers(env)
+            extras = _timed_parts(env)
             obs = env.reset()
             start = np.ones(1, bool)
             spent = 0.0

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import operator
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -320,6 +321,15 @@ class ResidualVecEnv(VecEnvWrapper):
         fusable = isinstance(venv, SB3VectorAdapter) and isinstance(self.controller, ReferenceController)
         self._fused = FusedLoop(self.controller, venv.venv.engine) if fused and fusable else None
         self._agent: np.ndarray | None = None
+        # wall time of the base controller's steps outside the fused call: with a trained agent as
+        # the base, part of the residual policy's inference (agents.imitation bench)
+        self.spent_s = 0.0
+
+    def _base_step(self, ci: ControllerInput, scenarios: list[Scenario], start: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        tau = self.controller.step(ci, scenarios, start)
+        self.spent_s += time.perf_counter() - t0
+        return tau
 
     def _augment(self, obs: np.ndarray, tau_ref: np.ndarray, scenarios: list[Scenario]) -> np.ndarray:
         return np.concatenate([np.asarray(obs, dtype=np.float32), self.core.base_action(tau_ref, scenarios)], axis=1)
@@ -332,7 +342,7 @@ class ResidualVecEnv(VecEnvWrapper):
             self._tau_ref = self._fused.tau_ref
         else:
             ci, self._scenarios = self._read()
-            self._tau_ref = self.controller.step(ci, self._scenarios, np.ones(self.num_envs, dtype=bool))
+            self._tau_ref = self._base_step(ci, self._scenarios, np.ones(self.num_envs, dtype=bool))
         self.reset_infos = [
             {**info, "tau_ref": self._tau_ref[i].copy(), "residual": np.zeros(2)}
             for i, info in enumerate(getattr(self.venv, "reset_infos", [{}] * self.num_envs))
@@ -402,7 +412,7 @@ class ResidualVecEnv(VecEnvWrapper):
             dones = np.asarray(dones, dtype=bool)
             terminal = self._terminal_tau_ref(ci, dones, infos) if np.any(dones) else None
             self._scenarios = scenarios
-            self._tau_ref = self.controller.step(ci, scenarios, dones)
+            self._tau_ref = self._base_step(ci, scenarios, dones)
         out = []
         for i, info in enumerate(infos):
             if self._fused is None:

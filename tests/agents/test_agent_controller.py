@@ -169,3 +169,22 @@ def test_the_benchmark_and_validation_pair_a_residual_with_its_base_agent(residu
     assert _base_name(trained_policy(residual_agent)) == "dagger-rti-held-tight-deep-lab"
     assert main([str(residual_agent), "--episodes", "1", "--max-steps", "20"]) == 0
     assert "dagger-rti-held-tight-deep-lab (base)" in capsys.readouterr().out
+
+
+def test_bench_times_a_residual_with_its_base_beside_the_teacher_of_that_base(residual_agent, monkeypatch):
+    # the base student runs inside the env step: its steps are part of the residual's inference
+    import time
+
+    from agents.imitation import bench, taught_meta
+
+    assert taught_meta(residual_agent)["expert_params"] == {"solver": "rti", "tighten": 0.15}
+    assert taught_meta(STUDENT) == json.loads((resolve_base(STUDENT) / "meta.json").read_text())
+    step = AgentController.step
+
+    def slow(self, *args, **kwargs):
+        time.sleep(0.004)
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(AgentController, "step", slow)
+    res = bench(residual_agent, scenario="cybership-lab", steps=10, repeats=1, reference="mbc")
+    assert res["per_step_s"]["student"]["min"] >= 0.004
