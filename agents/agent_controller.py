@@ -13,7 +13,7 @@ The base is any agent directory of the bare env (``agents.io``), typically a dis
 student (:mod:`agents.imitation`): a residual trained around it by Lagrangian PPO corrects the
 student's imitation errors where they cost steps outside the bounds.  A student reading the
 reference ahead (``preview_horizons``) gets it from the same function its training env appended it
-with (:func:`agents.preview.preview_features`).  Residual agents and agents reading the NMPC's
+with (:func:`agents.preview.preview_rows`).  Residual agents and agents reading the NMPC's
 load observer are refused as bases (their inputs are not the measurement).
 """
 
@@ -107,15 +107,16 @@ class AgentController:
             episode_start = np.zeros(n, bool)
         self._count[np.asarray(episode_start, bool).reshape(n)] = 0
         decide = self._count % self.hold == 0
-        if decide.any():
-            obs = observe(ci, scenarios)
+        if decide.any():  # only the deciding rows' observation is built
+            idx = np.flatnonzero(decide)
+            sub = ControllerInput(*(np.asarray(x)[idx] for x in ci))
+            rows = [scenarios[i] for i in idx]
+            obs = observe(sub, rows)
             if self.preview is not None:
-                from agents.preview import preview_features
+                from agents.preview import preview_rows
 
-                ahead = [preview_features(float(ci.t[i]), float(ci.eta[i, 2]), s.reference, self.preview)
-                         for i, s in enumerate(scenarios)]  # fmt: skip
-                obs = np.concatenate([obs, np.asarray(ahead, np.float32)], axis=1)
-            obs = self._normalize(obs[decide])
+                obs = np.concatenate([obs, preview_rows(sub, rows, self.preview)], axis=1)
+            obs = self._normalize(obs)
             act = np.asarray(self.policy.predict(obs, deterministic=True)[0], np.float32).reshape(-1, 2)
             self._held[decide] = act
         self._count += 1

@@ -207,7 +207,7 @@ class PerEnvExpert:
         self._taken = [0] * len(self.experts)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = np.asarray(observation)[:, :OBS_DIM]  # the env's own elements (ObserverVecEnv appends more)
+        obs = np.asarray(observation)
         start = np.zeros(len(obs), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
         acts = [np.asarray(e.predict(obs[i], episode_start=start[i : i + 1])[0], np.float32).reshape(-1)
                 for i, e in enumerate(self.experts)]  # fmt: skip

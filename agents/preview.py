@@ -36,7 +36,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from agents.appended import AppendedVecEnv
 from usv_gym.core import OBS_CLIP
 
-__all__ = ["PreviewVecEnv", "DEFAULT_HORIZONS", "check_horizons", "preview_features"]
+__all__ = ["PreviewVecEnv", "DEFAULT_HORIZONS", "check_horizons", "preview_features", "preview_rows"]
 
 #: The honest NMPC's horizon (3 s) in steps of its half second.
 DEFAULT_HORIZONS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
@@ -72,6 +72,14 @@ def preview_features(t: float, psi: float, reference, horizons: Sequence[float])
     return np.clip(out, -OBS_CLIP, OBS_CLIP)
 
 
+def preview_rows(ci, scenarios, horizons: Sequence[float]) -> np.ndarray:
+    """:func:`preview_features` of every vehicle of the measurement ``ci`` (``usv_gym.ControllerInput``)
+    following ``scenarios``: float32 ``(N, 3 len(horizons))``, the elements a policy reads."""
+    rows = [preview_features(float(ci.t[i]), float(ci.eta[i, 2]), s.reference, horizons)
+            for i, s in enumerate(scenarios)]  # fmt: skip
+    return np.asarray(rows, np.float32).reshape(len(scenarios), 3 * len(horizons))
+
+
 class PreviewVecEnv(AppendedVecEnv):
     """An SB3 ``VecEnv`` of bare ``UnderactuatedUSV-v0`` envs with the reference ahead appended
     to every observation (three elements per preview time, see the module docstring).
@@ -95,5 +103,4 @@ class PreviewVecEnv(AppendedVecEnv):
         super().__init__(venv, 3 * len(self.horizons))
 
     def _compute(self, ci, scenarios, out) -> None:
-        for i, s in enumerate(scenarios):
-            out[i] = preview_features(float(ci.t[i]), float(ci.eta[i, 2]), s.reference, self.horizons)
+        out[:] = preview_rows(ci, scenarios, self.horizons)
