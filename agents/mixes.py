@@ -21,7 +21,20 @@ model error       p 0.5: believed damping x U(0.6, 1.4)     p 0.5: x U(0.5, 1.5)
 initial error     uniform in half the initial band, velocity near the reference's
 ================  ==========================================================================
 
-The actuator ``scale`` equals its limit in ``lab`` draws (an action of ±1 is the limit).  What is
+The actuator ``scale`` equals its limit in ``lab`` draws (an action of ±1 is the limit).
+
+``lab-ship`` is ``lab`` on the lab ship's own hardware and controller model: every draw keeps the
+lab's actuator, and the model error is the *true* hull's damping × U(0.6, 1.4) while controllers
+design with the lab's model; every other factor is drawn as in ``lab``, from the same generator
+calls (a seed gives the same reference, load, noise and initial error in both mixes).  It is the
+mix for a policy distilled from a model-based teacher: in ``lab`` the actuator limit and the
+teacher's believed model change between draws while the observation shows neither, so one
+observation asks for different normalised actions (a force ``F`` is ``F / limit``), and a student
+fitted by least squares averages them.  In ``lab-ship`` the teacher's decision is a function of
+what the student observes, and the benchmark's lab cases (the lab ship's actuator and model) are
+the ones it trains on.
+
+What is
 *never* drawn here is what the generalisation suite (:mod:`agents.suites`) tests: figure-eight and
 fixed-point references, speeds outside these ranges, stronger loads, noise above x 1.5, damping
 errors beyond these ranges.
@@ -45,7 +58,7 @@ from usv_gym.disturbances import (
 from usv_gym.references import Circle, PaperLineEllipse, Reference, StraightLine
 from usv_gym.scenarios import Actuator, Scenario, SensorNoise, get_scenario, stressed
 
-__all__ = ["MIXES", "draw_lab", "draw_paper_wide", "with_initial_error"]
+__all__ = ["MIXES", "draw_lab", "draw_lab_ship", "draw_paper_wide", "with_initial_error"]
 
 
 def _pick(rng: np.random.Generator, options: tuple[tuple[str, float], ...]) -> str:
@@ -75,8 +88,9 @@ def _noise(base: Scenario, rng: np.random.Generator) -> SensorNoise:
     return SensorNoise(eta_std=tuple(f * x for x in ref.eta_std), nu_std=tuple(f * x for x in ref.nu_std))
 
 
-def draw_lab(rng: np.random.Generator) -> Scenario:
-    """One draw of the ``lab`` mix (see the module docstring)."""
+def draw_lab(rng: np.random.Generator, *, ship: bool = False) -> Scenario:
+    """One draw of the ``lab`` mix (see the module docstring); ``ship``: of ``lab-ship``, the same
+    generator calls with the lab's actuator kept and the model error moved to the true hull."""
     s = get_scenario("cybership-lab")
     kind = _pick(rng, (("paper", 0.6), ("line", 0.2), ("circle", 0.2)))
     v = float(rng.uniform(0.2, 0.35))
@@ -92,7 +106,8 @@ def draw_lab(rng: np.random.Generator) -> Scenario:
     changes: dict = {"reference": ref}
     if rng.random() < 0.5:
         lim = (float(rng.uniform(1.5, 3.0)), float(rng.uniform(0.6, 2.0)))
-        changes["actuator"] = Actuator(scale=lim, limit=lim)
+        if not ship:
+            changes["actuator"] = Actuator(scale=lim, limit=lim)
     load = _pick(rng, (("current", 0.6), ("wave", 0.25), ("constant", 0.15)))
     gm = s.disturbance
     assert isinstance(gm, GaussMarkovDisturbance)
@@ -112,9 +127,19 @@ def draw_lab(rng: np.random.Generator) -> Scenario:
     if rng.random() < 0.5:
         changes["noise"] = _noise(s, rng)
     if rng.random() < 0.5:
-        changes["nominal"] = s.vessel.scaled_damping(float(rng.uniform(0.6, 1.4)))
+        f = float(rng.uniform(0.6, 1.4))
+        if ship:
+            changes["vessel"], changes["nominal"] = s.vessel.scaled_damping(f), s.controller_model
+        else:
+            changes["nominal"] = s.vessel.scaled_damping(f)
     eta0, nu0 = with_initial_error(s, ref, rng, speed=0.3)
-    return s.replace(name=f"lab-train-{kind}-{load}", eta0=eta0, nu0=nu0, **changes)
+    name = "lab-ship-train" if ship else "lab-train"
+    return s.replace(name=f"{name}-{kind}-{load}", eta0=eta0, nu0=nu0, **changes)
+
+
+def draw_lab_ship(rng: np.random.Generator) -> Scenario:
+    """One draw of the ``lab-ship`` mix (see the module docstring)."""
+    return draw_lab(rng, ship=True)
 
 
 def draw_paper_wide(rng: np.random.Generator) -> Scenario:
@@ -148,4 +173,5 @@ def draw_paper_wide(rng: np.random.Generator) -> Scenario:
 
 
 #: Mixes by name (``env_kwargs.mix``).
-MIXES: dict[str, Callable[[np.random.Generator], Scenario]] = {"lab": draw_lab, "paper-wide": draw_paper_wide}
+MIXES: dict[str, Callable[[np.random.Generator], Scenario]] = {"lab": draw_lab, "lab-ship": draw_lab_ship,
+                                                                "paper-wide": draw_paper_wide}

@@ -148,6 +148,20 @@ families:
               beta0: 1.0, beta_decay: 0.5, epochs: 100, batch_size: 256, lr: 0.001, hold: 5,
               preview: [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]}
     scenarios: *lab
+  - name: dagger-rti-held-tight-deep-ship-lab
+    kind: dagger
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: dagger-rti-lab-ship-deep.yml
+    timesteps: 320000
+    # dagger-rti-held-tight-deep-lab on the lab-ship mix: in the lab mix half the episodes draw
+    # another actuator limit (an action of 1 is that limit) and half give the teacher a wrong
+    # damping, neither of which the student observes, so its least-squares fit averages the
+    # teacher's normalised actions over them; lab-ship keeps the lab's actuator and model and
+    # puts the model error in the true hull
+    options: {expert: nmpc, expert_params: {tighten: 0.15, solver: rti}, iterations: 8, steps_per_iteration: 40000,
+              beta0: 1.0, beta_decay: 0.5, epochs: 100, batch_size: 256, lr: 0.001, hold: 5}
+    scenarios: *lab
   - name: lagppo-residual-student-lab
     kind: lagppo
     algo: ppo
