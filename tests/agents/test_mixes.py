@@ -7,7 +7,7 @@ import pytest
 
 from agents.config import parse_entry
 from agents.envs import make_base_env
-from agents.mixes import MIXES, draw_lab, draw_paper_wide
+from agents.mixes import MIXES, draw_lab, draw_lab_ship, draw_paper_wide
 from agents.residual import ResidualCore
 from usv_gym.disturbances import GaussMarkovDisturbance, WaveDisturbance
 from usv_gym.references import FigureEight, FixedPoint
@@ -41,6 +41,43 @@ def test_lab_factors_cover_what_the_benchmark_asks():
     assert 0.4 < np.mean([s.noise.enabled for s in scens]) < 0.6
     ratios = [s.nominal.X_u / s.vessel.X_u for s in scens if s.nominal is not None]
     assert min(ratios) < 0.8 and max(ratios) > 1.2
+
+
+def test_lab_ship_is_the_lab_mix_on_the_lab_hardware():
+    # the same generator calls as lab: reference, load, noise and initial state equal draw for
+    # draw; the actuator and the controllers' model are always the lab's, and the model error is
+    # moved to the true hull, at the very factor lab gives the believed model
+    lab = get_scenario("cybership-lab")
+    moved = 0
+    for k in range(300):
+        a, b = draw_lab(np.random.default_rng(k)), draw_lab_ship(np.random.default_rng(k))
+        assert (a.reference, a.disturbance, a.noise, a.eta0, a.nu0) == (b.reference, b.disturbance, b.noise,
+                                                                        b.eta0, b.nu0)  # fmt: skip
+        assert b.actuator == lab.actuator and b.controller_model == lab.vessel
+        if a.nominal is None:
+            assert b.vessel == lab.vessel
+        else:
+            moved += 1
+            assert a.vessel == lab.vessel
+            np.testing.assert_allclose([b.vessel.X_u / lab.vessel.X_u, b.vessel.N_r / lab.vessel.N_r],
+                                       [a.nominal.X_u / lab.vessel.X_u] * 2, rtol=1e-12)  # fmt: skip
+    assert 100 < moved < 200
+
+
+def test_the_observation_does_not_show_the_lab_mix_actuator():
+    # why lab-ship exists: a seed gives the same first observation in both mixes (the draws use
+    # the same generator calls), while in lab the action that gives a force depends on a limit
+    # drawn per episode; in lab-ship an action is always the same force
+    lab_env = make_base_env("cybership-lab", mix="lab", max_episode_steps=10)
+    ship_env = make_base_env("cybership-lab", mix="lab-ship", max_episode_steps=10)
+    scales = set()
+    for seed in range(12):
+        o1, _ = lab_env.reset(seed=seed)
+        o2, _ = ship_env.reset(seed=seed)
+        np.testing.assert_array_equal(o1, o2)
+        scales.add(lab_env.unwrapped.scenario.actuator.scale)
+        assert ship_env.unwrapped.scenario.actuator == get_scenario("cybership-lab").actuator
+    assert len(scales) > 3
 
 
 def test_paper_wide_saturation_is_above_the_infeasible_paper_limits():
