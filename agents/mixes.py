@@ -173,5 +173,8 @@ def draw_paper_wide(rng: np.random.Generator) -> Scenario:
 
 
 #: Mixes by name (``env_kwargs.mix``).
-MIXES: dict[str, Callable[[np.random.Generator], Scenario]] = {"lab": draw_lab, "lab-ship": draw_lab_ship,
-                                                                "paper-wide": draw_paper_wide}
+MIXES: dict[str, Callable[[np.random.Generator], Scenario]] = {
+    "lab": draw_lab,
+    "lab-ship": draw_lab_ship,
+    "paper-wide": draw_paper_wide,
+}
