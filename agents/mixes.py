@@ -29,15 +29,14 @@ design with the lab's model; every other factor is drawn as in ``lab``, from the
 calls (a seed gives the same reference, load, noise and initial error in both mixes).  It is the
 mix for a policy distilled from a model-based teacher: in ``lab`` the actuator limit and the
 teacher's believed model change between draws while the observation shows neither, so one
-observation asks for different normalised actions (a force ``F`` is ``F / limit``), and a student
-fitted by least squares averages them.  In ``lab-ship`` the teacher's decision is a function of
-what the student observes, and the benchmark's lab cases (the lab ship's actuator and model) are
-the ones it trains on.
+observation asks for different normalised actions (a force ``F`` is the action ``F / limit``), and
+a student fitted by least squares averages them.  In ``lab-ship`` the teacher's decision is a
+function of what the student observes, and the benchmark's lab cases (the lab ship's actuator and
+model) are the ones it trains on.
 
-What is
-*never* drawn here is what the generalisation suite (:mod:`agents.suites`) tests: figure-eight and
-fixed-point references, speeds outside these ranges, stronger loads, noise above x 1.5, damping
-errors beyond these ranges.
+What is *never* drawn here is what the generalisation suite (:mod:`agents.suites`) tests:
+figure-eight and fixed-point references, speeds outside these ranges, stronger loads, noise above
+x 1.5, damping errors beyond these ranges.
 """
 
 from __future__ import annotations
@@ -105,6 +104,7 @@ def draw_lab(rng: np.random.Generator, *, ship: bool = False) -> Scenario:
         ref = Circle(radius=float(rng.uniform(1.5, 3.0)), omega=float(rng.choice([-1, 1]) * rng.uniform(0.06, 0.1)))
     changes: dict = {"reference": ref}
     if rng.random() < 0.5:
+        # drawn in lab-ship too, unused, so that every later factor comes from the same calls
         lim = (float(rng.uniform(1.5, 3.0)), float(rng.uniform(0.6, 2.0)))
         if not ship:
             changes["actuator"] = Actuator(scale=lim, limit=lim)
