@@ -34,6 +34,13 @@ a student fitted by least squares averages them.  In ``lab-ship`` the teacher's 
 function of what the student observes, and the benchmark's lab cases (the lab ship's actuator and
 model) are the ones it trains on.
 
+``paper-wide-full`` is ``paper-wide`` on the paper's own actuator (2 000 N, 2 000 N·m) in every
+draw, from the same generator calls.  It is the mix for a student of the NMPC on the paper's
+scale: where ``paper-wide`` lowers the limits, the NMPC's first transient rides them and its
+real-time solves are handed to IPOPT several times as often (tens of calls in 200 against a few),
+which makes labels there several times dearer; the benchmark's strong-load, noise and model-error
+cases keep the paper's actuator.
+
 What is *never* drawn here is what the generalisation suite (:mod:`agents.suites`) tests:
 figure-eight and fixed-point references, speeds outside these ranges, stronger loads, noise above
 x 1.5, damping errors beyond these ranges.
@@ -57,7 +64,7 @@ from usv_gym.disturbances import (
 from usv_gym.references import Circle, PaperLineEllipse, Reference, StraightLine
 from usv_gym.scenarios import Actuator, Scenario, SensorNoise, get_scenario, stressed
 
-__all__ = ["MIXES", "draw_lab", "draw_lab_ship", "draw_paper_wide", "with_initial_error"]
+__all__ = ["MIXES", "draw_lab", "draw_lab_ship", "draw_paper_wide", "draw_paper_wide_full", "with_initial_error"]
 
 
 def _pick(rng: np.random.Generator, options: tuple[tuple[str, float], ...]) -> str:
@@ -142,8 +149,9 @@ def draw_lab_ship(rng: np.random.Generator) -> Scenario:
     return draw_lab(rng, ship=True)
 
 
-def draw_paper_wide(rng: np.random.Generator) -> Scenario:
-    """One draw of the ``paper-wide`` mix (see the module docstring)."""
+def draw_paper_wide(rng: np.random.Generator, *, full: bool = False) -> Scenario:
+    """One draw of the ``paper-wide`` mix (see the module docstring); ``full``: of
+    ``paper-wide-full``, the same generator calls with the paper's actuator kept."""
     s = get_scenario("paper")
     kind = _pick(rng, (("paper", 0.5), ("line", 0.25), ("circle", 0.25)))
     if kind == "paper":
@@ -154,8 +162,10 @@ def draw_paper_wide(rng: np.random.Generator) -> Scenario:
         ref = Circle(radius=float(rng.uniform(15, 30)), omega=float(rng.choice([-1, 1]) * rng.uniform(0.05, 0.1)))
     changes: dict = {"reference": ref}
     if rng.random() < 0.4:
-        changes["actuator"] = Actuator(scale=s.actuator.scale,
-                                       limit=(float(rng.uniform(150, 400)), float(rng.uniform(75, 400))))  # fmt: skip
+        # drawn in paper-wide-full too, unused, so that every later factor comes from the same calls
+        lim = (float(rng.uniform(150, 400)), float(rng.uniform(75, 400)))
+        if not full:
+            changes["actuator"] = Actuator(scale=s.actuator.scale, limit=lim)
     load = _pick(rng, (("paper", 0.5), ("current", 0.25), ("wave", 0.25)))
     if load == "paper":
         dist: Disturbance = PaperDisturbance(scale=float(rng.uniform(0.5, 4.5)))
@@ -169,7 +179,13 @@ def draw_paper_wide(rng: np.random.Generator) -> Scenario:
     if rng.random() < 0.5:
         changes["nominal"] = s.vessel.scaled_damping(float(rng.uniform(0.5, 1.5)))
     eta0, nu0 = with_initial_error(s, ref, rng, speed=3.0)
-    return s.replace(name=f"paper-train-{kind}-{load}", eta0=eta0, nu0=nu0, **changes)
+    name = "paper-full-train" if full else "paper-train"
+    return s.replace(name=f"{name}-{kind}-{load}", eta0=eta0, nu0=nu0, **changes)
+
+
+def draw_paper_wide_full(rng: np.random.Generator) -> Scenario:
+    """One draw of the ``paper-wide-full`` mix (see the module docstring)."""
+    return draw_paper_wide(rng, full=True)
 
 
 #: Mixes by name (``env_kwargs.mix``).
@@ -177,4 +193,5 @@ MIXES: dict[str, Callable[[np.random.Generator], Scenario]] = {
     "lab": draw_lab,
     "lab-ship": draw_lab_ship,
     "paper-wide": draw_paper_wide,
+    "paper-wide-full": draw_paper_wide_full,
 }

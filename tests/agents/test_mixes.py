@@ -7,7 +7,7 @@ import pytest
 
 from agents.config import parse_entry
 from agents.envs import make_base_env
-from agents.mixes import MIXES, draw_lab, draw_lab_ship, draw_paper_wide
+from agents.mixes import MIXES, draw_lab, draw_lab_ship, draw_paper_wide, draw_paper_wide_full
 from agents.residual import ResidualCore
 from usv_gym.disturbances import GaussMarkovDisturbance, WaveDisturbance
 from usv_gym.references import FigureEight, FixedPoint
@@ -62,6 +62,21 @@ def test_lab_ship_is_the_lab_mix_on_the_lab_hardware():
             np.testing.assert_allclose([b.vessel.X_u / lab.vessel.X_u, b.vessel.N_r / lab.vessel.N_r],
                                        [a.nominal.X_u / lab.vessel.X_u] * 2, rtol=1e-12)  # fmt: skip
     assert 100 < moved < 200
+
+
+def test_paper_wide_full_is_paper_wide_on_the_paper_actuator():
+    # the same generator calls as paper-wide: every factor but the actuator equal draw for draw;
+    # the actuator is always the paper's, where paper-wide lowers the limits in about 40 % of draws
+    paper = get_scenario("paper")
+    lowered = 0
+    for k in range(300):
+        a, b = draw_paper_wide(np.random.default_rng(k)), draw_paper_wide_full(np.random.default_rng(k))
+        assert (a.reference, a.disturbance, a.noise, a.nominal, a.eta0, a.nu0) == (
+            b.reference, b.disturbance, b.noise, b.nominal, b.eta0, b.nu0)  # fmt: skip
+        assert b.actuator == paper.actuator
+        lowered += a.actuator != paper.actuator
+    assert 90 < lowered < 150
+    assert MIXES["paper-wide-full"] is draw_paper_wide_full
 
 
 def test_the_observation_does_not_show_the_lab_mix_actuator():
