@@ -4,7 +4,7 @@
 # NMPC call at the state the student decides on.
 
 UnderactuatedUSV-v0:
-  n_timesteps: 280000
+  n_timesteps: 200000
   policy: MlpPolicy
   n_envs: 8
   env_kwargs:

@@ -167,14 +167,15 @@ families:
     algo: ppo
     env: UnderactuatedUSV-v0
     config: dagger-rti-paper-deep.yml
-    timesteps: 280000
+    timesteps: 200000
     # the deep real-time student on the paper's scale, where dagger-nmpc-held-paper's 4 800 IPOPT
-    # labels leave its seeds far apart: behaviour cloning on 8 000 real-time solves, then 6 DAgger
-    # rounds of 8 000 (56 000 a run; the paper's calls cost more than the lab's, about 10 ms, so
-    # one round fewer than the lab's keeps a run within 30 min), on paper-wide-full (the paper's
-    # actuator: lowered limits multiply the calls handed to IPOPT); a call's IPOPT rescue is
-    # capped at 1 s of CPU (its shifted plan applies past it)
-    options: {expert: nmpc, expert_params: {solver: rti, max_cpu_time: 1.0}, iterations: 7,
+    # labels leave its seeds far apart: behaviour cloning on 8 000 real-time solves, then 4 DAgger
+    # rounds of 8 000 (40 000 a run), on paper-wide-full (the paper's actuator: lowered limits
+    # multiply the calls handed to IPOPT); a call's IPOPT rescue is capped at 1 s of CPU (its
+    # shifted plan applies past it).  The paper's calls cost about twice the lab's (a round's
+    # collection 200-290 s, two runs side by side), so the lab recipe's 8 rounds would take a run
+    # to about 40 min: 5 keep it within 30
+    options: {expert: nmpc, expert_params: {solver: rti, max_cpu_time: 1.0}, iterations: 5,
               steps_per_iteration: 40000, beta0: 1.0, beta_decay: 0.5, epochs: 100, batch_size: 256, lr: 0.001,
               hold: 5}
     scenarios: *paper
