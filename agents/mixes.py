@@ -36,9 +36,9 @@ model) are the ones it trains on.
 
 ``paper-wide-full`` is ``paper-wide`` on the paper's own actuator (2 000 N, 2 000 N·m) in every
 draw, from the same generator calls.  It is the mix for a student of the NMPC on the paper's
-scale: where ``paper-wide`` lowers the limits, the NMPC's first transient rides them and its
-real-time solves are handed to IPOPT several times as often (tens of calls in 200 against a few),
-which makes labels there several times dearer; the benchmark's strong-load, noise and model-error
+scale: where ``paper-wide`` lowers the limits, the NMPC rides them and hands its real-time solves
+to IPOPT far more often (up to 42 calls of 200 in a 20 s draw, against at most 2 on the paper's
+actuator), which makes labels there dearer; the benchmark's strong-load, noise and model-error
 cases keep the paper's actuator.
 
 What is *never* drawn here is what the generalisation suite (:mod:`agents.suites`) tests:
