@@ -174,7 +174,7 @@ families:
     # multiply the calls handed to IPOPT); a call's IPOPT rescue is capped at 1 s of CPU (its
     # shifted plan applies past it).  The paper's calls cost about twice the lab's (a round's
     # collection 200-290 s, two runs side by side), so the lab recipe's 8 rounds would take a run
-    # to about 40 min: 5 keep it within 30
+    # to about 40 min; with 5 the runs took 1343-1870 s of CPU (two of five past 30 min)
     options: {expert: nmpc, expert_params: {solver: rti, max_cpu_time: 1.0}, iterations: 5,
               steps_per_iteration: 40000, beta0: 1.0, beta_decay: 0.5, epochs: 100, batch_size: 256, lr: 0.001,
               hold: 5}
