@@ -1,5 +1,5 @@
 """Reference policies: the controllers of Dai, He and Lin (2019), MBC (§3) and ANNC (§4), and a
-nonlinear MPC under the same constraints (:mod:`baselines.nmpc`, needs the ``mpc`` extra)."""
+nonlinear MPC under the same constraints (:mod:`baselines.mpc`, needs the ``mpc`` extra)."""
 
 from __future__ import annotations
 
@@ -29,14 +29,14 @@ class _Deferred:
 CONTROLLERS: dict[str, Any] = {
     "mbc": MBC,
     "annc": ANNC,
-    "nmpc": _Deferred("baselines.nmpc", "NMPC", "NMPC"),
-    "nmpc-oracle": _Deferred("baselines.nmpc", "NMPC", "NMPC-oracle", oracle=True),
+    "nmpc": _Deferred("baselines.mpc", "NMPC", "NMPC"),
+    "nmpc-oracle": _Deferred("baselines.mpc", "NMPC", "NMPC-oracle", oracle=True),
 }
 
 
 def __getattr__(name: str) -> Any:
     if name in ("NMPC", "NMPCParams"):
-        return getattr(importlib.import_module("baselines.nmpc"), name)
+        return getattr(importlib.import_module("baselines.mpc"), name)
     raise AttributeError(f"module 'baselines' has no attribute {name!r}")
 
 

@@ -5,7 +5,7 @@ the env (:func:`baselines.policy.read_env`), computes ``τ``, the env validates 
 steps.  :class:`FusedLoop` binds a :class:`~baselines.policy.ReferenceController` to an
 :class:`usv_gym.core.Engine` and does both in :func:`baselines.kernels.closed_loop_step`: the
 period's action (the controller's own, or the residual composition ``sat(τ_ref + scale ∘ a)``
-of ``agents.residual``), the engine's step, then the controller's sample of the new measurement.
+of ``agents.envs.residual``), the engine's step, then the controller's sample of the new measurement.
 The numbers are those of the separate calls (tested equal, float for float).
 
 :class:`ClosedLoop` is the user-facing form over the native vector env: ``step()`` returns what

@@ -18,6 +18,7 @@ import numpy as np
 from baselines.annc import ANNC
 from baselines.mbc import MBC
 from baselines.rollout import Trajectory, rollout
+from usv_gym.cli import run_cli
 
 T_STEADY = 30.0
 #: Steady-state claims of §5: |e1| < 0.1, |e2| < 0.1, -3.2 < e3 < 0.05.
@@ -146,8 +147,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def cli() -> int:
     """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
-    from usv_gym.cli import run_cli
-
     return run_cli(main, prog="python -m baselines.reproduce")
 
 

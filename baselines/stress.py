@@ -17,6 +17,7 @@ from baselines.annc import ANNC
 from baselines.mbc import MBC
 from baselines.reproduce import T_STEADY, check_claims
 from baselines.rollout import rollout
+from usv_gym.cli import run_cli
 from usv_gym.scenarios import STRESS_KINDS, get_scenario, stressed
 
 
@@ -108,8 +109,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def cli() -> int:
     """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
-    from usv_gym.cli import run_cli
-
     return run_cli(main, prog="python -m baselines.stress")
 
 

@@ -6,23 +6,19 @@ whole reference path, the bound funnels over the horizon, axes, ticks, labels) i
 a background; every frame restores that background and redraws only the artists that move (the
 vessel's trace and hull, the error curves, the shaded violations, the time, the inset).  Only the
 steps added since the last frame are read from the episode's history, so a frame costs the same
-at the end of an episode as at its start.  ``python -m usv_gym.rendering`` measures the frame rate.
+at the end of an episode as at its start (the source tree's rendering benchmark measures the
+frame rate).
 
 Imported only when an env renders.
 """
 
 from __future__ import annotations
 
-import argparse
-import statistics
-import sys
-import time
-
 import numpy as np
 
 from usv_gym.scenarios import Scenario
 
-__all__ = ["Renderer", "hull_outline", "inset_corner", "main"]
+__all__ = ["Renderer", "hull_outline", "inset_corner"]
 
 #: Candidate inset positions in axes fractions ``[x0, y0, width, height]``: the four corners.
 _CORNERS = {
@@ -286,68 +282,3 @@ class Renderer:
 
 def _opposite_vertical(corner: str) -> str:
     return corner.replace("upper", "LOWER").replace("lower", "upper").replace("LOWER", "lower")
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m usv_gym.rendering``: frames per second of ``rgb_array`` rendering, with MBC
-    driving the paper scenario, min / median / max over repeats."""
-    p = argparse.ArgumentParser(prog="python -m usv_gym.rendering", description=main.__doc__)
-    p.add_argument("--scenario", default="paper")
-    p.add_argument("--frames", type=int, default=200, help="frames per repeat (one per control period)")
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--save", default=None, help="write the last frame to this PNG file")
-    args = p.parse_args(argv)
-    import gymnasium as gym
-
-    import usv_gym  # noqa: F401  (registers the env)
-    from usv_gym.env import UnderactuatedUSVEnv
-
-    def controller(env):
-        try:  # the paper's controller when baselines is importable, else zero force
-            from baselines import MBC
-
-            return MBC(env)
-        except ImportError:
-            return None
-
-    rates = []
-    frame = None
-    for rep in range(args.repeats + 1):  # the first repeat warms up compiled code and fonts
-        env = gym.make("UnderactuatedUSV-v0", scenario=args.scenario, render_mode="rgb_array",
-                       terminate_on_violation=False)  # fmt: skip
-        assert isinstance(env.unwrapped, UnderactuatedUSVEnv)
-        ctrl = controller(env)
-        obs, _ = env.reset(seed=rep)
-        env.render()
-        elapsed = 0.0
-        for _ in range(args.frames):
-            action = np.zeros(2, np.float32) if ctrl is None else ctrl.predict(obs)[0]
-            obs, *_ = env.step(action)
-            t0 = time.perf_counter()
-            frame = env.render()
-            elapsed += time.perf_counter() - t0
-        env.close()
-        if rep:
-            rates.append(args.frames / elapsed)
-    import os
-
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"rgb_array rendering, {args.scenario}, {args.frames} frames x {args.repeats} repeats, "
-          f"frame {frame.shape[1]}x{frame.shape[0]}: min {min(rates):.1f} / median {statistics.median(rates):.1f} "
-          f"/ max {max(rates):.1f} frames/s (render() alone; load {load:.1f}, {os.cpu_count()} CPUs)")  # fmt: skip
-    if args.save:
-        import matplotlib.pyplot as plt
-
-        plt.imsave(args.save, frame)
-    return 0
-
-
-def cli() -> int:
-    """The console entry point: user errors as one line and exit status 2 (``--debug``: traceback)."""
-    from usv_gym.cli import run_cli
-
-    return run_cli(main, prog="python -m usv_gym.rendering")
-
-
-if __name__ == "__main__":
-    sys.exit(cli())

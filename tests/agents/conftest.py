@@ -41,7 +41,7 @@ TINY_SAC = textwrap.dedent(f"""
 
 def rewrite_agent(path: Path, *, manifest: dict | None = None, meta: dict | None = None) -> None:
     """Change fields of an agent's manifest and meta.json and re-hash, as a consistent forger would."""
-    from agents.io import MANIFEST_FILE, META_FILE, sha256
+    from agents.format import MANIFEST_FILE, META_FILE, sha256
 
     man = json.loads((path / MANIFEST_FILE).read_text())
     man.update(manifest or {})
@@ -64,7 +64,7 @@ def write_config(tmp: Path, text: str, name: str) -> Path:
 @pytest.fixture(scope="session")
 def tiny_agent(tmp_path_factory) -> Path:
     """A residual-MBC PPO agent trained for 256 steps through the CLI (shared, read-only)."""
-    from agents.train import main
+    from agents.training.train import main
 
     tmp = tmp_path_factory.mktemp("tiny_agent")
     cfg = write_config(tmp, TINY_PPO, "ppo.yml")

@@ -11,11 +11,13 @@ import textwrap
 import numpy as np
 import pytest
 
-from agents.agent_controller import AgentController, resolve_base
 from agents.envs import make_vec
-from agents.evaluate import make_eval_venv
-from agents.io import MANIFEST_FILE, AgentFileError, load_agent
-from agents.residual import ResidualVecEnv
+from agents.evaluation.evaluate import make_eval_venv
+from agents.format import MANIFEST_FILE, AgentFileError
+from agents.format import resolve_agent_dir as resolve_base
+from agents.policies import load_agent
+from agents.policies.agent_controller import AgentController
+from agents.policies.registry import make_residual_vec_env
 from baselines.policy import make_reader
 from usv_gym.core import observe
 
@@ -69,7 +71,7 @@ def test_a_zero_residual_around_an_agent_reproduces_the_agents_own_rollout_exact
         own_errors.append([i["error"] for i in infos])
     venv2 = make_eval_venv(["cybership-lab"] * n, max_steps=123)
     venv2.seed(10**9)
-    res = ResidualVecEnv(venv2, "agent", controller_kwargs={"path": STUDENT}, scale_fraction=0.3)
+    res = make_residual_vec_env(venv2, "agent", controller_kwargs={"path": STUDENT}, scale_fraction=0.3)
     obs = res.reset()
     base_actions, errors = [obs[:, -2:]], []
     for _ in range(steps):
@@ -103,7 +105,7 @@ def test_the_base_acts_only_at_its_decision_steps_and_holds_in_between():
 @pytest.fixture(scope="module")
 def residual_agent(tmp_path_factory):
     """A residual around the shipped student, trained for 256 steps through the CLI (read-only)."""
-    from agents.train import main
+    from agents.training.train import main
 
     tmp = tmp_path_factory.mktemp("residual_agent")
     cfg = write_config(tmp, TINY, "tiny.yml")
@@ -142,11 +144,11 @@ def test_only_a_bare_env_agent_can_be_a_base(tiny_agent, tmp_path):
     with pytest.raises(ValueError, match="no such directory"):
         AgentController(venv, tmp_path / "nothing-here")
     with pytest.raises(ValueError, match="controller_kwargs"):
-        ResidualVecEnv(venv, "agent")
+        make_residual_vec_env(venv, "agent")
 
 
 def test_the_config_asks_for_a_base_exactly_where_there_is_one():
-    from agents.config import parse_entry
+    from agents.training.config import parse_entry
 
     entry = {"n_timesteps": 10, "env_kwargs": {"scenario": "cybership-lab"}}
     with pytest.raises(ValueError, match="missing key env_kwargs.base_agent"):
@@ -162,9 +164,9 @@ def test_the_config_asks_for_a_base_exactly_where_there_is_one():
 
 
 def test_the_benchmark_and_validation_pair_a_residual_with_its_base_agent(residual_agent, capsys):
-    from agents.benchmark import _base_name
-    from agents.evaluate import trained_policy
-    from agents.validate import main
+    from agents.evaluation.benchmark import _base_name
+    from agents.evaluation.evaluate import trained_policy
+    from agents.evaluation.validate import main
 
     assert _base_name(trained_policy(residual_agent)) == "dagger-rti-held-tight-deep-lab"
     assert main([str(residual_agent), "--episodes", "1", "--max-steps", "20"]) == 0
@@ -175,7 +177,7 @@ def test_bench_times_a_residual_with_its_base_beside_the_teacher_of_that_base(re
     # the base student runs inside the env step: its steps are part of the residual's inference
     import time
 
-    from agents.imitation import bench, taught_meta
+    from agents.lab.teacher_timing import bench, taught_meta
 
     assert taught_meta(residual_agent)["expert_params"] == {"solver": "rti", "tighten": 0.15}
     assert taught_meta(STUDENT) == json.loads((resolve_base(STUDENT) / "meta.json").read_text())

@@ -16,28 +16,29 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agents.benchmark import TRAINED_DIR, find_agents
 from agents.envs import make_vec
-from agents.io import (
+from agents.evaluation.benchmark import find_agents
+from agents.format import (
     MANIFEST_FILE,
     META_FILE,
     POLICY_FILE,
     REFERENCE_FILE,
     SB3_MODEL_FILE,
     SB3_VECNORM_FILE,
+    TRAINED_DIR,
     VECNORM_FILE,
     AgentFileError,
-    convert_sb3_agent,
-    load_agent,
-    verify_agent,
 )
-from agents.train import intact_checkpoint
+from agents.policies import load_agent, verify_agent
+from agents.training.sb3_files import convert_sb3_agent
+from agents.training.train import intact_checkpoint
 
 from .conftest import rewrite_agent
 
 FILES = (MANIFEST_FILE, POLICY_FILE, VECNORM_FILE, REFERENCE_FILE, META_FILE)
 SHIPPED = find_agents(TRAINED_DIR)
-SWEEP_RESULTS = TRAINED_DIR.parent / "results" / "sweep-main"
+ROOT = Path(__file__).resolve().parents[2]
+SWEEP_RESULTS = ROOT / "results" / "sweep-main"
 # a residual-MBC agent and a bare-env one, for the tests that tamper with a copy
 RESIDUAL = next(d for d in SHIPPED if json.loads((d / META_FILE).read_text())["controller"] == "mbc")
 BARE = next(d for d in SHIPPED if json.loads((d / META_FILE).read_text())["controller"] is None)
@@ -66,10 +67,10 @@ def test_the_shipped_agents_are_pickle_free_and_verify():
 @pytest.mark.parametrize("agent", SHIPPED, ids=lambda d: d.name)
 def test_each_shipped_agent_is_its_familys_median_seed(agent):
     """agents/trained/<family> is, file for file, the run of the family's median training seed in the
-    committed sweep (mean episode cost over every evaluated episode, agents.stats.median_seed), and
+    committed sweep (mean episode cost over every evaluated episode, agents.evaluation.stats.median_seed), and
     shipped.json says which seed that is."""
-    from agents import stats
-    from agents.sweep import AGENT_FILES, SHIP_FILE
+    from agents.evaluation import stats
+    from agents.lab.sweep import AGENT_FILES, SHIP_FILE
 
     info = json.loads((agent / SHIP_FILE).read_text())
     assert info["family"] == agent.name
@@ -202,7 +203,7 @@ def test_forged_fields_are_refused_naming_the_field(tmp_path, manifest, meta, ne
 def test_an_agent_with_a_decision_period_loads_as_a_held_policy(tmp_path):
     """action_hold = 3 in the manifest: the loaded policy decides at steps 0, 3, 6 of an episode (the
     saved policy's action at those observations) and repeats that action in between."""
-    from agents.held import HeldPolicy
+    from agents.envs.held import HeldPolicy
 
     agent = tmp_path / "a"
     shutil.copytree(BARE, agent)
@@ -268,7 +269,7 @@ def _resume_dir(tmp_path, tiny_agent) -> Path:
 def test_resume_falls_back_to_the_newest_intact_checkpoint_and_says_so(tmp_path, tiny_agent):
     """A truncated newest model zip, or a missing newest normalisation file, is skipped with the reason; the
     previous checkpoint is used and named; with none intact the error names the directory."""
-    from agents.config import load_config
+    from agents.training.config import load_config
 
     run = _resume_dir(tmp_path, tiny_agent)
     ck = run / "checkpoints"
@@ -276,7 +277,7 @@ def test_resume_falls_back_to_the_newest_intact_checkpoint_and_says_so(tmp_path,
     assert len(steps) >= 2
     meta = json.loads((run / META_FILE).read_text())
     cfg = load_config("ppo", meta["env_id"], meta["config_path"])
-    from agents.io import ALGO_CLASSES
+    from agents.format import ALGO_CLASSES
 
     cls = ALGO_CLASSES["ppo"]
     newest = ck / f"model_{steps[-1]}_steps.zip"

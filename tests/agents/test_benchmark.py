@@ -12,8 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from agents.benchmark import main, summarise, target_check
-from agents.evaluate import EpisodeRecord, baseline_policy, episode_metrics, evaluate
+from agents.evaluation.benchmark import main, summarise, target_check
+from agents.evaluation.evaluate import EpisodeRecord, baseline_policy, episode_metrics, evaluate
 from baselines import MBC
 from baselines.rollout import rollout
 
@@ -109,7 +109,7 @@ def test_ray_backend_gives_the_local_results(tmp_path):
         # (a background thread's warning would land in a later test's warning capture).
         args = ["--out", str(out), "--suite", "tiny", "--episodes", "1", "--max-steps", "40", "--agents",
                 "--no-progress", *extra]  # fmt: skip
-        subprocess.run([sys.executable, "-m", "agents.benchmark", *args], check=True, capture_output=True)
+        subprocess.run([sys.executable, "-m", "agents.evaluation.benchmark", *args], check=True, capture_output=True)
         rows = json.loads((out / "episodes.json").read_text())
         for r in rows:  # wall times, never equal twice
             for k in ("wall_time_s", "solve_median_s", "solve_p95_s", "solve_max_s", "real_time_factor"):
@@ -128,7 +128,7 @@ def test_ray_backend_gives_the_local_results(tmp_path):
 
 def test_an_episode_does_not_depend_on_the_rest_of_the_batch(tiny_agent):
     """Seed k evaluated alone or inside a batch of seeds gives the same episode (trained agents infer row by row)."""
-    from agents.evaluate import trained_policy
+    from agents.evaluation.evaluate import trained_policy
 
     spec = trained_policy(tiny_agent)
     batch = evaluate(spec, "paper-noisy", [1_000_000_000, 1_000_000_001, 1_000_000_002], max_steps=60)

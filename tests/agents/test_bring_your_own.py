@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import usv_gym
-from agents.custom import load_scenario, scenario_from_yaml
-from agents.evaluate import PolicySpec, evaluate
-from agents.residual import ResidualWrapper
+from agents.envs.custom import load_scenario, scenario_from_yaml
+from agents.envs.residual import ResidualWrapper
+from agents.evaluation.evaluate import PolicySpec, evaluate
 from baselines import MBC
 
 from .user_code import HeadingHold, circle_scenario
@@ -154,9 +154,9 @@ def test_scenario_yaml_errors_name_the_key_and_value(tmp_path, line, needle):
 
 
 def test_benchmark_cli_runs_a_user_policy_on_a_user_scenario(tmp_path):
-    """`python -m agents.benchmark --policy pkg.mod:factory --scenario file.yml` benchmarks them
+    """`python -m agents.evaluation.benchmark --policy pkg.mod:factory --scenario file.yml` benchmarks them
     beside MBC; the rows hold the user's names and the scenario's whole horizon."""
-    from agents.benchmark import main
+    from agents.evaluation.benchmark import main
 
     path = tmp_path / "circle.yml"
     path.write_text(textwrap.dedent(SCENARIO_YAML))
@@ -179,7 +179,7 @@ def test_mbc_runs_on_a_user_scenario_through_evaluate():
 
 def test_cost_error_bars_never_reach_below_zero():
     """The benchmark's cost bars: mean - lower >= 0 whatever the spread; the upper bar is the std."""
-    from agents.benchmark import cost_error_bars
+    from agents.evaluation.benchmark import cost_error_bars
 
     mean, std = np.array([0.0, 10.0, 500.0, np.nan]), np.array([0.0, 40.0, 100.0, np.nan])
     lo, hi = cost_error_bars(mean, std)

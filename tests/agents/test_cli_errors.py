@@ -9,8 +9,10 @@ import sys
 
 import pytest
 
-from agents import benchmark, train
-from agents.benchmark import TRAINED_DIR, find_agents
+from agents.evaluation import benchmark
+from agents.evaluation.benchmark import find_agents
+from agents.format import TRAINED_DIR
+from agents.training import train
 from usv_gym.cli import run_cli
 
 
@@ -35,11 +37,11 @@ def test_user_errors_are_one_line_and_exit_2(tmp_path, capsys, main, argv, needl
 
 
 def test_a_corrupt_agent_from_the_command_line_is_one_line(tmp_path):
-    """`python -m agents.io verify` on an agent with a truncated policy: exit 2 and one line naming the file."""
+    """`python -m agents.format verify` on an agent with a truncated policy: exit 2 and one line naming the file."""
     agent = tmp_path / "a"
     shutil.copytree(find_agents(TRAINED_DIR)[0], agent)
     (agent / "policy.npz").write_bytes(b"PK")
-    out = subprocess.run([sys.executable, "-m", "agents.io", "verify", str(agent)], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-m", "agents.format", "verify", str(agent)], capture_output=True, text=True,
                          timeout=300)  # fmt: skip
     assert out.returncode == 2
     lines = [ln for ln in out.stderr.splitlines() if ln.strip() and "Warning" not in ln and "warn" not in ln]

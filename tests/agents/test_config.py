@@ -7,7 +7,7 @@ import textwrap
 import pytest
 import torch.nn as nn
 
-from agents.config import ALGOS, HYPERPARAMS_DIR, LinearSchedule, load_config, load_file, parse_entry
+from agents.training.config import ALGOS, HYPERPARAMS_DIR, LinearSchedule, load_config, load_file, parse_entry
 
 MBC_ID = "UnderactuatedUSV-ResidualMBC-v0"
 
@@ -19,7 +19,7 @@ def _entry(**extra):
 
 
 def test_shipped_yaml_files_load_into_frozen_configs():
-    """Every entry of agents/hyperparams/*.yml validates; configs are frozen and map to SB3 keywords."""
+    """Every entry of agents/training/hyperparams/*.yml validates; configs are frozen and map to SB3 keywords."""
     n = 0
     for algo in ALGOS:
         for env_id, cfg in load_file(HYPERPARAMS_DIR / f"{algo}.yml", algo).items():

@@ -1,5 +1,5 @@
 """The RL ecosystem's conventions: sb3-contrib algorithms train through the CLI; the shipped
-hyperparameter files mean the same to rl_zoo3 as to agents.train, and rl_zoo3 trains from them."""
+hyperparameter files mean the same to rl_zoo3 as to agents.training.train, and rl_zoo3 trains from them."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import pytest
 import torch.nn as nn
 import yaml
 
-from agents.config import ALGOS, HYPERPARAMS_DIR, TRAIN_SECTION, load_file, parse_python_value
-from agents.io import ALGO_CLASSES
+from agents.format import ALGO_CLASSES
+from agents.training.config import ALGOS, HYPERPARAMS_DIR, TRAIN_SECTION, load_file, parse_python_value
 
 from .conftest import MBC_ID
 
@@ -28,7 +28,7 @@ ZOO_KEYS = {"n_timesteps", "n_envs", "normalize", "env_kwargs", "policy", "polic
 def test_rl_zoo_reads_each_shipped_entry_as_agents_train_does(algo):
     """For every entry: rl_zoo3's eval of policy_kwargs (with nn in scope) equals our parsed
     policy kwargs, every key rl_zoo3 hands to the algorithm is a keyword of its constructor, and
-    only the agents.train section holds keys rl_zoo3 does not know."""
+    only the agents.training.train section holds keys rl_zoo3 does not know."""
     raw = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
     parsed = load_file(HYPERPARAMS_DIR / f"{algo}.yml", algo)
     params = set(inspect.signature(ALGO_CLASSES[algo]).parameters)
@@ -59,11 +59,12 @@ def test_python_values_are_parsed_never_evaluated():
 @pytest.mark.parametrize("algo", ["tqc", "crossq", "ppo_lstm", "trpo"])
 def test_sb3_contrib_algorithms_train_and_save_through_the_cli(algo, tmp_path):
     """A few dozen steps of each sb3-contrib algorithm on the residual env, from a YAML entry,
-    through `python -m agents.train`, leave an agent that loads (pickle-free, its reference
+    through `python -m agents.training.train`, leave an agent that loads (pickle-free, its reference
     actions replayed) as that algorithm's policy and acts in [-1, 1]."""
     from agents.envs import make_vec
-    from agents.io import _policy_class, load_agent, read_meta
-    from agents.train import main
+    from agents.format import policy_class, read_meta
+    from agents.policies import load_agent
+    from agents.training.train import main
 
     on_policy = algo in ("ppo_lstm", "trpo")
     sep = "\n      "
@@ -83,7 +84,7 @@ def test_sb3_contrib_algorithms_train_and_save_through_the_cli(algo, tmp_path):
       normalize: true
       policy_kwargs: "dict(net_arch=[8], activation_fn=nn.Tanh)"
       {extra}
-    agents.train:
+    agents.training.train:
       {MBC_ID}: {{checkpoint_freq: 16}}
     """.replace("\n    ", "\n")
     )
@@ -91,14 +92,14 @@ def test_sb3_contrib_algorithms_train_and_save_through_the_cli(algo, tmp_path):
     assert main(["--algo", algo, "--env", MBC_ID, "--seed", "7", "--out", str(out), "--config", str(cfg),
                  "--no-progress"]) == 0  # fmt: skip
     policy, env = load_agent(out, make_vec(1, scenario="paper"))  # the pickle-free format, verified on load
-    assert isinstance(policy, _policy_class(algo)) and read_meta(out)["num_timesteps"] >= 32
+    assert isinstance(policy, policy_class(algo)) and read_meta(out)["num_timesteps"] >= 32
     actions, _ = policy.predict(env.reset(), deterministic=True)
     assert actions.shape == (1, 2) and np.all(np.abs(actions) <= 1)
 
 
 def test_rl_zoo3_trains_the_bare_env_from_the_shipped_file(tmp_path):
     """`python -m rl_zoo3.train --algo ppo --env UnderactuatedUSV-v0 --gym-packages usv_gym
-    --conf-file agents/hyperparams/ppo.yml` runs (a few hundred steps) and saves a model."""
+    --conf-file agents/training/hyperparams/ppo.yml` runs (a few hundred steps) and saves a model."""
     pytest.importorskip("rl_zoo3")
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "UnderactuatedUSV-v0",
            "--gym-packages", "usv_gym", "--conf-file", str(HYPERPARAMS_DIR / "ppo.yml"), "-n", "256",

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import usv_gym
-from agents.residual import ResidualVecEnv, ResidualWrapper
+from agents.envs.residual import ResidualVecEnv, ResidualWrapper
 
 from ..usv_gym.test_fuzz_entry_points import N, _kind, bad_action
 

@@ -1,4 +1,4 @@
-"""Behaviour cloning and DAgger (agents.imitation): cloning a linear expert, the aggregated dataset
+"""Behaviour cloning and DAgger (agents.training.imitation): cloning a linear expert, the aggregated dataset
 growing with on-policy states at the β schedule's rate, an MBC expert on the real env, the sweep kind."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.imitation import DAggerConfig, Dataset, dagger, student_actions
+from agents.training.imitation import DAggerConfig, Dataset, dagger, student_actions
 
 W = np.array([[0.5, -0.3, 0.2, 0.0], [0.1, 0.4, -0.2, 0.3]])
 
@@ -112,9 +112,9 @@ def _dagger_sweep(tmp_path, options, mix=None):
 
 def test_mbc_expert_through_the_sweep_is_saved_loaded_and_resumed(tmp_path):
     # the dagger kind on the real env with MBC as expert (reads the env like it does alone): the
-    # student saved as an agent, evaluated through agents.io; removing DONE resumes after the last
+    # student saved as an agent, evaluated through agents.format; removing DONE resumes after the last
     # finished iteration instead of starting over
-    from agents import sweep as sw
+    from agents.lab import sweep as sw
 
     raw = _dagger_sweep(
         tmp_path, {"expert": "mbc", "iterations": 2, "steps_per_iteration": 200, "epochs": 2}, mix="paper-wide"
@@ -168,8 +168,8 @@ def test_nmpc_expert_with_beta_one_is_the_nmpcs_own_closed_loop_per_env():
     # boundary (a new mix draw), exactly what a lone NMPC does on a 1-env copy of each env
     pytest.importorskip("casadi")
     from agents.envs import make_vec
-    from agents.imitation import EXPERTS
-    from baselines.nmpc import NMPC
+    from agents.training.imitation import EXPERTS
+    from baselines.mpc import NMPC
 
     kw = {"scenario": "cybership-lab", "mix": "lab", "max_episode_steps": 12}
     venv = make_vec(2, **kw)
@@ -195,7 +195,7 @@ def test_nmpc_expert_with_beta_one_is_the_nmpcs_own_closed_loop_per_env():
 def test_held_policy_decides_every_hold_steps_per_row_and_restarts_with_the_episode():
     # rows decide at their own episode steps 0, hold, 2 hold, ...; an episode start restarts the
     # count; hold 1 is the wrapped policy; a bad hold is refused with its value
-    from agents.held import HeldPolicy
+    from agents.envs.held import HeldPolicy
 
     pol = HeldPolicy(_LinearExpert(), 3)
     rng = np.random.default_rng(1)
@@ -261,8 +261,8 @@ def test_nmpc_expert_with_a_hold_of_one_mpc_period_labels_fresh_solves_only(solv
     # the same with the real-time mode as teacher (expert_params {solver: rti})
     pytest.importorskip("casadi")
     from agents.envs import make_vec
-    from agents.imitation import EXPERTS, nmpc_expert
-    from baselines.nmpc import NMPC, NMPCParams
+    from agents.training.imitation import EXPERTS, nmpc_expert
+    from baselines.mpc import NMPC, NMPCParams
 
     kw = {"scenario": "cybership-lab", "mix": "lab", "max_episode_steps": 12}
     venv = make_vec(2, **kw)
@@ -293,9 +293,9 @@ def test_expert_params_give_each_env_an_nmpc_with_those_settings_and_bad_ones_ar
     # expert_params (NMPCParams fields) reach every env's own NMPC; an unknown field, a bad value
     # and expert_params on a non-MPC expert fail before any env is built
     pytest.importorskip("casadi")
-    from agents import sweep as sw
     from agents.envs import make_vec
-    from agents.imitation import nmpc_expert
+    from agents.lab import sweep as sw
+    from agents.training.imitation import nmpc_expert
 
     venv = make_vec(2, scenario="cybership-lab", max_episode_steps=12)
     expert = nmpc_expert({"tighten": 0.3, "horizon": 10})(venv)
@@ -318,7 +318,7 @@ def test_expert_params_give_each_env_an_nmpc_with_those_settings_and_bad_ones_ar
 def test_the_observer_option_needs_the_nmpc_expert_and_a_bool(tmp_path, observer):
     # the student reads the NMPC's own estimate, so only an NMPC teacher has one to read; a value
     # other than true/false is refused, before anything is written
-    from agents import sweep as sw
+    from agents.lab import sweep as sw
 
     expert = "mbc" if observer is True else "nmpc"
     raw = _dagger_sweep(tmp_path, {"expert": expert, "observer": observer, "iterations": 1, "steps_per_iteration": 200})
@@ -333,7 +333,8 @@ def test_bench_reference_teacher_is_the_expert_with_the_settings_it_labelled_und
     # configured (expert_params), not the default NMPC; a non-imitation agent has no teacher
     pytest.importorskip("casadi")
     from agents.envs import make_vec
-    from agents.imitation import EXPERTS, reference_factory
+    from agents.lab.teacher_timing import reference_factory
+    from agents.training.imitation import EXPERTS
 
     venv = make_vec(1, scenario="cybership-lab", max_episode_steps=12)
     meta = {"expert": "nmpc", "expert_params": {"solver": "rti", "tighten": 0.15}}

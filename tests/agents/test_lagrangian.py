@@ -1,4 +1,4 @@
-"""Lagrangian PPO (agents.lagrangian): the dual-ascent update and advantage combination on
+"""Lagrangian PPO (agents.training.lagrangian): the dual-ascent update and advantage combination on
 hand-computed cases, the cost GAE against SB3's own estimator, and the multiplier moving the right
 way in training on a cost signal the test controls."""
 
@@ -11,7 +11,7 @@ import torch
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.lagrangian import LagrangianPPO, combine_advantages, dual_ascent, gae
+from agents.training.lagrangian import LagrangianPPO, combine_advantages, dual_ascent, gae
 
 
 def test_dual_ascent_hand_computed():
@@ -119,8 +119,8 @@ def test_bad_options_are_refused():
 
 def test_residual_lagppo_through_the_sweep_trains_saves_and_evaluates(tmp_path):
     # a lagppo family of the sweep: trained on the residual env (the env's own cost), saved with its
-    # class in meta.json, loaded back by the evaluation (agents.io) and aggregated
-    from agents import sweep as sw
+    # class in meta.json, loaded back by the evaluation (agents.format) and aggregated
+    from agents.lab import sweep as sw
 
     from .conftest import MBC_ID, TINY_PPO, write_config
 
@@ -136,7 +136,7 @@ def test_residual_lagppo_through_the_sweep_trains_saves_and_evaluates(tmp_path):
 
     run = tmp_path / "o" / "runs" / "lag-tiny" / "seed-41"
     assert json.loads((run / "meta.json").read_text())["algo_class"] == "agents.lagrangian.LagrangianPPO"
-    from agents.train import latest_checkpoint
+    from agents.training.train import latest_checkpoint
 
     back = LagrangianPPO.load(latest_checkpoint(run)[1], device="cpu")  # the SB3 checkpoint keeps the class's settings
     assert back.cost_budget == 1.0 and back.lambda_lr == 0.05

@@ -1,14 +1,14 @@
-"""Training mixes (agents.mixes) and the presaturated residual composition (agents.residual)."""
+"""Training mixes (agents.envs.mixes) and the presaturated residual composition (agents.envs.residual)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from agents.config import parse_entry
 from agents.envs import make_base_env
-from agents.mixes import MIXES, draw_lab, draw_lab_ship, draw_paper_wide, draw_paper_wide_full
-from agents.residual import ResidualCore
+from agents.envs.mixes import MIXES, draw_lab, draw_lab_ship, draw_paper_wide, draw_paper_wide_full
+from agents.envs.residual import ResidualCore
+from agents.training.config import parse_entry
 from usv_gym.disturbances import GaussMarkovDisturbance, WaveDisturbance
 from usv_gym.references import FigureEight, FixedPoint
 from usv_gym.scenarios import get_scenario
@@ -153,9 +153,9 @@ def test_presaturated_residual_keeps_authority_when_the_base_saturates():
 
 def test_presaturated_agent_round_trips_through_the_agent_format(tmp_path):
     # an agent trained with the presaturated composition is saved with it and loads back into the
-    # same composition (agents.io replays its reference actions on load)
-    from agents.io import load_agent
-    from agents.train import main
+    # same composition (agents.format replays its reference actions on load)
+    from agents.policies import load_agent
+    from agents.training.train import main
 
     from .conftest import MBC_ID, TINY_PPO
 

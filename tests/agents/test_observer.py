@@ -1,4 +1,4 @@
-"""The env as the NMPC sees it (agents.observer): the appended elements are the NMPC's own load
+"""The env as the NMPC sees it (agents.envs.observer): the appended elements are the NMPC's own load
 estimate and the input applied, at every step of a closed loop; they restart with the episode;
 an agent whose manifest names an observer is loaded behind one."""
 
@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from agents.envs import make_vec
-from agents.io import AgentFileError, load_agent
-from agents.observer import OBSERVER_FEATURES, ObserverVecEnv
+from agents.envs.observer import OBSERVER_FEATURES, ObserverVecEnv
+from agents.format import AgentFileError
+from agents.policies import load_agent
 from usv_gym.core import OBS_DIM
 
 
@@ -20,7 +21,7 @@ def test_the_appended_elements_are_the_nmpcs_estimate_and_the_applied_input():
     # estimate is what the wrapper appended to observation k, and the input it applied over the
     # previous period is the last two elements (over the actuator's scales)
     pytest.importorskip("casadi")
-    from baselines.nmpc import NMPC
+    from baselines.mpc import NMPC
 
     venv = make_vec(1, scenario="cybership-lab", max_episode_steps=8)
     venv.seed(5)
@@ -52,8 +53,8 @@ def test_only_an_sb3_vecenv_is_wrapped_and_a_bad_time_constant_is_refused():
 def _bare_agent(tmp_path):
     import json
 
-    from agents.benchmark import TRAINED_DIR, find_agents
-    from agents.io import META_FILE
+    from agents.evaluation.benchmark import find_agents
+    from agents.format import META_FILE, TRAINED_DIR
 
     bare = next(d for d in find_agents(TRAINED_DIR) if json.loads((d / META_FILE).read_text())["controller"] is None)
     agent = tmp_path / "a"

@@ -1,4 +1,4 @@
-"""The reference ahead (agents.preview): the appended elements against the references' closed
+"""The reference ahead (agents.envs.preview): the appended elements against the references' closed
 forms in the measured heading's frame, at every step of noisy closed loops across resets; the
 checks of the preview times; an agent that reads the preview is saved, loaded behind the
 wrapper, and rebuilt as a base from the measurement alone."""
@@ -14,8 +14,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import usv_gym
 from agents.envs import make_vec
-from agents.io import MANIFEST_FILE, AgentFileError, load_agent
-from agents.preview import DEFAULT_HORIZONS, PreviewVecEnv, check_horizons, preview_features
+from agents.envs.preview import DEFAULT_HORIZONS, PreviewVecEnv, check_horizons, preview_features
+from agents.format import MANIFEST_FILE, AgentFileError
+from agents.policies import load_agent
+from agents.policies.registry import make_residual_vec_env
 from baselines.policy import make_reader
 from usv_gym.core import OBS_DIM
 from usv_gym.references import PaperLineEllipse, StraightLine
@@ -110,7 +112,7 @@ def _preview_sweep(tmp_path, preview):
 @pytest.fixture(scope="module")
 def preview_agent(tmp_path_factory):
     """A held DAgger student (MBC teacher) that reads a 1 s and 2 s preview, trained by the sweep."""
-    from agents import sweep as sw
+    from agents.lab import sweep as sw
 
     tmp = tmp_path_factory.mktemp("preview")
     sw.run_sweep(sw.parse_sweep(_preview_sweep(tmp, [1.0, 2.0])), tmp / "o", use_ray=False, report=lambda _: None)
@@ -138,9 +140,8 @@ def test_a_preview_student_records_its_times_and_loads_behind_the_wrapper(previe
 
 def test_a_zero_residual_around_a_preview_student_reproduces_its_rollout_exactly(preview_agent):
     # the base rebuilds the preview from the measurement with the wrapper's own function
-    from agents.evaluate import make_eval_venv
-    from agents.residual import ResidualVecEnv
-    from agents.suites import get_case
+    from agents.evaluation.evaluate import make_eval_venv
+    from agents.evaluation.suites import get_case
 
     n, steps = 2, 130
     cases = [get_case("lab-figure-eight"), get_case("cybership-lab", missing_ok=True) or "cybership-lab"]
@@ -154,7 +155,7 @@ def test_a_zero_residual_around_a_preview_student_reproduces_its_rollout_exactly
         own.append([i["error"] for i in infos])
     venv2 = make_eval_venv(cases, max_steps=57)
     venv2.seed(10**9)
-    res = ResidualVecEnv(venv2, "agent", controller_kwargs={"path": str(preview_agent)}, scale_fraction=0.3)
+    res = make_residual_vec_env(venv2, "agent", controller_kwargs={"path": str(preview_agent)}, scale_fraction=0.3)
     res.reset()
     errors = []
     for _ in range(steps):
@@ -165,7 +166,7 @@ def test_a_zero_residual_around_a_preview_student_reproduces_its_rollout_exactly
 
 @pytest.mark.parametrize("preview", [[], [3.0, 1.0], "3"])
 def test_a_bad_preview_option_is_refused_before_anything_is_written(tmp_path, preview):
-    from agents import sweep as sw
+    from agents.lab import sweep as sw
 
     [fam] = sw.parse_sweep(_preview_sweep(tmp_path, preview)).families
     with pytest.raises(ValueError, match="family dagger-preview: option preview must be"):

@@ -10,7 +10,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import agents
 import usv_gym
-from agents.residual import DEFAULT_SCALE_FRACTION, ResidualVecEnv, ResidualWrapper, make_residual_env
+from agents.envs.residual import DEFAULT_SCALE_FRACTION, ResidualVecEnv, ResidualWrapper
+from agents.policies.registry import make_residual_env
 from baselines import ANNC, MBC
 
 STEPS = 300  # 6 s of the paper scenario: the whole transient, where |τ_ref| is largest

@@ -1,4 +1,4 @@
-"""IQM and stratified-bootstrap intervals (agents.stats) against hand-computed cases."""
+"""IQM and stratified-bootstrap intervals (agents.evaluation.stats) against hand-computed cases."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from agents import stats
+from agents.evaluation import stats
 
 
 def test_iqm_hand_computed():

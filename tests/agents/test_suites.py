@@ -1,4 +1,4 @@
-"""The generalisation suite (agents.suites): cases are valid scenarios outside the training mixes."""
+"""The generalisation suite (agents.evaluation.suites): cases are valid scenarios outside the training mixes."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from agents.mixes import draw_lab, draw_paper_wide
-from agents.suites import CASES, SUITES, get_case, suite, verdicts
+from agents.envs.mixes import draw_lab, draw_paper_wide
+from agents.evaluation.suites import CASES, SUITES, get_case, suite, verdicts
 from usv_gym.references import FigureEight
 from usv_gym.scenarios import SCENARIOS, get_scenario
 
@@ -61,7 +61,7 @@ def test_verdicts_read_the_feasibility_tool_or_say_unverified(tmp_path):
 def test_verdicts_merge_files_later_wins_and_default_reads_the_shipped_results(tmp_path):
     # several files are merged (the later one wins on a name both have); the default is exactly
     # the shipped results that exist
-    from agents.suites import FEASIBILITY_FILES
+    from agents.evaluation.suites import FEASIBILITY_FILES
 
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(json.dumps({"lab-fast": {"verdict": "feasible"}, "paper-6x": {"verdict": "unclear"}}))
@@ -76,7 +76,7 @@ def test_verdicts_merge_files_later_wins_and_default_reads_the_shipped_results(t
 def test_assess_cases_refuses_unknown_cases_and_keeps_finished_ones(tmp_path):
     # a name outside the suite is refused before anything runs; a case already assessed with the
     # same seeds is kept as it is (resumable), without running the tool again
-    from agents.suites import assess_cases
+    from agents.evaluation.suites import assess_cases
 
     with pytest.raises(ValueError, match="paper-nope"):
         assess_cases(tmp_path, ["paper-nope"], [1])

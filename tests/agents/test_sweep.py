@@ -1,4 +1,4 @@
-"""Sweeps (agents.sweep): the plan, resume-skip of finished runs, resume of a half-finished run from
+"""Sweeps (agents.lab.sweep): the plan, resume-skip of finished runs, resume of a half-finished run from
 its checkpoint, evaluation cells and aggregation, and the same on a local Ray instance."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import sys
 import pytest
 import yaml
 
-from agents import sweep as sw
+from agents.lab import sweep as sw
 
 from .conftest import MBC_ID, TINY_PPO, write_config
 
@@ -126,7 +126,7 @@ def test_cli_on_local_ray_then_rerun_skips(tmp_path):
     path = tmp_path / "sweep.yml"
     path.write_text(yaml.safe_dump(raw))
     out = tmp_path / "o"
-    cmd = [sys.executable, "-m", "agents.sweep", str(path), "--out", str(out), "--workers", "1"]
+    cmd = [sys.executable, "-m", "agents.lab.sweep", str(path), "--out", str(out), "--workers", "1"]
     first = subprocess.run(cmd, capture_output=True, text=True)
     assert first.returncode == 0, first.stderr[-3000:]
     assert "trained   ppo-tiny/seed-31" in first.stdout

@@ -1,10 +1,10 @@
-"""Family-versus-base comparison (agents.targets) on a hand-made case."""
+"""Family-versus-base comparison (agents.lab.targets) on a hand-made case."""
 
 from __future__ import annotations
 
 import pytest
 
-from agents.targets import compare
+from agents.lab.targets import compare
 
 
 def _row(fam, tseed, seed, cost, viol, e1=0.1, e2=0.0):

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 import torch
 
-from agents.config import parse_entry
 from agents.envs import make_vec
-from agents.io import load_agent, save_agent
-from agents.seeds import EVAL_SEEDS, TRAIN_SEEDS, assert_disjoint, check_train_seed, eval_seeds
-from agents.train import build_env, build_model, latest_checkpoint, main
+from agents.envs.seeds import EVAL_SEEDS, TRAIN_SEEDS, assert_disjoint, check_train_seed, eval_seeds
+from agents.format import save_agent
+from agents.policies import load_agent
+from agents.training.config import parse_entry
+from agents.training.train import build_env, build_model, latest_checkpoint, main
 
 from .conftest import MBC_ID, TINY_PPO, TINY_SAC, rewrite_agent, write_config
 

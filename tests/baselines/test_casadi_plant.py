@@ -7,7 +7,7 @@ import pytest
 
 ca = pytest.importorskip("casadi")
 
-from baselines import casadi_plant as cp  # noqa: E402
+from baselines.mpc import plant as cp  # noqa: E402
 from usv_gym.disturbances import (  # noqa: E402
     ConstantDisturbance,
     DisturbanceState,

@@ -1,4 +1,4 @@
-"""The NMPC's load observer (baselines.observer): the true constant load is its fixed point, the
+"""The NMPC's load observer (baselines.mpc.observer): the true constant load is its fixed point, the
 estimate's error contracts by about (1 - h/T_obs) per period, it restarts with the episode, and the
 NMPC decides on exactly its estimate."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.observer import LoadObserver
+from baselines.mpc.observer import LoadObserver
 from usv_gym import get_scenario
 from usv_gym.core import ControllerInput
 from usv_gym.disturbances import DisturbanceState

@@ -9,8 +9,8 @@ import pytest
 pytest.importorskip("casadi")
 
 import usv_gym  # noqa: E402, F401
-from baselines.feasibility import certificate, steady_needs, verdict  # noqa: E402
-from baselines.nmpc import NMPC, NMPCParams, _privileged  # noqa: E402
+from baselines.mpc.feasibility import certificate, steady_needs, verdict  # noqa: E402
+from baselines.mpc.policy import NMPC, NMPCParams, privileged  # noqa: E402
 from usv_gym.disturbances import GaussMarkovDisturbance  # noqa: E402
 from usv_gym.scenarios import get_scenario  # noqa: E402
 
@@ -93,7 +93,7 @@ def test_oracle_future_disturbance_is_the_realised_one():
     included (the draws do not depend on the actions)."""
     env = _env("paper", disturbance=GaussMarkovDisturbance(std=(2.0, 2.0, 0.5), max_rate=(5.0, 5.0, 1.5)))
     env.reset(seed=5)
-    truth = _privileged(env)[0]
+    truth = privileged(env)[0]
     truth.record(400)
     eng = env.unwrapped.engine
     rng = np.random.default_rng(0)
@@ -159,7 +159,7 @@ def test_assess_certifies_an_infeasible_scenario_and_budgets_the_rest():
     infeasible, and the rollout after the first 4 s runs on the reduced budget."""
     from dataclasses import replace
 
-    from baselines.feasibility import CERT_MAX_WINDOW, INFEASIBLE_BUDGET, assess
+    from baselines.mpc.feasibility import CERT_MAX_WINDOW, INFEASIBLE_BUDGET, assess
 
     sc = replace(get_scenario("paper-saturated"), horizon=CERT_MAX_WINDOW + 0.4)
     r = assess(sc, [1_000_000_000], params=NMPCParams(horizon=10, max_iter=30), progress=False)
@@ -175,7 +175,7 @@ def test_a_plan_outside_the_band_puts_the_next_solve_on_the_small_budget():
     """After a plan that leaves the tightened band (slack > 0) the next solve is a
     minimum-violation problem and runs on ``violated_budget``: with one iteration it cannot
     converge, so it is flagged and the shifted plan is applied."""
-    from baselines.nmpc import SLACK_TOL
+    from baselines.mpc import SLACK_TOL
 
     env = _env("paper-saturated")
     obs, _ = env.reset(seed=1_000_000_000)

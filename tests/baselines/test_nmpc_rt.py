@@ -17,8 +17,8 @@ import casadi as ca  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
 import usv_gym  # noqa: E402, F401
-from baselines.nmpc import NMPC, NMPCParams  # noqa: E402
-from baselines.nmpc_rt import RTISolver, compiled  # noqa: E402
+from baselines.mpc import NMPC, NMPCParams  # noqa: E402
+from baselines.mpc.rti import RTISolver, compiled  # noqa: E402
 from usv_gym.scenarios import get_scenario  # noqa: E402
 
 # A CPU budget no cold start here needs: the first (IPOPT) solve must succeed for the checks below.
@@ -33,7 +33,7 @@ def _env(scenario: str = "paper", **kw):
 
 def _captured_problem(mpc: NMPC, env, obs, periods: int):
     """Drive ``env`` with ``mpc`` for ``periods`` MPC periods and return the NLP data (parameters,
-    bounds, warm start) of the last IPOPT solve, with its ``_Problem``."""
+    bounds, warm start) of the last IPOPT solve, with its ``Problem``."""
     prob = next(iter(mpc._problems.values())) if mpc._problems else None
     if prob is None:
         obs, *_ = env.step(mpc.predict(obs)[0])
@@ -179,7 +179,7 @@ def test_bench_report_compares_the_modes(tmp_path):
     """The bench's summary: a scenario where the two modes' episode cost and steps outside agree
     within 5 % reads "yes"; one where the real-time mode leaves the band more reads so, and one
     where it leaves the band less reads "better" (no shortfall, though not within 5 %)."""
-    from baselines import nmpc_bench as nb
+    from benchmarks import mpc_modes as nb
 
     def cell(scen, seed, mode, outside):
         return {"scenario": scen, "seed": seed, "mode": mode, "seconds": 1.0, "episode_cost": float(outside),

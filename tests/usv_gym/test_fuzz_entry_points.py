@@ -235,7 +235,7 @@ def test_measurement_before_the_first_reset_is_refused():
 
 def test_a_short_soak_counts_no_nan_and_no_accepted_bad_action():
     """The soak's must-be-zero counts are zero on a short run, and it did offer bad actions (and episodes ended)."""
-    from usv_gym.soak import MUST_BE_ZERO, soak
+    from benchmarks.soak import MUST_BE_ZERO, soak
 
     result = soak(120, num_envs=4, refuse_every=11)
     assert all(result[k] == 0 for k in MUST_BE_ZERO), result

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usv_gym.bench import limit_kernel
+from benchmarks.throughput import limit_kernel
 from usv_gym.disturbances import DisturbanceState, PaperDisturbance, fill_state
 from usv_gym.dynamics import rk4_period
 from usv_gym.scenarios import get_scenario

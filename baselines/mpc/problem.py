@@ -1,0 +1,186 @@
+"""The NMPC's problem: its parameters (:class:`NMPCParams`) and the multiple-shooting NLP over the
+horizon (:class:`Problem`), built once per controller from the scenario's model and solved by
+IPOPT (:mod:`baselines.mpc.policy`) or by the real-time iteration (:mod:`baselines.mpc.rti`), the
+one formulation both use.  The formulation is described in :mod:`baselines.mpc.policy`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from baselines.mpc import plant as cp
+from usv_gym import _validate as _v
+
+__all__ = ["NMPCParams", "SLACK_TOL"]
+
+#: A plan whose largest band slack exceeds this leaves the tightened band.
+SLACK_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class NMPCParams:
+    """Horizon, weights, constraint handling and solver settings of :class:`NMPC`.
+
+    The defaults hold the paper's scenario, its degraded variants and the lab ship under the true
+    model (the oracle); the period is rounded to a whole number of env periods.
+    """
+
+    horizon: int = 30  # shooting intervals
+    period: float = 0.1  # s, MPC period = shooting interval; the input is held over it
+    substeps: int = 2  # RK4 steps per interval in the prediction model
+    q_position: float = 1.0  # weight of (e_i / w_i)^2, i = 1, 2
+    # Weight of (e_3 / w_3)^2.  Zero by default: where the heading band is asymmetric (the paper's
+    # is (-3.2, 0.05) rad once it has shrunk) e_3 = 0 lies on the band's edge, and an
+    # underactuated hull that must follow the path cannot hold its heading at ψ_d anyway; a pull
+    # towards it drives the heading onto the bound.  The band constraint alone keeps e_3 inside.
+    q_heading: float = 0.0
+    q_course: float = 0.0  # weight of the heading's misalignment with χ_d, the reference's course
+    reverse: bool = True  # the course term is (1 - cos 2(ψ - χ_d))/2: going astern is as good
+    q_terminal: float = 5.0  # extra factor on the last node's tracking terms
+    r_effort: float = 1e-3  # weight of (τ / τ_cap)^2
+    r_rate: float = 1e-2  # weight of (Δτ / τ_cap)^2
+    slack_l1: float = 1e3  # exact penalty on the band slack
+    slack_l2: float = 1e2
+    tighten: float = 0.05  # δ: the predicted margin (as the env reports it) is kept at or above δ
+    observer_time_constant: float = 0.5  # s, T_obs (honest variant)
+    max_iter: int = 300  # IPOPT iterations; a cold start from a hard state may need a few hundred
+    max_cpu_time: float = 5.0  # s of CPU time; IPOPT stops there and the solve counts as failed
+    # (IPOPT iterations, CPU s) of a solve started while the last plan left the tightened band, or
+    # None: the full budget.  Such a minimum-violation problem often does not converge, so a short
+    # budget saves time where no input can keep the band (the feasibility tool uses one after a
+    # certificate); it is off by default because where recovery is possible the short solves can
+    # keep failing, and a controller that applies its shifted plan over and over never recovers.
+    violated_budget: tuple[int, float] | None = None
+    tol: float = 1e-6
+    # "ipopt": every call solved to convergence.  "rti": the real-time iteration of
+    # baselines.mpc.rti, one Gauss-Newton SQP step per call from the shifted last solution, with a
+    # merit line search (the first call of an episode still solved by IPOPT); a few ms instead of
+    # tens, the plan one step behind the exact optimum.
+    solver: str = "ipopt"
+    rti_damping: float = 0.1  # Levenberg-Marquardt term of the RTI's QP (its inputs scaled by the cap)
+    # The RTI's SQP iterations per call at most: another is taken while the last step was
+    # shortened by the line search or left a shooting gap (the linearisation's error over the
+    # step) above rti_gap_tol.
+    rti_max_iter: int = 3
+    rti_gap_tol: float = 0.05
+    # A call whose steps fail, or leave a gap above this after rti_max_iter, is solved by IPOPT
+    # from the shifted last solution (the plan has moved where the linearisation is not to be
+    # trusted); math.inf: never, the shifted plan is applied where a step fails.
+    rti_rescue_gap: float = 0.2
+    # The RTI's linearisation compiled to C by the system's compiler at first use (about a minute
+    # for the default horizon, then cached; see baselines.mpc.rti.compiled), else interpreted.
+    rti_codegen: bool = True
+
+    def __post_init__(self) -> None:
+        o = "NMPCParams"
+        for n in ("horizon", "substeps", "max_iter", "rti_max_iter"):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{o}.{n} must be an int >= 1, got {v!r}")
+        for n in ("period", "observer_time_constant", "max_cpu_time", "tol", "slack_l1"):
+            _v.positive(o, n, getattr(self, n))
+        if self.solver not in ("ipopt", "rti"):
+            raise ValueError(f"{o}.solver must be 'ipopt' or 'rti', got {self.solver!r}")
+        _v.positive(o, "rti_damping", self.rti_damping, allow_zero=True)
+        if not isinstance(self.rti_codegen, bool):
+            raise ValueError(f"{o}.rti_codegen must be a bool, got {self.rti_codegen!r}")
+        for n in ("rti_gap_tol", "rti_rescue_gap"):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) or v <= 0:
+                raise ValueError(f"{o}.{n} must be a number > 0 (math.inf allowed), got {v!r}")
+        for n in ("q_position", "q_heading", "q_course", "q_terminal", "r_effort", "r_rate", "slack_l2"):
+            _v.positive(o, n, getattr(self, n), allow_zero=True)
+        vb = self.violated_budget
+        if vb is not None and not (
+            isinstance(vb, tuple) and len(vb) == 2 and isinstance(vb[0], int) and not isinstance(vb[0], bool)
+            and vb[0] >= 1 and isinstance(vb[1], (int, float)) and vb[1] > 0
+        ):  # fmt: skip
+            raise ValueError(f"{o}.violated_budget must be (iterations >= 1, CPU seconds > 0) or None, got {vb!r}")
+        t = _v.finite(o, "tighten", self.tighten)
+        if not 0.0 <= t < 1.0:
+            raise ValueError(f"{o}.tighten must be in [0, 1), got {self.tighten!r}")
+
+
+class Problem:
+    """The multiple-shooting NLP for one (interval, substeps, horizon) and its solver."""
+
+    def __init__(self, h: float, p: NMPCParams) -> None:
+        N, ns = p.horizon, p.substeps
+        self.N, self.ns, self.nt = N, ns, 2 * ns + 1
+        self.F = F = cp.period_function(h, ns, sampled=True)
+        U = ca.SX.sym("U", 2, N)
+        X = ca.SX.sym("X", 6, N)  # nodes 1..N
+        S = ca.SX.sym("S", 3, N)
+        x0 = ca.SX.sym("x0", 6)
+        P = ca.SX.sym("P", 19)
+        REF = ca.SX.sym("REF", 3, N)
+        CHI = ca.SX.sym("CHI", 1, N)
+        LOW = ca.SX.sym("LOW", 3, N)
+        UP = ca.SX.sym("UP", 3, N)
+        TW = ca.SX.sym("TW", 3, self.nt * N)
+        u_prev = ca.SX.sym("u_prev", 2)
+        cap = ca.SX.sym("cap", 2)
+        J = 0
+        g = []
+        x, u_last = x0, u_prev
+        q = ca.vertcat(p.q_position, p.q_position, p.q_heading)
+        for k in range(N):
+            xn = F(x, U[:, k], P, TW[:, k * self.nt : (k + 1) * self.nt])
+            g.append(X[:, k] - xn)
+            e = X[:3, k] - REF[:, k]
+            w = 0.5 * (LOW[:, k] + UP[:, k])
+            # The env's margin, min(e + e_low, e_up - e) / w, kept at or above δ.
+            g.append((e + LOW[:, k]) / w - p.tighten + S[:, k])
+            g.append((UP[:, k] - e) / w - p.tighten + S[:, k])
+            wk = p.q_terminal if k == N - 1 else 1.0
+            dpsi = X[2, k] - CHI[0, k]
+            course = 0.5 * (1.0 - ca.cos(2.0 * dpsi)) if p.reverse else 1.0 - ca.cos(dpsi)
+            J += wk * (ca.sum1(q * (e / w) ** 2) + p.q_course * course)
+            J += p.r_effort * ca.sumsqr(U[:, k] / cap) + p.r_rate * ca.sumsqr((U[:, k] - u_last) / cap)
+            J += p.slack_l1 * ca.sum1(S[:, k]) + p.slack_l2 * ca.sumsqr(S[:, k])
+            x, u_last = X[:, k], U[:, k]
+        w_all = ca.vertcat(ca.vec(U), ca.vec(X), ca.vec(S))
+        par = ca.vertcat(x0, P, ca.vec(REF), ca.vec(CHI), ca.vec(LOW), ca.vec(UP), ca.vec(TW), u_prev, cap)
+        self.n_w, self.n_par = w_all.shape[0], par.shape[0]
+        # Per interval: 6 shooting equalities, then 6 band inequalities (lower and upper bound).
+        self.lbg = np.zeros(12 * N)
+        self.ubg = np.tile(np.r_[np.zeros(6), np.full(6, np.inf)], N)
+        nlp = {"x": w_all, "p": par, "f": J, "g": ca.vertcat(*g)}
+        self.nlp = nlp  # the symbolic problem, for solvers other than IPOPT (baselines.mpc.rti)
+        opts = {
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.max_iter": p.max_iter, "ipopt.max_cpu_time": p.max_cpu_time, "ipopt.tol": p.tol,
+            "ipopt.acceptable_tol": 1e-4, "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.mu_init": 1e-3,
+        }  # fmt: skip
+        self.solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        self.solver_violated = self.solver
+        if p.violated_budget is not None:
+            short = {**opts, "ipopt.max_iter": min(p.max_iter, p.violated_budget[0]),
+                     "ipopt.max_cpu_time": min(p.max_cpu_time, float(p.violated_budget[1]))}  # fmt: skip
+            self.solver_violated = ca.nlpsol("nmpc_violated", "ipopt", nlp, short)
+        # Variable bounds: the inputs by the actuator (filled per call), the states free, s >= 0.
+        self.lbx = np.concatenate([np.full(2 * N, -np.inf), np.full(6 * N, -np.inf), np.zeros(3 * N)])
+        self.ubx = np.full(self.n_w, np.inf)
+
+    def pack(self, x0, P, ref, chi, low, up, tw, u_prev, cap) -> np.ndarray:
+        # Row k of each (N, 3) array is column k of its symbol: row-major ravel = casadi's vec.
+        return np.concatenate([x0, P, ref.ravel(), chi, low.ravel(), up.ravel(), tw.ravel(), u_prev, cap])
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        N = self.N
+        U = w[: 2 * N].reshape(N, 2)
+        X = w[2 * N : 8 * N].reshape(N, 6)
+        S = w[8 * N :].reshape(N, 3)
+        return U, X, S
+
+
+def shift_plan(prob: Problem, w: np.ndarray) -> np.ndarray:
+    """A primal vector moved one interval ahead (the last interval repeated)."""
+    U, X, S = prob.split(w)
+    return np.concatenate([np.vstack([a[1:], a[-1:]]).ravel() for a in (U, X, S)])
