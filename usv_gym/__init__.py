@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from usv_gym._numba_cache import NUMBA_CACHE_DIR  # first: before any kernel is decorated
+from usv_gym._cache import NUMBA_CACHE_DIR  # first: before any kernel is decorated
 from usv_gym.bounds import PAPER_BOUNDS, PerformanceBounds
 from usv_gym.core import OBS_LAYOUT, ControllerInput, RewardWeights
 from usv_gym.disturbances import (
