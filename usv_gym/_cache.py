@@ -17,6 +17,10 @@ another user can write to would let them run code in this process.  A refused di
 replaced by a fresh private temporary directory (``tempfile.mkdtemp``, removed at exit) with a
 :class:`UnsafeCacheDirWarning`.
 
+The MPC's compiled libraries (``baselines.nmpc_rt.compiled``) are kept in a directory checked the
+same way, each with its SHA-256 recorded beside it at build time (:func:`record_sha256`) and
+checked before it is loaded (:func:`verify_sha256`).
+
 A ``NUMBA_CACHE_DIR`` set by the user is used as it is, unkeyed and unchecked: its staleness and
 who can write to it are then the user's to manage.
 """
@@ -24,6 +28,7 @@ who can write to it are then the user's to manage.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import os
 import re
@@ -41,7 +46,8 @@ import numpy
 
 __all__ = [
     "KERNEL_MODULES", "NUMBA_CACHE_DIR", "UnsafeCacheDir", "UnsafeCacheDirWarning", "cache_root",
-    "check_private_file", "fallback_dir", "file_sha256", "kernel_key", "private_dir", "usable_dir",
+    "check_private_file", "fallback_dir", "file_sha256", "kernel_key", "private_dir", "record_sha256",
+    "sha256_record", "usable_dir", "verify_sha256",
 ]  # fmt: skip
 
 #: The modules whose source the key hashes: every module of ``usv_gym`` and ``baselines`` that
@@ -147,7 +153,10 @@ def private_dir(path: str | os.PathLike, base: str | os.PathLike | None = None) 
 
 
 def fallback_dir(refused: BaseException | str, stacklevel: int = 2) -> Path:
-    """A new private temporary directory (removed at exit), with a warning saying what was refused.
+    """A private temporary directory (removed at exit), with a warning saying what was refused.
+
+    The same refusal again in this process gives the same directory and no new warning, so that
+    what was cached there is found again.
 
     Parameters
     ----------
@@ -156,11 +165,22 @@ def fallback_dir(refused: BaseException | str, stacklevel: int = 2) -> Path:
     stacklevel
         As for :func:`warnings.warn`.
     """
+    tmp = _FALLBACKS.get(str(refused))
+    if tmp is not None:
+        try:
+            if _check(os.lstat(tmp), want_dir=True) is None:
+                return tmp
+        except OSError:
+            pass  # removed meanwhile: a new one
     tmp = Path(tempfile.mkdtemp(prefix="usv-gym-cache-"))  # 0700, unpredictable name
     atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+    _FALLBACKS[str(refused)] = tmp
     warnings.warn(f"usv-gym: cache directory refused: {refused}; using the private temporary directory "
                   f"{tmp} instead (removed at exit)", UnsafeCacheDirWarning, stacklevel=stacklevel + 1)  # fmt: skip
     return tmp
+
+
+_FALLBACKS: dict[str, Path] = {}
 
 
 def usable_dir(path: str | os.PathLike, base: str | os.PathLike | None = None) -> Path:
@@ -188,6 +208,51 @@ def file_sha256(path: str | os.PathLike) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def sha256_record(path: str | os.PathLike) -> Path:
+    """Where the SHA-256 of the file at ``path`` is recorded: ``<path>.sha256`` beside it."""
+    return Path(f"{os.fspath(path)}.sha256")
+
+
+def record_sha256(path: str | os.PathLike) -> Path:
+    """Record the SHA-256 of the file at ``path`` in :func:`sha256_record` (written whole, then
+    renamed into place, so a reader never sees half of it).
+
+    Returns
+    -------
+    Path
+        The record.
+    """
+    record = sha256_record(path)
+    fd, tmp = tempfile.mkstemp(dir=record.parent, prefix=f".{record.name}.")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(file_sha256(path) + "\n")
+        os.replace(tmp, record)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return record
+
+
+def verify_sha256(path: str | os.PathLike) -> str | None:
+    """Why the file at ``path`` may not be loaded, or None when it may: it and its record (see
+    :func:`record_sha256`) must pass :func:`check_private_file`, and its SHA-256 equal the record."""
+    record = sha256_record(path)
+    for p in (path, record):
+        why = check_private_file(p)
+        if why:
+            return f"{p}: {why}"
+    try:
+        want = Path(record).read_text().strip()
+        got = file_sha256(path)
+    except OSError as exc:
+        return f"{path}: it cannot be read ({exc.strerror or exc})"
+    if got != want:
+        return f"{path}: its SHA-256 {got[:16]}… is not the {want[:16]}… recorded when it was built"
+    return None
 
 
 def cache_root(environ: MutableMapping[str, str] | None = None) -> tuple[Path, Path] | None:
