@@ -147,11 +147,16 @@ _CFLAGS = ("-O1", "-fPIC", "-shared")
 
 def cache_dir() -> Path:
     """Where compiled CasADi functions are kept: ``$USV_GYM_CACHE``, else ``$XDG_CACHE_HOME/usv-gym``
-    (``~/.cache/usv-gym``)."""
+    (``~/.cache/usv-gym``; :func:`usv_gym._cache.cache_root`, beside numba's cache)."""
+    from usv_gym._cache import cache_root
+
     env = os.environ.get("USV_GYM_CACHE")
     if env:
         return Path(env)
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "usv-gym"
+    root = cache_root()
+    if root is None:
+        raise RuntimeError("no home directory to keep compiled functions in")
+    return root[0]
 
 
 def compiled(f: ca.Function, cache: Path | None = None) -> ca.Function:
@@ -163,7 +168,16 @@ def compiled(f: ca.Function, cache: Path | None = None) -> ca.Function:
     the default horizon takes about a minute) and any change of the problem compiles anew.  The
     compiled function performs the same operations as CasADi's own virtual machine, so it gives
     the same numbers (tested).
+
+    Loading a library runs its code in this process, so the directory must be private to the
+    user (created 0700; a symbolic link, another user's or a group- or world-writable directory is
+    refused for a private temporary one, with a warning: :func:`usv_gym._cache.private_dir`), and
+    a library is loaded only if it and the SHA-256 recorded beside it when it was built
+    (``<library>.sha256``) pass the same checks and the hash matches; otherwise it is compiled
+    anew, with a warning, and never loaded.
     """
+    from usv_gym._cache import UnsafeCacheDir, fallback_dir, private_dir, record_sha256, sha256_record, verify_sha256
+
     cc = shutil.which(os.environ.get("CC", "gcc"))
     if cc is None:
         warnings.warn(f"{f.name()}: no C compiler found; CasADi's interpreter is used", RuntimeWarning, stacklevel=2)
@@ -173,16 +187,26 @@ def compiled(f: ca.Function, cache: Path | None = None) -> ca.Function:
     gen.add(f)
     src = gen.dump()
     key = hashlib.sha256("\n".join([src, ca.__version__, *_CFLAGS]).encode()).hexdigest()[:20]
-    root = cache_dir() if cache is None else Path(cache)
+    try:
+        root = private_dir(cache_dir() if cache is None else Path(cache))
+    except (UnsafeCacheDir, RuntimeError) as exc:  # RuntimeError: no home directory
+        root = fallback_dir(exc)
     lib = root / f"{name}_{key}.so"
     try:
-        if not lib.exists():
-            root.mkdir(parents=True, exist_ok=True)
+        why = verify_sha256(lib)
+        if why is not None:
+            if os.path.lexists(lib):
+                warnings.warn(f"{name}: {why}; not loaded, compiled anew", RuntimeWarning, stacklevel=2)
             with tempfile.TemporaryDirectory(dir=root) as tmp:
                 c, so = Path(tmp) / f"{name}.c", Path(tmp) / f"{name}.so"
                 c.write_text(src)
                 subprocess.run([cc, *_CFLAGS, str(c), "-o", str(so)], check=True, capture_output=True)
+                # a process reading between the two renames sees a mismatch and compiles again
+                os.replace(record_sha256(so), sha256_record(lib))
                 os.replace(so, lib)  # atomic: a process compiling the same function at once is harmless
+            why = verify_sha256(lib)
+            if why is not None:
+                raise OSError(why)
         return ca.external(name, str(lib))
     except (OSError, subprocess.CalledProcessError, RuntimeError) as exc:
         warnings.warn(f"{name}: compiling failed ({exc}); CasADi's interpreter is used", RuntimeWarning, stacklevel=2)
