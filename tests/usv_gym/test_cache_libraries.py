@@ -139,3 +139,12 @@ def test_an_unsafe_library_directory_is_refused_for_a_private_one(tmp_path, load
         nmpc_rt.compiled(_tiny(2.0), cache=bad)
     assert not again and [p for p, _ in loads] == [lib, lib]
     shutil.rmtree(lib.parent)
+
+
+def test_the_default_library_directory_is_the_private_per_user_one(tmp_path, monkeypatch):
+    """Without ``cache`` or ``USV_GYM_CACHE``: ``$XDG_CACHE_HOME/usv-gym``, made 0700, beside numba's."""
+    monkeypatch.delenv("USV_GYM_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert float(nmpc_rt.compiled(_tiny(2.0))(3.0)) == 6.0
+    lib = _library(tmp_path / "usv-gym")
+    assert _cache.verify_sha256(lib) is None and (lib.parent.stat().st_mode & 0o777) == 0o700
