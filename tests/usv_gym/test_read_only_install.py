@@ -77,7 +77,7 @@ def _probe(pkg, env):
 
 
 @pytest.mark.skipif(not hasattr(os, "setuid"), reason="POSIX permissions")
-def test_a_read_only_install_caches_its_kernels_in_the_users_cache_directory(read_only_install):
+def test_a_read_only_install_caches_its_kernels_in_a_writable_directory(read_only_install):
     """With the package directory and HOME read-only but ``XDG_CACHE_HOME`` writable, the first
     process compiles into ``$XDG_CACHE_HOME/usv-gym/numba/<key>`` (mode 0700) and the second loads
     from it (a cache hit, no compilation)."""
