@@ -45,9 +45,9 @@ import numba  # its version is part of the key; the package imports it next anyw
 import numpy
 
 __all__ = [
-    "KERNEL_MODULES", "NUMBA_CACHE_DIR", "UnsafeCacheDir", "UnsafeCacheDirWarning", "cache_root",
-    "check_private_file", "fallback_dir", "file_sha256", "kernel_key", "private_dir", "record_sha256",
-    "sha256_record", "usable_dir", "verify_sha256",
+    "KEEP_KEYS", "KERNEL_MODULES", "NUMBA_CACHE_DIR", "UnsafeCacheDir", "UnsafeCacheDirWarning",
+    "cache_root", "check_private_file", "fallback_dir", "file_sha256", "kernel_key", "numba_cache_dir",
+    "private_dir", "prune", "record_sha256", "sha256_record", "usable_dir", "verify_sha256",
 ]  # fmt: skip
 
 #: The modules whose source the key hashes: every module of ``usv_gym`` and ``baselines`` that
@@ -127,6 +127,8 @@ def private_dir(path: str | os.PathLike, base: str | os.PathLike | None = None) 
     ------
     UnsafeCacheDir
         When a component cannot be created or fails a check; the message names it and says why.
+    ValueError
+        When ``path`` is not below ``base``.
     """
     path = Path(os.path.abspath(path))
     base = path.parent if base is None else Path(os.path.abspath(base))
