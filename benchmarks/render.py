@@ -1,6 +1,6 @@
 """Rendering rate: frames per second of ``rgb_array`` rendering with MBC driving a scenario.
 
-    python -m benchmarks.render [--scenario paper] [--frames 200] [--repeats 5] [--save frame.png]
+python -m benchmarks.render [--scenario paper] [--frames 200] [--repeats 5] [--save frame.png]
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--save", default=None, help="write the last frame to this PNG file")
     args = p.parse_args(argv)
-
 
     rates = []
     frame = None

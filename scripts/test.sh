@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
-# Set up (idempotent) and run the whole test suite: lint, then pytest with doctests.
+# Set up (idempotent) and run the whole test suite: lint, format, the import layers, then pytest
+# with doctests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 . .venv/bin/activate
-ruff check usv_gym baselines agents tests
+ruff check usv_gym baselines agents tests benchmarks
+ruff format --check usv_gym baselines agents tests benchmarks
+lint-imports  # the layers of pyproject.toml: agents > baselines > usv_gym, and agents/ by life cycle
 python -m pytest --doctest-modules usv_gym baselines agents tests "$@"

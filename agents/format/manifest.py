@@ -297,6 +297,7 @@ def space_from_json(r: _Reader, field: str) -> spaces.Box:
         r.fail(field, "has low > high")
     return spaces.Box(arrays[0], arrays[1], tuple(shape), np.float32)
 
+
 # -- augmentations: the common shape of a record ----------------------------------------------------
 def _record(value: Any, where: str, r: _Reader | None = None) -> dict[str, Any]:
     """``value`` as an augmentation record (a JSON object with a string ``kind``); its own fields

@@ -119,8 +119,10 @@ def load_agent(path: str | Path, venv: VecEnv, *, training: bool = False, trust:
     files you made yourself (``trust=True`` here says where).
     """
     if trust:
-        raise ValueError("trusted Stable-Baselines3 files (pickles) load with agents.training.sb3_files."
-                         "load_sb3_agent(path, venv), only for files you made yourself")
+        raise ValueError(
+            "trusted Stable-Baselines3 files (pickles) load with agents.training.sb3_files."
+            "load_sb3_agent(path, venv), only for files you made yourself"
+        )
     path = Path(path)
     m = read_manifest(path)
     augmentations = augmentations_of(path, m)

@@ -301,8 +301,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume is not None:
         run_file = args.resume / RUN_FILE
         if not run_file.exists():
-            raise SystemExit(f"--resume {args.resume}: no {RUN_FILE} there (not a directory written by "
-                             "agents.training.train)")
+            raise SystemExit(
+                f"--resume {args.resume}: no {RUN_FILE} there (not a directory written by agents.training.train)"
+            )
         run = _read_run(run_file)
         algo, env_id, seed = run["algo"], run["env_id"], run["seed"]
         for flag, given, saved in (("--algo", args.algo, algo), ("--env", args.env, env_id)):
