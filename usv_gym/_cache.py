@@ -386,7 +386,8 @@ def _install(d: str) -> None:
     again by its compiler whenever a ``NUMBA_`` variable changed) and its loaded configuration."""
     os.environ["NUMBA_CACHE_DIR"] = d
     os.environ[_MARK] = d
-    numba.config.CACHE_DIR = d
+    # numba.config sets its options in a function (through globals()), so mypy sees no CACHE_DIR.
+    numba.config.CACHE_DIR = d  # type: ignore[attr-defined]
 
 
 def _configure() -> str:

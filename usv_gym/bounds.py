@@ -99,9 +99,13 @@ class PerformanceBounds:
     def scaled(self, factor: float) -> PerformanceBounds:
         """Every magnitude multiplied by ``factor`` (rates unchanged)."""
         f = _v.positive("PerformanceBounds.scaled", "factor", factor)
+
+        def times(v: tuple[float, float, float]) -> tuple[float, float, float]:
+            a, b, c = v
+            return (f * a, f * b, f * c)
+
         return PerformanceBounds(
-            up0=tuple(f * x for x in self.up0), up_inf=tuple(f * x for x in self.up_inf),
-            low0=tuple(f * x for x in self.low0), low_inf=tuple(f * x for x in self.low_inf),
+            up0=times(self.up0), up_inf=times(self.up_inf), low0=times(self.low0), low_inf=times(self.low_inf),
             rate_up=self.rate_up, rate_low=self.rate_low,
         )  # fmt: skip
 
@@ -149,8 +153,8 @@ def barrier_partials(e: np.ndarray, b: BoundValues) -> BarrierPartials:
     derivatives are ``ṗ = p_e ė + p_t`` and ``l̇ = l_e ė + l_t``."""
     e = np.ascontiguousarray(e, dtype=float)
     out = np.empty((7,) + e.shape)
-    args = [np.ascontiguousarray(np.broadcast_to(x, e.shape), dtype=float) for x in b]
-    K.barrier_batch(e, *args, out)
+    low, up, dlow, dup, ddlow, ddup = (np.ascontiguousarray(np.broadcast_to(x, e.shape), dtype=float) for x in b)
+    K.barrier_batch(e, low, up, dlow, dup, ddlow, ddup, out)
     return BarrierPartials(*out)
 
 

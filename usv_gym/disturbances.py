@@ -103,9 +103,9 @@ class DisturbanceState:
         due = self.draws_due(h)
         for i in np.flatnonzero(due):
             draws[i] = rngs[i].normal(0.0, 1.0, 3)
-        for i in range(len(rngs)):
-            gm_advance(i, h, self.gm_T, self.gm_sigma_w, self.gm_wmax, self.gm_b, self.gm_w,
-                       self.gm_hold, self.gm_elapsed, draws[i])  # fmt: skip
+        for j in range(len(rngs)):
+            gm_advance(j, h, self.gm_T, self.gm_sigma_w, self.gm_wmax, self.gm_b, self.gm_w,
+                       self.gm_hold, self.gm_elapsed, draws[j])  # fmt: skip
 
     def force(self, t: np.ndarray, t_k: np.ndarray) -> np.ndarray:
         """``τ_w`` at times ``t`` (N,) for periods starting at ``t_k`` (N,), shape (N, 3)."""

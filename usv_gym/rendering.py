@@ -14,6 +14,8 @@ Imported only when an env renders.
 
 from __future__ import annotations
 
+from typing import Any, Literal, cast
+
 import numpy as np
 
 from usv_gym.scenarios import Scenario
@@ -28,6 +30,8 @@ _CORNERS = {
     "lower right": (0.62, 0.04, 0.36, 0.36),
 }
 VIOLATION_COLOR = "C3"
+
+_Corner = Literal["upper left", "upper right", "lower left", "lower right"]
 
 
 def hull_outline(x: float, y: float, psi: float, length: float) -> np.ndarray:
@@ -45,13 +49,14 @@ def inset_corner(points: np.ndarray, xlim: tuple[float, float], ylim: tuple[floa
     how many it covers."""
     fx = (points[:, 0] - xlim[0]) / (xlim[1] - xlim[0])
     fy = (points[:, 1] - ylim[0]) / (ylim[1] - ylim[0])
-    best = None
+    best: tuple[str, int] | None = None
     for name, (x0, y0, w, h) in _CORNERS.items():
         # A little room around the rectangle, so a path running along its edge is not hidden either.
         m = 0.03
         inside = int(np.count_nonzero((fx > x0 - m) & (fx < x0 + w + m) & (fy > y0 - m) & (fy < y0 + h + m)))
         if best is None or inside < best[1]:
             best = (name, inside)
+    assert best is not None  # _CORNERS is not empty
     return best
 
 
@@ -223,7 +228,7 @@ class Renderer:
         self.ax_err[-1].set_xlabel("t (s)")
         self._animated = [self.trace, self.trace_viol, self.hull, *self.err_lines, *self.viol_spans, self.time_text,
                           self.inset]  # fmt: skip
-        self._background = None
+        self._background: tuple[tuple[int, int], Any] | None = None  # (canvas size, its saved pixels)
 
     # -- one frame ----------------------------------------------------------------------------------
     def _consume(self, history: list[dict]) -> None:
@@ -239,7 +244,7 @@ class Renderer:
         self.trace.set_data(eta[:, 0], eta[:, 1])
         masked = np.where(viol, eta[:, 1], np.nan)
         self.trace_viol.set_data(eta[:, 0], masked)
-        self.hull.set_xy(hull_outline(*eta[-1], L))
+        self.hull.set_xy(hull_outline(eta[-1, 0], eta[-1, 1], eta[-1, 2], L))
         self.time_text.set_text(f"t = {t[-1]:.2f} s")
         runs = _runs(t, viol, self.scenario.dt)
         verts = [[(a, 0.0), (a, 1.0), (c, 1.0), (c, 0.0)] for a, c in runs]
@@ -248,8 +253,8 @@ class Renderer:
             self.viol_spans[i].set_verts(verts)
         x, y = eta[-1, 0], eta[-1, 1]
         self.ins_trace.set_data(eta[:, 0], eta[:, 1])
-        self.ins_hull.set_xy(hull_outline(*eta[-1], L))
-        self.ins_ref.set_xy(hull_outline(*b.eta_d[n - 1], L))
+        self.ins_hull.set_xy(hull_outline(eta[-1, 0], eta[-1, 1], eta[-1, 2], L))
+        self.ins_ref.set_xy(hull_outline(b.eta_d[n - 1, 0], b.eta_d[n - 1, 1], b.eta_d[n - 1, 2], L))
         self.inset.set_xlim(x - self._w, x + self._w)
         self.inset.set_ylim(y - self._wy, y + self._wy)
 
@@ -261,7 +266,9 @@ class Renderer:
         self._consume(history)
         if self._buf.n == 0:
             return None
-        canvas = self.fig.canvas
+        # An Agg-based canvas (Agg, or an interactive backend that blits): it has copy_from_bbox,
+        # restore_region and buffer_rgba, which FigureCanvasBase does not declare.
+        canvas: Any = self.fig.canvas
         size = canvas.get_width_height()
         if self._background is None or self._background[0] != size:
             canvas.draw()  # the static part (animated artists are skipped)
@@ -280,5 +287,6 @@ class Renderer:
         self.plt.close(self.fig)
 
 
-def _opposite_vertical(corner: str) -> str:
-    return corner.replace("upper", "LOWER").replace("lower", "upper").replace("LOWER", "lower")
+def _opposite_vertical(corner: str) -> _Corner:
+    # A corner of _CORNERS goes to another of them.
+    return cast(_Corner, corner.replace("upper", "LOWER").replace("lower", "upper").replace("LOWER", "lower"))

@@ -32,7 +32,7 @@ class SafetyGymnasiumEnv(gym.Wrapper):
     Put it outermost: Gymnasium's own wrappers expect five-element steps.
     """
 
-    def step(self, action: Any):  # type: ignore[override]
+    def step(self, action: Any):
         obs, reward, terminated, truncated, info = self.env.step(action)
         return obs, reward, float(info["cost"]), terminated, truncated, info
 
@@ -41,7 +41,7 @@ class SafetyGymnasiumVectorEnv(gym.vector.VectorWrapper):
     """A Gymnasium vector env of ``UnderactuatedUSV-v0`` (the native one, or Sync/Async) with
     Safety-Gymnasium's step; ``cost`` is an array of shape ``(num_envs,)``."""
 
-    def step(self, actions: Any):  # type: ignore[override]
+    def step(self, actions: Any):
         obs, reward, terminated, truncated, info = self.env.step(actions)
         cost = np.asarray(info["cost"], dtype=np.float64).reshape(self.num_envs)
         return obs, reward, cost, terminated, truncated, info

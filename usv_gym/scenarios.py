@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -264,7 +266,12 @@ def stressed(base: Scenario, kind: str) -> Scenario:
     name = f"{base.name}-{kind}"
     if kind == "saturated":
         cap = np.asarray(base.actuator.limit if base.actuator.limit is not None else (300.0, 300.0))
-        limit = (100.0, 50.0) if base.actuator.limit is None else tuple(float(x) for x in 0.5 * cap)
+        # Actuator.limit holds two entries (validated), so half of it does too.
+        limit = (
+            (100.0, 50.0)
+            if base.actuator.limit is None
+            else cast("tuple[float, float]", tuple(float(x) for x in 0.5 * cap))
+        )
         return base.replace(name=name, actuator=Actuator(scale=base.actuator.scale, limit=limit))
     if kind == "noisy":
         noise = SensorNoise(eta_std=(0.01 * ell, 0.01 * ell, 0.005), nu_std=(0.02 * ell, 0.02 * ell, 0.01))
@@ -279,7 +286,7 @@ def stressed(base: Scenario, kind: str) -> Scenario:
     )
 
 
-SCENARIOS = {
+SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "paper": _paper,
     "paper-limited": _paper_limited,
     "cybership-lab": _lab,
@@ -287,7 +294,8 @@ SCENARIOS = {
     "station-keeping-lab": _station_lab,
 }
 for _kind in STRESS_KINDS:
-    SCENARIOS[f"paper-{_kind}"] = lambda k=_kind: stressed(_paper(), k)
+    # mypy cannot infer a lambda whose parameter has a default (the default binds this _kind).
+    SCENARIOS[f"paper-{_kind}"] = lambda k=_kind: stressed(_paper(), k)  # type: ignore[misc]
 
 
 def get_scenario(name: str | Scenario = "paper", **overrides) -> Scenario:
