@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -94,7 +95,7 @@ def rollout(
                    max_episode_steps=steps, **rest)  # fmt: skip
     ctrl = controller_cls(env, **(controller_kwargs or {}))
     obs, info = env.reset(seed=seed)
-    rec = {
+    rec: dict[str, list[Any]] = {
         k: [] for k in ("t", "eta", "nu", "error", "tau", "cmd", "margin", "violation", "low", "up", "eta_d", "edge")
     }
     bar = None

@@ -73,7 +73,9 @@ def compiled(f: ca.Function, cache: Path | None = None) -> ca.Function:
     gen = ca.CodeGenerator(f"{name}.c")
     gen.add(f)
     src = gen.dump()
-    key = hashlib.sha256("\n".join([src, ca.__version__, *_CFLAGS]).encode()).hexdigest()[:20]
+    # casadi/__init__.pyi omits __version__, which casadi/__init__.py sets.
+    version: str = ca.__version__  # type: ignore[attr-defined]
+    key = hashlib.sha256("\n".join([src, version, *_CFLAGS]).encode()).hexdigest()[:20]
     try:
         root = private_dir(cache_dir() if cache is None else Path(cache))
     except (UnsafeCacheDir, RuntimeError) as exc:  # RuntimeError: no home directory

@@ -60,6 +60,7 @@ import math
 import os
 import sys
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -144,10 +145,13 @@ class _Buffered:
         self.buf, self._eval = f.buffer()
         self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        # casadi's stub asks for a size argument its wrapper does not need (its docstring: "Pass a
+        # memoryview of a numpy array: set_arg(0, memoryview(a))"), and numpy's stub makes ndarray a
+        # Buffer only on Python >= 3.12, though it has the buffer protocol on every version.
         for i, a in enumerate(self.args):
-            self.buf.set_arg(i, memoryview(a))
+            self.buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for i, r in enumerate(self.res):
-            self.buf.set_res(i, memoryview(r))
+            self.buf.set_res(i, memoryview(r))  # type: ignore[call-arg, arg-type]
 
     def __call__(self) -> int:
         self._eval()
@@ -169,6 +173,7 @@ class _Block:
         rr, cc = rpos[r[keep]], cpos[c[keep]]
         self.shape = (rows.size, cols.size)
         self.dense = dense
+        self.A: Any  # a dense ndarray, or a scipy CSR matrix (scipy has no stubs)
         if dense:
             self.A = np.zeros(self.shape)
             self.flat = rr * cols.size + cc
@@ -270,7 +275,7 @@ class RTISolver:
         self._g = _Buffered(ca.Function("rti_g", [w, par], [g[eq.tolist()]]))
         self.nz, self.nc = Z_i.size, ineq.size
         self._Hc, self._A = np.empty((self.nz, self.nz)), np.empty((self.nc, self.nz))
-        self._qp_opts = {"printLevel": "none", "error_on_fail": False, "enableRegularisation": True}
+        self._qp_opts: dict[str, Any] = {"printLevel": "none", "error_on_fail": False, "enableRegularisation": True}
         if max_qp_iter is not None:
             self._qp_opts["nWSR"] = int(max_qp_iter)
         self._new_qp()
