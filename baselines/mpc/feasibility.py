@@ -183,6 +183,7 @@ class _OracleRun:
         self.obs = self.env.unwrapped.engine.obs[0]
         self.pol = NMPC(self.env, params, oracle=True)
         self.horizon = scenario.horizon_steps
+        self.first: float | None  # the first violation's time, once there is one
         self.steps, self.outside, self.first, self.min_margin = 0, 0, None, math.inf
         self.taus: list[np.ndarray] = []
         self.budget_from: float | None = None
@@ -275,6 +276,8 @@ def certificate(scenario: Scenario, seed: int, window: float, *, guesses: Sequen
     U = ca.SX.sym("U", 2, K)
     X = ca.SX.sym("X", 6, K)
     S = ca.SX.sym("S", 3, K)
+    J: ca.SX | int
+    x: ca.SX | ca.DM
     g, J, x = [], 0, ca.DM(x0)
     for k in range(K):
         g.append(X[:, k] - F(x, U[:, k], P, ca.DM(tw[k].T)))
@@ -283,7 +286,7 @@ def certificate(scenario: Scenario, seed: int, window: float, *, guesses: Sequen
         g.append((b.up[k] - e) / w_half[k] + S[:, k])
         J += ca.sum1(S[:, k]) + ca.sumsqr(S[:, k])  # zero exactly when the window is feasible
         x = X[:, k]
-    nlp = {"x": ca.vertcat(ca.vec(U), ca.vec(X), ca.vec(S)), "f": J, "g": ca.vertcat(*g)}
+    nlp: dict[str, Any] = {"x": ca.vertcat(ca.vec(U), ca.vec(X), ca.vec(S)), "f": J, "g": ca.vertcat(*g)}
     solver = ca.nlpsol("certificate", "ipopt", nlp, {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                                                      "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8,
                                                      "ipopt.mu_strategy": "adaptive"})  # fmt: skip
@@ -333,7 +336,7 @@ def assess(scenario: Scenario | str, seeds: Sequence[int], *, params: NMPCParams
            progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """All evidence and the verdict for one scenario over ``seeds``."""
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    per_seed = []
+    per_seed: list[dict[str, Any]] = []
     for seed in seeds:
         t0 = time.perf_counter()
         needs = steady_needs(sc, seed, t_from=min(10.0, sc.horizon))

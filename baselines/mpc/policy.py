@@ -69,7 +69,9 @@ class _Privileged:
 
     def __init__(self, engine: Any, index: int, rng: Any) -> None:
         self.engine, self.j, self.rng = engine, index, rng
-        self.b = self.w = None
+        # The Gauss-Markov state per period, from record() on.
+        self.b: np.ndarray | None = None
+        self.w: np.ndarray | None = None
         self.scratch = DisturbanceState.zeros(1)
 
     def state(self) -> np.ndarray:
@@ -100,6 +102,7 @@ class _Privileged:
 
     def force(self, t: float, out: np.ndarray) -> None:
         """The true ``τ_w(t)`` into ``out`` (3,), for ``t`` at or after the recording's start."""
+        assert self.b is not None and self.w is not None, "record() comes first"
         k = min(max(int(math.floor(t / self.dt + 1e-9)) - self.k0, 0), self.b.shape[0] - 1)
         sc = self.scratch
         sc.gm_b[0] = self.b[k]
@@ -257,6 +260,7 @@ class NMPC:
         chi = ref[:, 2] + np.angle(np.exp(1j * (chi - ref[:, 2])))  # nearest to ψ_d, no 2π jumps
         offsets = cp.stage_offsets(h, prob.ns)
         if self.oracle:
+            assert self._truth is not None  # set when oracle
             truth = self._truth[i]
             tw = np.empty((N * nt, 3))
             for k in range(N):
@@ -319,6 +323,7 @@ class NMPC:
         self.status_log.append(status)
         self.n_solves += 1
         if ok:
+            assert w is not None  # ok only with a solution
             U, X, S = prob.split(w)
             # IPOPT may sit a hair outside a bound (its bound relaxation): the actuator's word is final.
             self.plan[i] = np.clip(U, -self.cap[i], self.cap[i])
@@ -327,9 +332,9 @@ class NMPC:
             self.slack[i] = float(S.max())
             # Warm start of the next solve: the primal solution shifted by one interval (last
             # repeated) and the multipliers as they are (the real-time iteration keeps none).
-            self.warm[i] = {"x0": shift_plan(prob, w)}
+            self.warm[i] = nxt = {"x0": shift_plan(prob, w)}
             if sol is not None:
-                self.warm[i].update(lam_x0=np.asarray(sol["lam_x"]).ravel(), lam_g0=np.asarray(sol["lam_g"]).ravel())
+                nxt.update(lam_x0=np.asarray(sol["lam_x"]).ravel(), lam_g0=np.asarray(sol["lam_g"]).ravel())
         else:
             self.n_fallbacks += 1
             self.fallback[i] = True
@@ -354,15 +359,17 @@ class NMPC:
         if start.any():
             self.reset(start)
             if self.oracle:  # the true disturbance of the new episode, to its end and a horizon more
-                for i in np.flatnonzero(start):
-                    s = scenarios[i]
-                    self._truth[i].record(s.horizon_steps + self.params.horizon * int(self.hold[i]) + 1)
+                assert self._truth is not None  # set when oracle
+                for j in np.flatnonzero(start):
+                    s = scenarios[j]
+                    self._truth[j].record(s.horizon_steps + self.params.horizon * int(self.hold[j]) + 1)
         for i, s in enumerate(scenarios):
             if not self.oracle:
                 self.observer.update(i, ci, s)
             k = int(round(ci.t[i] / s.dt))
             if k % self.hold[i] == 0:
                 if self.oracle:
+                    assert self._truth is not None  # set when oracle
                     x0 = self._truth[i].state()
                 else:
                     x0 = np.concatenate([ci.eta[i], ci.nu[i]])

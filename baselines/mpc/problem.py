@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -124,7 +125,7 @@ class Problem:
         TW = ca.SX.sym("TW", 3, self.nt * N)
         u_prev = ca.SX.sym("u_prev", 2)
         cap = ca.SX.sym("cap", 2)
-        J = 0
+        J: ca.SX | int = 0
         g = []
         x, u_last = x0, u_prev
         q = ca.vertcat(p.q_position, p.q_position, p.q_heading)
@@ -149,9 +150,9 @@ class Problem:
         # Per interval: 6 shooting equalities, then 6 band inequalities (lower and upper bound).
         self.lbg = np.zeros(12 * N)
         self.ubg = np.tile(np.r_[np.zeros(6), np.full(6, np.inf)], N)
-        nlp = {"x": w_all, "p": par, "f": J, "g": ca.vertcat(*g)}
+        nlp: dict[str, Any] = {"x": w_all, "p": par, "f": J, "g": ca.vertcat(*g)}
         self.nlp = nlp  # the symbolic problem, for solvers other than IPOPT (baselines.mpc.rti)
-        opts = {
+        opts: dict[str, Any] = {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
             "ipopt.max_iter": p.max_iter, "ipopt.max_cpu_time": p.max_cpu_time, "ipopt.tol": p.tol,
             "ipopt.acceptable_tol": 1e-4, "ipopt.warm_start_init_point": "yes",
