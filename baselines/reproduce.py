@@ -12,6 +12,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,8 +43,11 @@ def plot_figures(trajs: dict[str, Trajectory], out: Path) -> list[Path]:
     # On the ellipse the three curves lie within millimetres of each other: the reference is drawn
     # as a wide light band underneath, the controllers as interleaved dashes and dots on top, and
     # an inset magnifies the transient where they part.
-    style = {"MBC": dict(ls=(0, (6, 3)), color="C3", lw=1.4), "ANNC": dict(ls=(3, (1.5, 4.5)), color="C0", lw=1.8)}
-    ref_style = dict(color="0.55", lw=5.0, alpha=0.45, solid_capstyle="round")
+    style: dict[str, dict[str, Any]] = {
+        "MBC": dict(ls=(0, (6, 3)), color="C3", lw=1.4),
+        "ANNC": dict(ls=(3, (1.5, 4.5)), color="C0", lw=1.8),
+    }
+    ref_style: dict[str, Any] = dict(color="0.55", lw=5.0, alpha=0.45, solid_capstyle="round")
     paths = []
     ref = next(iter(trajs.values()))
     # Figure 1: the path in the plane.
@@ -55,7 +59,7 @@ def plot_figures(trajs: dict[str, Trajectory], out: Path) -> list[Path]:
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal", adjustable="datalim")
     # The inset sits inside the ellipse, where no path runs; the legend below the axes.
-    ins = ax.inset_axes([0.2, 0.34, 0.6, 0.36])
+    ins = ax.inset_axes((0.2, 0.34, 0.6, 0.36))
     ins.plot(ref.eta_d[:, 0], ref.eta_d[:, 1], **ref_style)
     for name, tr in trajs.items():
         ins.plot(tr.eta[:, 0], tr.eta[:, 1], **style[name])
@@ -101,7 +105,7 @@ def plot_figures(trajs: dict[str, Trajectory], out: Path) -> list[Path]:
 
 def reproduce(out: Path, *, seed: int = 0, horizon: float | None = None, progress: bool = True) -> dict:
     out.mkdir(parents=True, exist_ok=True)
-    kw = {} if horizon is None else {"horizon": horizon}
+    kw: dict[str, Any] = {} if horizon is None else {"horizon": horizon}
     trajs: dict[str, Trajectory] = {}
     results: dict = {"scenario": "paper", "seed": seed, "t_steady_s": T_STEADY, "controllers": {}}
     for name, cls in (("MBC", MBC), ("ANNC", ANNC)):
