@@ -258,7 +258,7 @@ class Renderer:
         self.inset.set_xlim(x - self._w, x + self._w)
         self.inset.set_ylim(y - self._wy, y + self._wy)
 
-    def draw(self, history: list[dict], scenario: Scenario):
+    def draw(self, history: list[dict], scenario: Scenario) -> np.ndarray | None:
         """Render the episode in ``history`` (the env's list of infos, one per report): an
         ``(H, W, 3)`` uint8 frame, or ``None`` when drawing to a window."""
         if scenario is not self.scenario:

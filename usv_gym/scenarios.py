@@ -12,7 +12,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 
@@ -162,7 +162,7 @@ class Scenario:
     def horizon_steps(self) -> int:
         return int(round(self.horizon / self.dt))
 
-    def replace(self, **changes) -> Scenario:
+    def replace(self, **changes: Any) -> Scenario:
         """A validated copy with ``changes`` (unknown field names raise ``ValueError``)."""
         names = {f.name for f in dataclasses.fields(self)}
         unknown = set(changes) - names
@@ -298,7 +298,7 @@ for _kind in STRESS_KINDS:
     SCENARIOS[f"paper-{_kind}"] = lambda k=_kind: stressed(_paper(), k)  # type: ignore[misc]
 
 
-def get_scenario(name: str | Scenario = "paper", **overrides) -> Scenario:
+def get_scenario(name: str | Scenario = "paper", **overrides: Any) -> Scenario:
     """A named scenario (``paper``, ``paper-limited``, ``cybership-lab``, ``station-keeping``,
     ``station-keeping-lab``, ``paper-<stress>`` for each of :data:`STRESS_KINDS`) with
     ``overrides`` applied."""

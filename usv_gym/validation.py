@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from usv_gym.kernels import all_finite
+
+if TYPE_CHECKING:  # for the annotations; at run time each check imports its class when called, as before
+    from usv_gym.core import RewardWeights
+    from usv_gym.scenarios import ScenarioSampler
 
 __all__ = [
     "RESET_OPTIONS",
@@ -143,7 +147,7 @@ def check_bool(name: str, value: Any) -> bool:
     return bool(value)
 
 
-def check_sampler(sampler: Any):
+def check_sampler(sampler: Any) -> ScenarioSampler | None:
     """A ``ScenarioSampler``, ``True`` (the default sampler) or ``None``/``False`` (no sampler)."""
     from usv_gym.scenarios import ScenarioSampler
 
@@ -156,7 +160,7 @@ def check_sampler(sampler: Any):
     return sampler
 
 
-def check_reward_weights(weights: Any):
+def check_reward_weights(weights: Any) -> RewardWeights:
     """A ``RewardWeights`` (None gives the defaults)."""
     from usv_gym.core import RewardWeights
 
