@@ -7,5 +7,6 @@ bash scripts/setup.sh
 . .venv/bin/activate
 ruff check usv_gym baselines agents tests benchmarks
 ruff format --check usv_gym baselines agents tests benchmarks
+mypy  # usv_gym and baselines ([tool.mypy] in pyproject.toml)
 lint-imports  # the layers of pyproject.toml: agents > baselines > usv_gym, and agents/ by life cycle
 python -m pytest --doctest-modules usv_gym baselines agents tests "$@"

@@ -20,6 +20,7 @@ from agents.format.manifest import (
     SB3_VECNORM_FILE,
     TRAINED_DIR,
     VECNORM_FILE,
+    policy_class,
     read_manifest,
     read_meta,
     records,
@@ -33,6 +34,6 @@ from agents.format.weights import build_policy, read_normalization
 __all__ = [
     "AgentFileError", "atomic_write", "sha256", "ALGO_CLASSES", "BASE_DIR", "CONTROLLER_OF", "FORMAT",
     "FORMAT_VERSION", "READ_VERSIONS", "MANIFEST_FILE", "META_FILE", "POLICY_FILE", "REFERENCE_FILE",
-    "SB3_MODEL_FILE", "SB3_VECNORM_FILE", "TRAINED_DIR", "VECNORM_FILE", "read_manifest", "read_meta", "records",
-    "resolve_agent_dir", "save_agent", "versions", "write_agent", "build_policy", "read_normalization",
+    "SB3_MODEL_FILE", "SB3_VECNORM_FILE", "TRAINED_DIR", "VECNORM_FILE", "policy_class", "read_manifest", "read_meta",
+    "records", "resolve_agent_dir", "save_agent", "versions", "write_agent", "build_policy", "read_normalization",
 ]  # fmt: skip

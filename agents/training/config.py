@@ -17,7 +17,7 @@ A file ``agents/training/hyperparams/<algo>.yml`` maps env ids to entries that b
 plus one section that only ``agents.training.train`` reads (rl_zoo3 looks up env ids and ignores it),
 for what rl_zoo3 has no key for: the training distribution, reward shaping, checkpoints::
 
-    agents.training.train:
+    agents.train:
       UnderactuatedUSV-ResidualMBC-v0:
         checkpoint_freq: 25000
         env_kwargs: {mix: degraded}

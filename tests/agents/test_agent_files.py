@@ -30,7 +30,7 @@ from agents.format import (
     AgentFileError,
 )
 from agents.policies import load_agent, verify_agent
-from agents.training.sb3_files import convert_sb3_agent
+from agents.training.sb3_files import convert_sb3_agent, load_sb3_agent
 from agents.training.train import intact_checkpoint
 
 from .conftest import rewrite_agent
@@ -170,7 +170,7 @@ def test_any_corruption_of_any_file_is_refused_naming_a_file(tmp_path_factory, n
         ({"controller": "annc"}, None, "'controller'"),
         (None, {"controller": "annc"}, "'controller'"),
         ({"algo": "a2c"}, None, "'algo'"),
-        ({"format_version": 2}, None, "'format_version'"),
+        ({"format_version": 3}, None, "'format_version'"),
         ({"normalization": None}, None, "'normalization'"),
         ({"policy_kwargs": {"activation_fn": {"class": "os.system"}}}, None, "os.system"),
         ({"policy_kwargs": {"net_arch": {"pi": [8], "vf": [8]}}}, None, "array"),
@@ -241,8 +241,8 @@ def test_missing_normalisation_is_an_error_not_a_different_policy(tmp_path):
 
 
 def test_trusted_sb3_agents_load_and_convert_to_the_same_actions(tmp_path, tiny_agent):
-    """With trust=True an SB3 model.zip + vecnormalize.pkl loads (a missing pkl is an error when the run
-    normalised), and its conversion acts identically."""
+    """load_sb3_agent (trusted files only) loads an SB3 model.zip + vecnormalize.pkl (a missing pkl is an
+    error when the run normalised), and its conversion acts identically."""
     ck = tiny_agent / "checkpoints"
     steps = max(int(p.stem.split("_")[1]) for p in ck.glob("model_*_steps.zip"))
     sb3 = tmp_path / "sb3"
@@ -250,9 +250,9 @@ def test_trusted_sb3_agents_load_and_convert_to_the_same_actions(tmp_path, tiny_
     shutil.copy(ck / f"model_{steps}_steps.zip", sb3 / SB3_MODEL_FILE)
     shutil.copy(tiny_agent / META_FILE, sb3 / META_FILE)
     with pytest.raises(AgentFileError, match="vecnormalize.pkl: file is missing"):
-        load_agent(sb3, make_vec(1, scenario="paper"), trust=True)
+        load_sb3_agent(sb3, make_vec(1, scenario="paper"))
     shutil.copy(ck / f"model_vecnormalize_{steps}_steps.pkl", sb3 / SB3_VECNORM_FILE)
-    model, env = load_agent(sb3, make_vec(1, scenario="paper"), trust=True)
+    model, env = load_sb3_agent(sb3, make_vec(1, scenario="paper"))
     out = convert_sb3_agent(sb3, tmp_path / "safe", trust=True)
     policy, env2 = load_agent(out, make_vec(1, scenario="paper"))
     obs = np.random.default_rng(2).normal(size=(64, 23)).astype(np.float32)

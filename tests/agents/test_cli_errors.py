@@ -37,12 +37,12 @@ def test_user_errors_are_one_line_and_exit_2(tmp_path, capsys, main, argv, needl
 
 
 def test_a_corrupt_agent_from_the_command_line_is_one_line(tmp_path):
-    """`python -m agents.format verify` on an agent with a truncated policy: exit 2 and one line naming the file."""
+    """`usv-agent verify` on an agent with a truncated policy: exit 2 and one line naming the file."""
     agent = tmp_path / "a"
     shutil.copytree(find_agents(TRAINED_DIR)[0], agent)
     (agent / "policy.npz").write_bytes(b"PK")
-    out = subprocess.run([sys.executable, "-m", "agents.format", "verify", str(agent)], capture_output=True, text=True,
-                         timeout=300)  # fmt: skip
+    cmd = [sys.executable, "-m", "agents.training.sb3_files", "verify", str(agent)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert out.returncode == 2
     lines = [ln for ln in out.stderr.splitlines() if ln.strip() and "Warning" not in ln and "warn" not in ln]
     assert len(lines) == 1 and "policy.npz" in lines[0] and "Traceback" not in out.stderr

@@ -84,7 +84,7 @@ def test_sb3_contrib_algorithms_train_and_save_through_the_cli(algo, tmp_path):
       normalize: true
       policy_kwargs: "dict(net_arch=[8], activation_fn=nn.Tanh)"
       {extra}
-    agents.training.train:
+    agents.train:
       {MBC_ID}: {{checkpoint_freq: 16}}
     """.replace("\n    ", "\n")
     )

@@ -135,7 +135,7 @@ def test_residual_lagppo_through_the_sweep_trains_saves_and_evaluates(tmp_path):
     import json
 
     run = tmp_path / "o" / "runs" / "lag-tiny" / "seed-41"
-    assert json.loads((run / "meta.json").read_text())["algo_class"] == "agents.lagrangian.LagrangianPPO"
+    assert json.loads((run / "meta.json").read_text())["algo_class"] == "agents.training.lagrangian.LagrangianPPO"
     from agents.training.train import latest_checkpoint
 
     back = LagrangianPPO.load(latest_checkpoint(run)[1], device="cpu")  # the SB3 checkpoint keeps the class's settings

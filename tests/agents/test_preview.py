@@ -125,15 +125,20 @@ def test_a_preview_student_records_its_times_and_loads_behind_the_wrapper(previe
     from .conftest import rewrite_agent
 
     man = json.loads((preview_agent / MANIFEST_FILE).read_text())
-    assert man["preview_horizons"] == [1.0, 2.0] and man["observation_space"]["shape"] == [OBS_DIM + 6]
+    assert man["augmentations"] == [{"kind": "hold", "periods": 5}, {"kind": "preview", "horizons": [1.0, 2.0]}]
+    assert man["observation_space"]["shape"] == [OBS_DIM + 6]
     _, env = load_agent(preview_agent, make_vec(1, scenario="cybership-lab"))
     assert env.observation_space.shape == (OBS_DIM + 6,)
     agent = tmp_path / "a"
     shutil.copytree(preview_agent, agent)
-    rewrite_agent(agent, manifest={"preview_horizons": [2.0, 1.0]})
-    with pytest.raises(AgentFileError, match="'preview_horizons' must be a non-empty, strictly increasing"):
+    hold = {"kind": "hold", "periods": 5}
+    rewrite_agent(agent, manifest={"augmentations": [hold, {"kind": "preview", "horizons": [2.0, 1.0]}]})
+    with pytest.raises(
+        AgentFileError, match=r"augmentations\[1\] \(preview\): field 'horizons' must be a non-empty, strictly"
+    ):
         load_agent(agent, make_vec(1, scenario="cybership-lab"))
-    rewrite_agent(agent, manifest={"preview_horizons": [1.0, 2.0, 3.0]})  # 30 elements, the policy reads 27
+    # 30 elements, the policy reads 27
+    rewrite_agent(agent, manifest={"augmentations": [hold, {"kind": "preview", "horizons": [1.0, 2.0, 3.0]}]})
     with pytest.raises(AgentFileError, match=r"(?s)'observation_space'.*\(27,\).*env's observation space.*\(30,\)"):
         load_agent(agent, make_vec(1, scenario="cybership-lab"))
 

@@ -25,7 +25,7 @@ UnderactuatedUSV-ResidualMBC-v0:
   ent_coef: auto_0.01
   policy_delay: 3
 
-agents.training.train:
+agents.train:
   UnderactuatedUSV-ResidualMBC-v0:
     checkpoint_freq: 25000
     env_kwargs: {mix: degraded}

@@ -1,6 +1,6 @@
 # PPO hyperparameters keyed by env id, in RL Baselines3 Zoo's layout: read as they are by
 # `python -m agents.training.train` and by `python -m rl_zoo3.train --conf-file agents/training/hyperparams/ppo.yml`.
-# The `agents.training.train` section holds what only agents.training.train knows (rl_zoo3 ignores it): the
+# The `agents.train` section holds what only agents.training.train knows (rl_zoo3 ignores it): the
 # training distribution, reward shaping and checkpoints.
 
 UnderactuatedUSV-ResidualMBC-v0:
@@ -72,7 +72,7 @@ UnderactuatedUSV-v0:
   vf_coef: 0.5
   max_grad_norm: 0.5
 
-agents.training.train:
+agents.train:
   UnderactuatedUSV-ResidualMBC-v0:
     checkpoint_freq: 200000
     env_kwargs: {mix: degraded}

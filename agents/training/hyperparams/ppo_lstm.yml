@@ -26,7 +26,7 @@ UnderactuatedUSV-ResidualMBC-v0:
   vf_coef: 0.5
   max_grad_norm: 0.5
 
-agents.training.train:
+agents.train:
   UnderactuatedUSV-ResidualMBC-v0:
     checkpoint_freq: 200000
     env_kwargs: {mix: degraded}

@@ -1,6 +1,6 @@
 # SAC hyperparameters keyed by env id, in RL Baselines3 Zoo's layout: read as they are by
 # `python -m agents.training.train` and by `python -m rl_zoo3.train --conf-file agents/training/hyperparams/sac.yml`.
-# The `agents.training.train` section holds what only agents.training.train knows (rl_zoo3 ignores it): the
+# The `agents.train` section holds what only agents.training.train knows (rl_zoo3 ignores it): the
 # training distribution (the degraded paper mix of agents.envs: draws of the saturated / noisy /
 # mismatch / heavier-load stresses with random severity, and the nominal case), reward shaping
 # and checkpoints.
@@ -29,7 +29,7 @@ UnderactuatedUSV-ResidualMBC-v0:
   use_sde: true
   sde_sample_freq: 8
 
-agents.training.train:
+agents.train:
   UnderactuatedUSV-ResidualMBC-v0:
     checkpoint_freq: 25000
     env_kwargs: {mix: degraded}

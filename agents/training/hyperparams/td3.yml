@@ -27,7 +27,7 @@ UnderactuatedUSV-v0:               # from scratch: the agent's action is the who
   noise_type: normal
   noise_std: 0.1
 
-agents.training.train:
+agents.train:
   UnderactuatedUSV-v0:
     checkpoint_freq: 25000
     env_kwargs: {mix: degraded}

@@ -28,7 +28,7 @@ UnderactuatedUSV-ResidualMBC-v0:
   use_sde: true
   sde_sample_freq: 8
 
-agents.training.train:
+agents.train:
   UnderactuatedUSV-ResidualMBC-v0:
     checkpoint_freq: 25000
     env_kwargs: {mix: degraded}

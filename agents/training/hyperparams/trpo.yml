@@ -23,7 +23,7 @@ UnderactuatedUSV-ResidualMBC-v0:
   target_kl: 0.01
   n_critic_updates: 10
 
-agents.training.train:
+agents.train:
   UnderactuatedUSV-ResidualMBC-v0:
     checkpoint_freq: 200000
     env_kwargs: {mix: degraded}
