@@ -20,7 +20,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 import usv_gym
-from agents.format import read_meta
+from agents.format import META_FILE, read_meta, resolve_agent_dir
 from agents.policies import load_agent, policy_factory
 from baselines import CONTROLLERS
 from baselines.closed_loop import ClosedLoop
@@ -154,16 +154,20 @@ def custom_policy(policy: Any, name: str | None = None) -> PolicySpec:
 
 def as_policy_spec(policy: Any) -> PolicySpec:
     """``policy`` as a :class:`PolicySpec`: a spec as it is, ``"mbc"``/``"annc"``, an agent
-    directory, or anything :func:`custom_policy` takes."""
+    directory or a shipped agent's name, or anything :func:`custom_policy` takes."""
     if isinstance(policy, PolicySpec):
         return policy
     if isinstance(policy, str) and policy.lower() in CONTROLLERS:
         return baseline_policy(policy)
-    if isinstance(policy, (str, Path)) and ":" not in str(policy) and (Path(policy) / "meta.json").exists():
-        return trained_policy(policy)
-    if isinstance(policy, str) and ":" not in policy:
-        raise ValueError(f"policy = {policy!r} is invalid: expected 'mbc', 'annc', an agent directory, "
-                         "'package.module:factory' or a policy object")  # fmt: skip
+    if isinstance(policy, (str, Path)) and ":" not in str(policy):
+        try:  # an agent directory, or a shipped agent by name
+            path = resolve_agent_dir(policy)
+        except ValueError:
+            path = None
+        if path is not None and (path / META_FILE).exists():
+            return trained_policy(path)
+        raise ValueError(f"policy = {str(policy)!r} is invalid: expected 'mbc', 'annc', an agent directory, the name "
+                         "of a shipped agent, 'package.module:factory' or a policy object")  # fmt: skip
     return custom_policy(policy)
 
 
@@ -243,7 +247,8 @@ def evaluate(
     """One episode per seed of ``policy`` on ``scenario`` (or one scenario per seed), all as one
     batch on a ``DummyVecEnv`` of bare envs; a list of metric rows (:data:`METRICS`).
 
-    ``policy``: a :class:`PolicySpec`, ``"mbc"``/``"annc"``, an agent directory, any object with
+    ``policy``: a :class:`PolicySpec`, ``"mbc"``/``"annc"``, an agent directory or the name of a
+    shipped agent (``"dagger-rti-held-deep-paper"``), any object with
     SB3's ``predict`` (an SB3 model trained on the bare env, your controller), a factory
     ``venv -> policy`` or ``"package.module:factory"``.  ``scenario``: a name or any ``Scenario``.
     Seeds must be consecutive (env ``i`` is reset with ``seeds[0] + i``).  MBC and ANNC run, with
