@@ -37,6 +37,7 @@ def test_evaluate_takes_a_shipped_agents_name(tmp_path, monkeypatch):
     by_path = evaluate(str(path), "paper", seeds=[10**9], max_steps=40)
     monkeypatch.chdir(tmp_path)
     by_name = evaluate("ppo-residual-mbc-degraded", "paper", seeds=[10**9], max_steps=40)
+
     def same(rows):  # every metric but the wall time, NaN equal to NaN
         return [repr({k: v for k, v in r.items() if k != "wall_time_s"}) for r in rows]
 
