@@ -394,6 +394,10 @@ def _configure() -> str:
     d, by_user = numba_cache_dir()
     if not by_user:
         _install(d)
+        fresh = not any(os.scandir(d))
+        if fresh and sys.stderr is not None and sys.stderr.isatty():  # a person waiting, not a log
+            print("usv-gym: compiling the kernels (first run after an install or an edit: about a minute of CPU, "
+                  "then cached)", file=sys.stderr)  # fmt: skip
     return d
 
 
