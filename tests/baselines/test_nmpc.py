@@ -175,7 +175,7 @@ def test_a_plan_outside_the_band_puts_the_next_solve_on_the_small_budget():
     """After a plan that leaves the tightened band (slack > 0) the next solve is a
     minimum-violation problem and runs on ``violated_budget``: with one iteration it cannot
     converge, so it is flagged and the shifted plan is applied."""
-    from baselines.mpc import SLACK_TOL
+    from baselines.mpc.problem import SLACK_TOL
 
     env = _env("paper-saturated")
     obs, _ = env.reset(seed=1_000_000_000)
