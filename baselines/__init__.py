@@ -9,6 +9,7 @@ from typing import Any
 from baselines.annc import ANNC, ANNCParams
 from baselines.mbc import MBC, MBCParams
 from baselines.policy import ReferenceController, read_env
+from usv_gym.cli import MissingExtra
 
 
 class _Deferred:
@@ -21,7 +22,7 @@ class _Deferred:
         try:
             cls = getattr(importlib.import_module(self.module), self.attr)
         except ImportError as exc:
-            raise ImportError(f"{self.name} needs the MPC extra: pip install 'usv-gym[mpc]' ({exc})") from None
+            raise MissingExtra(f"{self.name} needs the mpc extra: pip install 'usv-gym[mpc]' ({exc})") from None
         return cls(env, *args, **{**self.kwargs, **kwargs})
 
 

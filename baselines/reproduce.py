@@ -27,10 +27,13 @@ CLAIM_LOW = np.array([-0.1, -0.1, -3.2])
 CLAIM_UP = np.array([0.1, 0.1, 0.05])
 
 
-def check_claims(tr: Trajectory) -> dict:
+def check_claims(tr: Trajectory) -> dict[str, bool | None]:
+    """The paper's two claims on a rollout: the errors never leave the bounds (63), and after
+    ``T_STEADY`` they stay inside the steady-state box; ``None`` for the second when the rollout
+    ends before ``T_STEADY`` (not checked, rather than failed)."""
     m = tr.t > T_STEADY
     e = tr.error[m]
-    steady_ok = bool(np.all(e > CLAIM_LOW) and np.all(e < CLAIM_UP)) if m.any() else False
+    steady_ok = bool(np.all(e > CLAIM_LOW) and np.all(e < CLAIM_UP)) if m.any() else None
     return {"never_violated": not tr.violated, "steady_state_claims": steady_ok}
 
 
@@ -144,8 +147,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     res = reproduce(args.out, seed=args.seed, horizon=args.horizon, progress=not args.no_progress)
-    ok = all(all(c["claims"].values()) for c in res["controllers"].values())
-    print(f"wrote {args.out}/figure1-6.png, trajectory_*.csv, results.json; paper's claims hold: {ok}")
+    claims = [v for c in res["controllers"].values() for v in c["claims"].values()]
+    ok = all(v is not False for v in claims)
+    verdict = (
+        str(ok)
+        if None not in claims
+        else f"{ok} (steady state not checked: the horizon ends before t > {T_STEADY:g} s)"
+    )
+    print(f"wrote {args.out}/figure1-6.png, trajectory_*.csv, results.json; paper's claims hold: {verdict}")
     return 0 if ok else 1
 
 

@@ -54,7 +54,14 @@ def make(scenario: str | Scenario = "paper", **kwargs):
 
 def make_sb3_vec(num_envs: int, *, seed: int | None = None, **kwargs):
     """The native vector env as a Stable-Baselines3 ``VecEnv`` (see :mod:`usv_gym.sb3_vec`)."""
-    from usv_gym.sb3_vec import make_sb3_vec as _make
+    try:  # Stable-Baselines3 is an optional extra
+        from usv_gym.sb3_vec import make_sb3_vec as _make
+    except ModuleNotFoundError as exc:
+        if exc.name is None or not exc.name.startswith("stable_baselines3"):
+            raise
+        from usv_gym.cli import MissingExtra
+
+        raise MissingExtra("usv_gym.make_sb3_vec needs Stable-Baselines3: pip install 'usv-gym[rl]'") from None
 
     return _make(num_envs, seed=seed, **kwargs)
 

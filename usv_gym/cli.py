@@ -11,13 +11,18 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-__all__ = ["USER_ERRORS", "run_cli"]
+__all__ = ["USER_ERRORS", "MissingExtra", "run_cli"]
+
+
+class MissingExtra(ImportError):
+    """An optional dependency is not installed; the message names the extra that brings it."""
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     from gymnasium.error import Error as GymError
 
-    return (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError, GymError)
+    return (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError, GymError,
+            MissingExtra)  # fmt: skip
 
 
 USER_ERRORS = _user_errors()

@@ -17,12 +17,33 @@ All but :mod:`baselines.mpc.observer` need the ``mpc`` extra (CasADi); ``NMPC`` 
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import sys
 from typing import Any
 
-__all__ = ["NMPC", "NMPCParams"]
+from usv_gym.cli import MissingExtra
+
+__all__ = ["NMPC", "NMPCParams"]  # imported from baselines.mpc.policy on first use
+
+
+def _require_casadi(what: str) -> None:
+    if importlib.util.find_spec("casadi") is None:
+        raise MissingExtra(f"{what} needs CasADi, the mpc extra: pip install 'usv-gym[mpc]'")
 
 
 def __getattr__(name: str) -> Any:
     if name in __all__:
+        _require_casadi(f"baselines.mpc.{name}")
         return getattr(importlib.import_module("baselines.mpc.policy"), name)
     raise AttributeError(f"module 'baselines.mpc' has no attribute {name!r}")
+
+
+def feasibility_cli() -> int:
+    """``usv-feasibility``: :func:`baselines.mpc.feasibility.cli`, or one line naming the extra
+    when CasADi is not installed (this module imports without it)."""
+    try:
+        _require_casadi("usv-feasibility")
+    except MissingExtra as exc:
+        print(f"usv-feasibility: error: {exc}", file=sys.stderr)
+        return 2
+    return int(importlib.import_module("baselines.mpc.feasibility").cli())
