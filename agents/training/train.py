@@ -23,9 +23,12 @@ import re
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import VecNormalize
 
 from agents.envs import VecShaping, make_vec
@@ -102,6 +105,35 @@ def _logger(out: Path, session: int):
     return Logger(str(out), [CSVOutputFormat(str(out / name)), TensorBoardOutputFormat(str(out / "tb"))])
 
 
+class ProgressReport(BaseCallback):
+    """Every ``every`` timesteps and at the end, one line: the timesteps done, and the mean env
+    return and episode cost (steps outside the bounds) of the last 100 finished episodes (SB3's
+    ``ep_info_buffer``, filled by the ``Monitor`` of each env)."""
+
+    def __init__(self, every: int, total: int, write: Callable[[str], None] = print) -> None:
+        super().__init__()
+        self.every, self.total, self.write = max(int(every), 1), int(total), write
+        self._next = self.every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.every
+            self.write(self.line())
+        return True
+
+    def _on_training_end(self) -> None:
+        self.write(self.line())
+
+    def line(self) -> str:
+        eps = list(self.model.ep_info_buffer or [])
+        head = f"train: {self.num_timesteps}/{self.total} steps"
+        if not eps:
+            return f"{head}, no episode finished yet"
+        ret = np.mean([e.get("env_return", e["r"]) for e in eps])
+        cost = np.mean([e.get("episode_cost", np.nan) for e in eps])
+        return f"{head}; last {len(eps)} episodes: env return {ret:.1f}, cost {cost:.1f} steps outside the bounds"
+
+
 def _checkpoint_callback(cfg: AgentConfig, out: Path):
     import pickle
 
@@ -140,8 +172,6 @@ def _checkpoint_callback(cfg: AgentConfig, out: Path):
 def _checkpoint_problem(out: Path, steps: int, path: Path, cfg: AgentConfig, cls) -> str | None:
     """Why the checkpoint at ``steps`` cannot be resumed from (None: it is intact)."""
     import pickle
-
-    from stable_baselines3.common.vec_env import VecNormalize
 
     if cfg.normalize is not None:
         vn = out / "checkpoints" / f"model_vecnormalize_{steps}_steps.pkl"
@@ -193,9 +223,11 @@ def train(
     config_path: str | None = None,
     algo_class=None,
     algo_kwargs: dict[str, Any] | None = None,
+    report_every: int | None = None,
 ) -> Path:
     """Train (or, with ``resume``, continue) ``cfg`` into ``out``; returns ``out``.  ``algo_class``
-    and ``algo_kwargs``: see :func:`build_model` (a resumed run loads with that class)."""
+    and ``algo_kwargs``: see :func:`build_model` (a resumed run loads with that class).
+    ``report_every``: print a :class:`ProgressReport` line every so many timesteps."""
     import torch
 
     torch.set_num_threads(1)
@@ -241,8 +273,11 @@ def train(
         from tqdm import TqdmExperimentalWarning
 
         warnings.filterwarnings("ignore", category=TqdmExperimentalWarning)  # SB3's bar is tqdm.rich
+        callbacks: list[BaseCallback] = [_checkpoint_callback(cfg, out)]
+        if report_every:
+            callbacks.append(ProgressReport(report_every, cfg.n_timesteps))
         model.learn(
-            total_timesteps=remaining, callback=_checkpoint_callback(cfg, out), progress_bar=progress_bar,
+            total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress_bar,
             reset_num_timesteps=not resume, tb_log_name=cfg.algo,
         )  # fmt: skip
     session["wall_time_s"] = time.perf_counter() - t0
@@ -316,7 +351,8 @@ def main(argv: list[str] | None = None) -> int:
         if Path(out).resolve() != args.resume.resolve():
             raise SystemExit("--resume continues in place; omit --out or give the same directory")
         train(cfg, seed=seed, out=out, resume=True, progress_bar=not args.no_progress, argv=full_argv,
-              name=run.get("name"), config_path=run.get("config_path"))  # fmt: skip
+              name=run.get("name"), config_path=run.get("config_path"), report_every=_every(cfg))  # fmt: skip
+        _saved(Path(out))
         return 0
     if args.algo is None or args.env is None or args.out is None:
         raise SystemExit("--algo, --env and --out are required (or --resume DIR)")
@@ -326,8 +362,19 @@ def main(argv: list[str] | None = None) -> int:
     if (args.out / META_FILE).exists() or (args.out / RUN_FILE).exists():
         raise SystemExit(f"{args.out} already holds a run; use --resume {args.out} or another --out")
     train(cfg, seed=args.seed, out=args.out, progress_bar=not args.no_progress, argv=full_argv, name=args.name,
-          config_path=None if args.config is None else str(args.config))  # fmt: skip
+          config_path=None if args.config is None else str(args.config), report_every=_every(cfg))  # fmt: skip
+    _saved(args.out)
     return 0
+
+
+def _every(cfg: AgentConfig) -> int:
+    """Ten progress lines a run (and none more often than every 1000 steps)."""
+    return max(cfg.n_timesteps // 10, 1000)
+
+
+def _saved(out: Path) -> None:
+    print(f"train: saved the agent to {out}; evaluate it with: usv-benchmark --out {out}/benchmark --agents {out} "
+          "--suite tiny --episodes 3")  # fmt: skip
 
 
 def _read_run(path: Path) -> dict[str, Any]:

@@ -93,8 +93,9 @@ def test_training_and_evaluation_seeds_are_disjoint():
     assert not set(eval_seeds(10)) & set(range(0, 10_000))
 
 
-def test_training_cli_runs_end_to_end_and_resumes_from_the_last_checkpoint(tmp_path):
-    """The CLI writes model, VecNormalize stats, meta, monitor, TensorBoard, checkpoints; --resume keeps the count."""
+def test_training_cli_runs_end_to_end_and_resumes_from_the_last_checkpoint(tmp_path, capsys):
+    """The CLI writes model, VecNormalize stats, meta, monitor, TensorBoard, checkpoints; --resume keeps the count.
+    It reports progress as it goes and ends by saying where it saved and how to evaluate."""
     cfg = write_config(tmp_path, TINY_SAC, "sac.yml")
     out = tmp_path / "sac-run"
     assert main(["--algo", "sac", "--env", MBC_ID, "--timesteps", "200", "--seed", "9", "--out", str(out),
@@ -102,6 +103,9 @@ def test_training_cli_runs_end_to_end_and_resumes_from_the_last_checkpoint(tmp_p
     for f in ("manifest.json", "policy.npz", "vecnormalize.npz", "reference_actions.npz", "meta.json", "progress.csv"):
         assert (out / f).exists(), f
     assert not (out / "model.zip").exists() and not (out / "vecnormalize.pkl").exists()
+    said = capsys.readouterr().out.splitlines()
+    assert any(ln.startswith("train: ") and "/200 steps" in ln for ln in said)
+    assert said[-1].startswith(f"train: saved the agent to {out}; evaluate it with: usv-benchmark")
     assert list((out / "monitor").glob("*.monitor.csv")) and list((out / "tb").iterdir())
     steps, _ = latest_checkpoint(out)
     assert steps == 200
