@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -234,6 +235,12 @@ def _solve_times(ctrl: Any) -> dict[str, float]:
             "real_time_factor": st["median"] / ctrl.params.period}  # fmt: skip
 
 
+def _episode_s(s: Scenario, max_steps: int | None) -> float:
+    """How long an episode of ``s`` lasts (s), cut at ``max_steps``."""
+    steps = s.horizon_steps if max_steps is None else min(int(max_steps), s.horizon_steps)
+    return steps * s.dt
+
+
 def evaluate(
     policy: Any,
     scenario: str | Scenario | Sequence[str | Scenario],
@@ -276,6 +283,10 @@ def evaluate(
         raise ValueError(f"need one scenario per seed, got {len(scens)} scenario(s) and {len(seeds)} seed(s)")
     if seeds != list(range(seeds[0], seeds[0] + len(seeds))):
         raise ValueError(f"evaluation seeds must be consecutive (env i gets seeds[0] + i), got {seeds}")
+    short = sorted({s.name for s in scens if _episode_s(s, max_steps) <= t_steady})
+    if short:
+        warnings.warn(f"the episodes of {short} end before the steady window t > {t_steady:g} s: the steady-state "
+                      "columns (rms_e1..rms_e3) are NaN; lower t_steady or raise max_steps", stacklevel=2)  # fmt: skip
     if fused and spec.kind == "baseline" and not spec.controller.startswith("nmpc"):  # the MPC has no compiled step
         return _evaluate_fused(spec, scens, seeds, max_steps=max_steps, t_steady=t_steady, progress=progress)
     base = make_eval_venv(scens, max_steps=max_steps)
