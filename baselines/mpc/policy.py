@@ -237,6 +237,9 @@ class NMPC:
         if key not in self._problems:
             self._problems[key] = Problem(h, self.params)
             if self.params.solver == "rti":  # built with the problem, not inside the first real-time call
+                # Imported here: the real-time iteration adds about 0.5 s of imports (scipy.sparse,
+                # threadpoolctl, qpOASES' interface) that IPOPT's path never needs (measured: import
+                # of this module 1.55 s alone, 2.08 s with rti; best of 3, 2-core machine, loaded).
                 from baselines.mpc.rti import rti_solver
 
                 rti_solver(self, self._problems[key])
@@ -301,7 +304,7 @@ class NMPC:
         try:
             rescue = False
             if self.params.solver == "rti" and warm is not None:  # SQP steps (baselines.mpc.rti)
-                from baselines.mpc.rti import rti_solve
+                from baselines.mpc.rti import rti_solve  # imported when the solver was built, above
 
                 res = rti_solve(self, prob, par, lbx, ubx, warm["x0"])
                 ok, status, w, sol = res.ok, res.status, res.w, None
