@@ -9,8 +9,8 @@ their values in ``__init__``; it wraps the env the agent acts in (:meth:`Augment
 in the order of the records) and/or the policy (:meth:`Augmentation.wrap_policy`).
 
 >>> import agents.envs
->>> [type(a).__name__ for a in parse([{"kind": "hold", "periods": 5}])]
-['HoldDecisions']
+>>> type(parse([{"kind": "hold", "periods": 5}])[0]).__name__
+'HoldDecisions'
 >>> parse([{"kind": "hold", "periods": 0}])
 Traceback (most recent call last):
 ...
