@@ -29,13 +29,17 @@ def test_the_mpc_without_casadi_names_the_extra(no_casadi, capsys):
 
 
 def test_the_nmpc_by_name_without_casadi_names_the_extra(monkeypatch):
-    monkeypatch.setitem(sys.modules, "casadi", None)  # importing it now fails
+    for name in [n for n in sys.modules if n == "casadi" or n.startswith("casadi.")]:
+        monkeypatch.setitem(sys.modules, name, None)  # importing any of it now fails
+    monkeypatch.setitem(sys.modules, "casadi", None)
     monkeypatch.delitem(sys.modules, "baselines.mpc.policy", raising=False)
     with pytest.raises(MissingExtra, match=r"NMPC needs the mpc extra: pip install 'usv-gym\[mpc\]'"):
         CONTROLLERS["nmpc"](usv_gym.make("paper"))
 
 
 def test_the_sb3_adapter_without_stable_baselines3_names_the_extra(monkeypatch):
+    for name in [n for n in sys.modules if n == "stable_baselines3" or n.startswith("stable_baselines3.")]:
+        monkeypatch.setitem(sys.modules, name, None)  # importing any of it now fails
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
     monkeypatch.delitem(sys.modules, "usv_gym.sb3_vec", raising=False)
     with pytest.raises(MissingExtra, match=r"make_sb3_vec needs Stable-Baselines3: pip install 'usv-gym\[rl\]'"):
