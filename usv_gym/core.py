@@ -17,6 +17,7 @@ import numpy as np
 
 from usv_gym import _validate as _v
 from usv_gym import kernels as K
+from usv_gym import layout as L
 from usv_gym.bounds import Z_CLIP, BoundValues
 from usv_gym.disturbances import (
     DK_GAUSS_MARKOV,
@@ -32,6 +33,30 @@ from usv_gym.disturbances import (
     wave_params,
 )
 from usv_gym.dynamics import rk4_sine1_pair, rk4_vehicle
+from usv_gym.layout import (  # the report's columns, importable from here as before
+    N_REPORT,
+    OBS_DIM,
+    R_COST,
+    R_E,
+    R_EFFORT,
+    R_ETA,
+    R_ETAM,
+    R_FAULT,
+    R_LOW,
+    R_MARGIN,
+    R_NE,
+    R_NU,
+    R_NUM,
+    R_REF,
+    R_REWARD,
+    R_T,
+    R_TAU,
+    R_TRACK,
+    R_UP,
+    R_VIOL,
+    R_VIOLPEN,
+    R_Z,
+)
 from usv_gym.references import ReferenceValues
 from usv_gym.scenarios import Scenario
 
@@ -61,7 +86,7 @@ OBS_LAYOUT: tuple[tuple[str, str, str], ...] = (
     ("e_b2", "m", "position error in the body frame, sway axis"),
     ("e_3", "rad", "heading error e_3 = ψ - ψ_d"),
 )
-OBS_DIM = len(OBS_LAYOUT)
+# OBS_DIM and the blocks' columns (OBS_*) are in usv_gym.layout; a test ties them to these rows.
 OBS_CLIP = 1e3  # every element is finite and within ±OBS_CLIP
 
 
@@ -106,12 +131,7 @@ def time_functions(
     return ref, bnd
 
 
-# -- report layout (one row per vehicle) ---------------------------------------------------------
-R_E, R_MARGIN, R_Z, R_NE, R_LOW, R_UP, R_REF = 0, 3, 6, 9, 12, 15, 18  # R_REF: η_d, η̇_d, η̈_d (9)
-R_VIOL, R_COST, R_TRACK, R_EFFORT, R_VIOLPEN, R_REWARD, R_FAULT = 27, 28, 29, 30, 31, 32, 33
-# A copy of the state in the same fresh row, so an env's info can be views of it, never copies.
-R_ETA, R_NU, R_ETAM, R_NUM, R_TAU, R_T = 34, 37, 40, 43, 46, 48
-N_REPORT = 49
+# The report row's columns (R_*, N_REPORT) are named in usv_gym.layout and importable from here.
 
 FAULTS = {0: None, 1: "non-finite state", 2: "diverged: a body velocity exceeded max_speed"}
 
@@ -137,38 +157,38 @@ def _observe_into(obs, eta_m, nu_m, ref, low, up, z_true, exact):
     for a in range(3):
         e = eta_m[a] - ref[a]
         n = e / up[a] if e >= 0.0 else e / low[a]
-        obs[a] = _oclip(n, -10.0, 10.0)
+        obs[L.OBS_NE + a] = _oclip(n, -10.0, 10.0)
         if exact:
             z = z_true[a]
         elif -low[a] < e < up[a]:
             z = 0.5 * math.log((low[a] + e) * up[a] / (low[a] * (up[a] - e)))
         else:
             z = Z_CLIP if e >= up[a] else -Z_CLIP
-        obs[3 + a] = _oclip(z, -Z_CLIP, Z_CLIP)
-        obs[6 + a] = _oclip(nu_m[a], -OBS_CLIP, OBS_CLIP)
-        obs[12 + a] = _oclip(low[a], -OBS_CLIP, OBS_CLIP)
-        obs[15 + a] = _oclip(up[a], -OBS_CLIP, OBS_CLIP)
+        obs[L.OBS_Z + a] = _oclip(z, -Z_CLIP, Z_CLIP)
+        obs[L.OBS_NU + a] = _oclip(nu_m[a], -OBS_CLIP, OBS_CLIP)
+        obs[L.OBS_LOW + a] = _oclip(low[a], -OBS_CLIP, OBS_CLIP)
+        obs[L.OBS_UP + a] = _oclip(up[a], -OBS_CLIP, OBS_CLIP)
     e0 = eta_m[0] - ref[0]
     e1 = eta_m[1] - ref[1]
-    obs[9] = _oclip(c * ref[3] + s * ref[4], -OBS_CLIP, OBS_CLIP)
-    obs[10] = _oclip(-s * ref[3] + c * ref[4], -OBS_CLIP, OBS_CLIP)
-    obs[11] = _oclip(ref[5], -OBS_CLIP, OBS_CLIP)
-    obs[18] = _oclip(c * e0 + s * e1, -OBS_CLIP, OBS_CLIP)
-    obs[19] = _oclip(-s * e0 + c * e1, -OBS_CLIP, OBS_CLIP)
-    obs[20] = _oclip(eta_m[2] - ref[2], -OBS_CLIP, OBS_CLIP)
+    obs[L.OBS_NU_D] = _oclip(c * ref[3] + s * ref[4], -OBS_CLIP, OBS_CLIP)
+    obs[L.OBS_NU_D + 1] = _oclip(-s * ref[3] + c * ref[4], -OBS_CLIP, OBS_CLIP)
+    obs[L.OBS_NU_D + 2] = _oclip(ref[5], -OBS_CLIP, OBS_CLIP)
+    obs[L.OBS_E_B] = _oclip(c * e0 + s * e1, -OBS_CLIP, OBS_CLIP)
+    obs[L.OBS_E_B + 1] = _oclip(-s * e0 + c * e1, -OBS_CLIP, OBS_CLIP)
+    obs[L.OBS_E3] = _oclip(eta_m[2] - ref[2], -OBS_CLIP, OBS_CLIP)
 
 
 @numba.njit(cache=True, inline="always")
 def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, ref_ext, bnd):
     """Reference, bounds, constraint check (true state) and observation (measured) at ``t``."""
-    ref = rep[R_REF : R_REF + 9]
+    ref = rep[R_REF : L.R_REF_END]
     if ref_kind[i] >= 0:
         K.ref_eval(ref_kind[i], ref_par[i], t, ref)
     else:
         for j in range(9):
             ref[j] = ref_ext[i, j]
-    lows = rep[R_LOW : R_LOW + 3]
-    ups = rep[R_UP : R_UP + 3]
+    lows = rep[R_LOW : L.R_LOW_END]
+    ups = rep[R_UP : L.R_UP_END]
     K.bound_low_up(bnd[i], t, lows, ups)
     viol = 0.0
     for a in range(3):
@@ -194,7 +214,7 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
         rep[R_NUM + a] = nu_m_row[a]
     rep[R_T] = t
     exact = eta_m_row[0] == eta[i, 0] and eta_m_row[1] == eta[i, 1] and eta_m_row[2] == eta[i, 2]
-    _observe_into(obs, eta_m_row, nu_m_row, ref, lows, ups, rep[R_Z : R_Z + 3], exact)
+    _observe_into(obs, eta_m_row, nu_m_row, ref, lows, ups, rep[R_Z : L.R_Z_END], exact)
 
 
 @numba.njit(cache=True)
@@ -329,18 +349,21 @@ def engine_step(  # noqa: PLR0913
     return True
 
 
-_S_COLS = 22  # t, eta, nu, eta_m, nu_m, tau, gm_b, gm_w, gm_elapsed
-_F_COLS = 51  # dt, P(19), act_scale, act_limit, noise_std(6), ref_par(8), c, gm_T, gm_sigma_w, gm_wmax, gm_hold
-
-
 @numba.njit(cache=True)
 def engine_step_packed(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):  # noqa: E741
-    """:func:`engine_step` on the engine's packed arrays (the layout is in ``Engine.__init__``)."""
+    """:func:`engine_step` on the engine's packed arrays (their columns: :mod:`usv_gym.layout`)."""
     return engine_step(
-        action, S[:, 0], I[:, 0], S[:, 1:4], S[:, 4:7], S[:, 7:10], S[:, 10:13], S[:, 13:15], F[:, 0], I[:, 1],
-        F[:, 1:20], F[:, 20:22], F[:, 22:24], F[:, 24:30], I[:, 3], I[:, 4], G, F[:, 38:41], W[:, :, 0:3],
-        W[:, :, 3:6], W[:, :, 6:9], F[:, 41:44], F[:, 44:47], F[:, 47:50], S[:, 15:18], S[:, 18:21], F[:, 50], S[:, 21],
-        I[:, 2], F[:, 30:38], X[:, 0:9], bnd, X[:, 9:15], X[:, 15:18], misc[0:3], misc[3], active, obs, rep,
+        action, S[:, L.S_T], I[:, L.I_K], S[:, L.S_ETA : L.S_ETA_END], S[:, L.S_NU : L.S_NU_END],
+        S[:, L.S_ETA_M : L.S_ETA_M_END], S[:, L.S_NU_M : L.S_NU_M_END], S[:, L.S_TAU : L.S_TAU_END], F[:, L.F_DT],
+        I[:, L.I_SUBSTEPS], F[:, L.F_P : L.F_P_END], F[:, L.F_ACT_SCALE : L.F_ACT_SCALE_END],
+        F[:, L.F_ACT_LIMIT : L.F_ACT_LIMIT_END], F[:, L.F_NOISE_STD : L.F_NOISE_STD_END], I[:, L.I_DIST_KIND],
+        I[:, L.I_DIST_SLOTS], G, F[:, L.F_C : L.F_C_END], W[:, :, L.W_AMP : L.W_AMP_END],
+        W[:, :, L.W_OMEGA : L.W_OMEGA_END], W[:, :, L.W_PHASE : L.W_PHASE_END], F[:, L.F_GM_T : L.F_GM_T_END],
+        F[:, L.F_GM_SIGMA_W : L.F_GM_SIGMA_W_END], F[:, L.F_GM_WMAX : L.F_GM_WMAX_END], S[:, L.S_GM_B : L.S_GM_B_END],
+        S[:, L.S_GM_W : L.S_GM_W_END], F[:, L.F_GM_HOLD], S[:, L.S_GM_ELAPSED], I[:, L.I_REF_KIND],
+        F[:, L.F_REF_PAR : L.F_REF_PAR_END], X[:, L.X_REF_EXT : L.X_REF_EXT_END], bnd,
+        X[:, L.X_NOISE_DRAW : L.X_NOISE_DRAW_END], X[:, L.X_GM_DRAW : L.X_GM_DRAW_END],
+        misc[L.MISC_WEIGHTS : L.MISC_WEIGHTS_END], misc[L.MISC_MAX_SPEED], active, obs, rep,
     )  # fmt: skip
 
 
@@ -355,6 +378,10 @@ def engine_report(t, eta, nu, eta_m, nu_m, ref_kind, ref_par, ref_ext, bnd, idx,
             rep[i, R_NU + a] = nu[i, a]
         rep[i, R_TAU] = 0.0
         rep[i, R_TAU + 1] = 0.0
+
+
+# What a controller reads of S (t, η_m, ν_m, τ) lies in its first _MEASURED_COLS columns.
+_MEASURED_COLS = max(L.S_T + 1, L.S_ETA_M_END, L.S_NU_M_END, L.S_TAU_END)
 
 
 class Engine:
@@ -372,13 +399,14 @@ class Engine:
         self.max_speed = _v.positive("Engine", "max_speed", max_speed)
         # Packed per-vehicle arrays, so one compiled call takes a handful of arguments (numba's
         # dispatch costs ~0.1 µs per argument); the named attributes below are views of them.
-        self.S = np.zeros((n, _S_COLS))  # dynamic state
-        self.F = np.zeros((n, _F_COLS))  # static per-vehicle parameters
-        self.I = np.zeros((n, 5), dtype=np.int64)  # k, substeps, reference kind, disturbance kind, slots
-        self.W = np.zeros((n, MAX_SINES, 9))  # amp, omega, phase of the sinusoids
+        # Their columns are named in usv_gym.layout.
+        self.S = np.zeros((n, L.S_COLS))  # dynamic state
+        self.F = np.zeros((n, L.F_COLS))  # static per-vehicle parameters
+        self.I = np.zeros((n, L.I_COLS), dtype=np.int64)
+        self.W = np.zeros((n, MAX_SINES, L.W_COLS))  # the sinusoids
         self.G = np.zeros((n, 3, 3))
         self.bnd = np.zeros((n, 6, 3))
-        self.X = np.zeros((n, 18))  # per-step inputs: user reference (9), noise (6), GM draws (3)
+        self.X = np.zeros((n, L.X_COLS))  # the coming period's inputs
         self._bind_views()
         self.dist.gm_T[:] = 1.0
         self.dist.gm_hold[:] = 1.0
@@ -386,7 +414,9 @@ class Engine:
         self.act_limit[:] = np.inf
         self.act_scale[:] = 1.0
         self.noise_on = np.zeros(n, dtype=bool)
-        self.misc = np.array([reward.tracking, reward.effort, reward.violation, self.max_speed])
+        self.misc = np.zeros(L.MISC_COLS)
+        self.misc[L.MISC_WEIGHTS : L.MISC_WEIGHTS_END] = reward.tracking, reward.effort, reward.violation
+        self.misc[L.MISC_MAX_SPEED] = self.max_speed
         self.obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self.rep = np.zeros((n, N_REPORT))
         self._all_active = np.ones(n, dtype=np.bool_)
@@ -401,21 +431,49 @@ class Engine:
               "act_limit", "noise_std", "ref_par", "ref_ext", "dist", "dist_kind", "dist_slots")  # fmt: skip
 
     def _bind_views(self) -> None:
-        S, F = self.S, self.F
-        self.t = S[:, 0]
-        self.eta, self.nu, self.eta_m, self.nu_m = S[:, 1:4], S[:, 4:7], S[:, 7:10], S[:, 10:13]
-        self.tau = S[:, 13:15]
-        self.k, self.substeps, self.ref_kind = self.I[:, 0], self.I[:, 1], self.I[:, 2]
-        self.dist_kind, self.dist_slots = self.I[:, 3], self.I[:, 4]
-        self.dt, self.P = F[:, 0], F[:, 1:20]
-        self.act_scale, self.act_limit, self.noise_std = F[:, 20:22], F[:, 22:24], F[:, 24:30]
-        self.ref_par = F[:, 30:38]
-        self.ref_ext = self.X[:, 0:9]
+        S, F, I, W, X = self.S, self.F, self.I, self.W, self.X  # noqa: E741
+        self.t = S[:, L.S_T]
+        self.eta = S[:, L.S_ETA : L.S_ETA_END]
+        self.nu = S[:, L.S_NU : L.S_NU_END]
+        self.eta_m = S[:, L.S_ETA_M : L.S_ETA_M_END]
+        self.nu_m = S[:, L.S_NU_M : L.S_NU_M_END]
+        self.tau = S[:, L.S_TAU : L.S_TAU_END]
+        self.k = I[:, L.I_K]
+        self.substeps = I[:, L.I_SUBSTEPS]
+        self.ref_kind = I[:, L.I_REF_KIND]
+        self.dist_kind = I[:, L.I_DIST_KIND]
+        self.dist_slots = I[:, L.I_DIST_SLOTS]
+        self.dt = F[:, L.F_DT]
+        self.P = F[:, L.F_P : L.F_P_END]
+        self.act_scale = F[:, L.F_ACT_SCALE : L.F_ACT_SCALE_END]
+        self.act_limit = F[:, L.F_ACT_LIMIT : L.F_ACT_LIMIT_END]
+        self.noise_std = F[:, L.F_NOISE_STD : L.F_NOISE_STD_END]
+        self.ref_par = F[:, L.F_REF_PAR : L.F_REF_PAR_END]
+        self.ref_ext = X[:, L.X_REF_EXT : L.X_REF_EXT_END]
         self.dist = DisturbanceState(
-            G=self.G, c=F[:, 38:41], amp=self.W[:, :, 0:3], omega=self.W[:, :, 3:6], phase=self.W[:, :, 6:9],
-            gm_T=F[:, 41:44], gm_sigma_w=F[:, 44:47], gm_wmax=F[:, 47:50], gm_b=S[:, 15:18], gm_w=S[:, 18:21],
-            gm_hold=F[:, 50], gm_elapsed=S[:, 21],
+            G=self.G, c=F[:, L.F_C : L.F_C_END], amp=W[:, :, L.W_AMP : L.W_AMP_END],
+            omega=W[:, :, L.W_OMEGA : L.W_OMEGA_END], phase=W[:, :, L.W_PHASE : L.W_PHASE_END],
+            gm_T=F[:, L.F_GM_T : L.F_GM_T_END], gm_sigma_w=F[:, L.F_GM_SIGMA_W : L.F_GM_SIGMA_W_END],
+            gm_wmax=F[:, L.F_GM_WMAX : L.F_GM_WMAX_END], gm_b=S[:, L.S_GM_B : L.S_GM_B_END],
+            gm_w=S[:, L.S_GM_W : L.S_GM_W_END], gm_hold=F[:, L.F_GM_HOLD], gm_elapsed=S[:, L.S_GM_ELAPSED],
         )  # fmt: skip
+
+    def kernel_args(self) -> tuple[np.ndarray, ...]:
+        """The packed arrays, in the order the compiled step takes them after the action:
+        ``(S, F, I, W, G, bnd, X, misc)`` (the arrays themselves; their columns are named in
+        :mod:`usv_gym.layout`).
+
+        A caller fusing the step into its own kernel (``baselines.closed_loop``) passes these to
+        :func:`engine_step` with the buffers of :meth:`prepare_step`.
+        """
+        return self.S, self.F, self.I, self.W, self.G, self.bnd, self.X, self.misc
+
+    def times_after_step(self, active: np.ndarray | None = None) -> np.ndarray:
+        """Each vehicle's time after the coming step: ``(k + 1) dt`` for the vehicles that step
+        (all, or those in ``active``), its current time for the others."""
+        if active is None:
+            return (self.k + 1) * self.dt
+        return np.where(active, (self.k + 1) * self.dt, self.t)
 
     def __getstate__(self) -> dict:
         # The named attributes are views of the packed arrays: pickle the arrays, rebuild the views.
@@ -493,9 +551,11 @@ class Engine:
         if self.n == 1:
             # One vehicle (the single env, once per step): one copy of its row, four views of it,
             # each C-contiguous (a leading axis of length 1 is contiguous whatever its stride).
-            m = S[:, :15].copy()
-            return ControllerInput(m[:, 0], m[:, 7:10], m[:, 10:13], m[:, 13:15])
-        return ControllerInput(S[:, 0].copy(), S[:, 7:10].copy(), S[:, 10:13].copy(), S[:, 13:15].copy())
+            m = S[:, :_MEASURED_COLS].copy()
+            return ControllerInput(m[:, L.S_T], m[:, L.S_ETA_M : L.S_ETA_M_END], m[:, L.S_NU_M : L.S_NU_M_END],
+                                   m[:, L.S_TAU : L.S_TAU_END])  # fmt: skip
+        return ControllerInput(S[:, L.S_T].copy(), S[:, L.S_ETA_M : L.S_ETA_M_END].copy(),
+                               S[:, L.S_NU_M : L.S_NU_M_END].copy(), S[:, L.S_TAU : L.S_TAU_END].copy())  # fmt: skip
 
     # -- step ---------------------------------------------------------------------------------
     def step(
@@ -518,8 +578,7 @@ class Engine:
             if self._draws and not np.isfinite(action[mask]).all():
                 raise ValueError(f"action must be finite, got {action!r}")
             act, obs, rep = self.prepare_step(rngs, active)
-        if not engine_step_packed(action, self.S, self.F, self.I, self.W, self.G, self.bnd, self.X, self.misc, act,
-                                  obs, rep):  # fmt: skip
+        if not engine_step_packed(action, *self.kernel_args(), act, obs, rep):
             raise ValueError(f"action must be finite, got {action!r}")
         self.obs, self.rep = obs, rep
         return obs, rep
@@ -539,15 +598,16 @@ class Engine:
         # Random numbers in a fixed order per vehicle: the Gauss-Markov forcing (when due), then
         # the measurement noise, each from that vehicle's generator.  The flags skip the
         # bookkeeping entirely when no vehicle needs it (the common, fast case).
-        X = self.X
+        gm_draw = self.X[:, L.X_GM_DRAW : L.X_GM_DRAW_END]
+        noise_draw = self.X[:, L.X_NOISE_DRAW : L.X_NOISE_DRAW_END]
         if self._any_gm:
-            X[:, 15:18] = 0.0
+            gm_draw[:] = 0.0
             for i in np.flatnonzero(act & d.draws_due(self.dt)):
-                X[i, 15:18] = rngs[i].normal(0.0, 1.0, 3)
+                gm_draw[i] = rngs[i].normal(0.0, 1.0, 3)
         if self._any_noise:
-            X[:, 9:15] = 0.0
+            noise_draw[:] = 0.0
             for i in np.flatnonzero(act & self.noise_on):
-                X[i, 9:15] = rngs[i].normal(0.0, 1.0, 6)
+                noise_draw[i] = rngs[i].normal(0.0, 1.0, 6)
         if self._any_user:
             for i in np.flatnonzero(act & (self.ref_kind < 0)):
                 self._user_references(np.array([i]), (self.k + 1) * self.dt)
