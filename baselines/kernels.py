@@ -649,7 +649,7 @@ def closed_loop_step(  # noqa: PLR0913
     ``clip(clip(τ_ref + scale ∘ a, ±cap) / actuator scale, ±1)`` rounded to float32, from
     ``tau_ref_in`` and the agent's ``agent`` (finite, in [-1, 1]); ``mode`` 2 the same with
     ``τ_ref`` saturated first.  It is written to ``action``
-    (float64, as the env converts it), the engine steps (:func:`usv_gym.core.engine_step_packed`
+    (float64, as the env converts it), the engine steps (:func:`usv_gym.core.engine_step`
     on the engine's packed arrays), and the controller samples the new measurement
     (:func:`controller_step_packed`, writing ``O`` and ``act_out``).  Every number is the one the
     separate calls give.  Returns False (and changes nothing) if an action is not finite.
@@ -666,7 +666,7 @@ def closed_loop_step(  # noqa: PLR0913
                 tv = base + res_scale[i, j] * agent[i, j]
                 tv = min(max(tv, -caps[i, j]), caps[i, j])
                 action[i, j] = np.float32(min(max(tv / act_scale[i, j], -1.0), 1.0))
-    if not UC.engine_step_packed(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
+    if not UC.engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
         return False
     # The controller reads the measurement exactly as ControllerInput holds it: t, η_m, ν_m, τ.
     controller_step_packed(

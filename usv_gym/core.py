@@ -179,14 +179,19 @@ def _observe_into(obs, eta_m, nu_m, ref, low, up, z_true, exact):
 
 
 @numba.njit(cache=True, inline="always")
-def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, ref_ext, bnd):
-    """Reference, bounds, constraint check (true state) and observation (measured) at ``t``."""
+def _report_into(rep, obs, i, S, F, I, X, bnd):
+    """Vehicle ``i``'s reference, bounds, constraint check (true state) and observation
+    (measured) at its time, into its report row ``rep`` and observation ``obs``."""
+    t = S[i, L.S_T]
+    eta = S[i, L.S_ETA : L.S_ETA_END]
+    eta_m = S[i, L.S_ETA_M : L.S_ETA_M_END]
+    nu_m = S[i, L.S_NU_M : L.S_NU_M_END]
     ref = rep[R_REF : L.R_REF_END]
-    if ref_kind[i] >= 0:
-        K.ref_eval(ref_kind[i], ref_par[i], t, ref)
-    else:
-        for j in range(9):
-            ref[j] = ref_ext[i, j]
+    if I[i, L.I_REF_KIND] >= 0:
+        K.ref_eval(I[i, L.I_REF_KIND], F[i, L.F_REF_PAR : L.F_REF_PAR_END], t, ref)
+    else:  # a user reference, evaluated in Python before the step
+        for j in range(L.X_REF_EXT_END - L.X_REF_EXT):
+            ref[j] = X[i, L.X_REF_EXT + j]
     lows = rep[R_LOW : L.R_LOW_END]
     ups = rep[R_UP : L.R_UP_END]
     K.bound_low_up(bnd[i], t, lows, ups)
@@ -194,7 +199,7 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
     for a in range(3):
         low = lows[a]
         up = ups[a]
-        e = eta[i, a] - ref[a]
+        e = eta[a] - ref[a]
         rep[R_E + a] = e
         m = min(e + low, up - e) / (0.5 * (up + low))
         rep[R_MARGIN + a] = m
@@ -209,21 +214,36 @@ def _report_into(rep, obs, i, t, eta, nu_m_row, eta_m_row, ref_kind, ref_par, re
     rep[R_VIOL] = viol
     rep[R_COST] = viol
     for a in range(3):
-        rep[R_ETA + a] = eta[i, a]
-        rep[R_ETAM + a] = eta_m_row[a]
-        rep[R_NUM + a] = nu_m_row[a]
+        rep[R_ETA + a] = eta[a]
+        rep[R_ETAM + a] = eta_m[a]
+        rep[R_NUM + a] = nu_m[a]
     rep[R_T] = t
-    exact = eta_m_row[0] == eta[i, 0] and eta_m_row[1] == eta[i, 1] and eta_m_row[2] == eta[i, 2]
-    _observe_into(obs, eta_m_row, nu_m_row, ref, lows, ups, rep[R_Z : L.R_Z_END], exact)
+    exact = eta_m[0] == eta[0] and eta_m[1] == eta[1] and eta_m[2] == eta[2]
+    _observe_into(obs, eta_m, nu_m, ref, lows, ups, rep[R_Z : L.R_Z_END], exact)
+
+
+@numba.njit(cache=True, inline="always")
+def _disturbance_params(i, S, F, W, G):
+    """:func:`~usv_gym.disturbances.disturbance_params` of vehicle ``i`` from the packed arrays."""
+    return disturbance_params(
+        i, G, F[:, L.F_C : L.F_C_END], W[:, :, L.W_AMP : L.W_AMP_END], W[:, :, L.W_OMEGA : L.W_OMEGA_END],
+        W[:, :, L.W_PHASE : L.W_PHASE_END], F[:, L.F_GM_T : L.F_GM_T_END], S[:, L.S_GM_B : L.S_GM_B_END],
+        S[:, L.S_GM_W : L.S_GM_W_END],
+    )  # fmt: skip
 
 
 @numba.njit(cache=True)
-def _plant_one(i, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+def _plant_one(i, xs, S, F, I, W, G):
     """Vehicle ``i``'s state after the period (:func:`usv_gym.dynamics.rk4_vehicle`) into ``xs[i]``."""
-    dp = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
-    wv = wave_params(dk[i], i, amp, omega, phase)
-    x = rk4_vehicle(eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2], tau[i, 0], tau[i, 1], t[i], dt[i],
-                    substeps[i], P[i], dk[i], slots[i], dp, wv)  # fmt: skip
+    dk = I[i, L.I_DIST_KIND]
+    dp = _disturbance_params(i, S, F, W, G)
+    wv = wave_params(dk, i, W[:, :, L.W_AMP : L.W_AMP_END], W[:, :, L.W_OMEGA : L.W_OMEGA_END],
+                     W[:, :, L.W_PHASE : L.W_PHASE_END])  # fmt: skip
+    x = rk4_vehicle(
+        S[i, L.S_ETA], S[i, L.S_ETA + 1], S[i, L.S_ETA + 2], S[i, L.S_NU], S[i, L.S_NU + 1], S[i, L.S_NU + 2],
+        S[i, L.S_TAU], S[i, L.S_TAU + 1], S[i, L.S_T], F[i, L.F_DT], I[i, L.I_SUBSTEPS], F[i, L.F_P : L.F_P_END], dk,
+        I[i, L.I_DIST_SLOTS], dp, wv,
+    )  # fmt: skip
     for j in range(6):
         xs[i, j] = x[j]
 
@@ -251,18 +271,52 @@ def observe(ci: ControllerInput, scenarios: list[Scenario]) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def engine_step(  # noqa: PLR0913
-    action, t, k, eta, nu, eta_m, nu_m, tau, dt, substeps, P, act_scale, act_limit, noise_std,
-    dk, slots, G, c, amp, omega, phase, gm_T, gm_sigma_w, gm_wmax, gm_b, gm_w, gm_hold, gm_elapsed,
-    ref_kind, ref_par, ref_ext, bnd, noise_draw, gm_draw, weights, max_speed, active, obs, rep,
-):  # fmt: skip
+def engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
     """One control period for ``N`` vehicles (ARCHITECTURE's data flow, steps 5 then 1-2).
 
-    ``action`` (N, 2) in [-1, 1]; ``noise_draw`` (N, 6) and ``gm_draw`` (N, 3) standard normals
-    drawn by the caller from each env's ``np_random``; writes ``obs`` (N, 21) and ``rep``
-    (N, :data:`N_REPORT`) and updates the state arrays in place.  Vehicles with ``active[i]``
-    false are left untouched (the vector env resets them instead of stepping them).
+    Parameters
+    ----------
+    action : (N, 2) float64, in [-1, 1] (clipped).
+    S, F, I, W, G, bnd, X, misc : the engine's packed arrays (:meth:`Engine.kernel_args`; their
+        columns are named in :mod:`usv_gym.layout`).  ``X`` holds the period's standard normals
+        (noise, Gauss-Markov), drawn by the caller from each env's ``np_random``, and a user
+        reference's values at the period's end.
+    active : (N,) bool; vehicles with ``active[i]`` false are left untouched (the vector env
+        resets them instead of stepping them).
+    obs, rep : (N, OBS_DIM) float32 and (N, :data:`N_REPORT`) float64, written for the active
+        vehicles.
+
+    Returns
+    -------
+    False, having changed nothing, if an active vehicle's action is not finite; else True, with
+    the state columns of ``S`` and ``I`` advanced in place.
     """
+    # The fields the step reads and writes, as views of the packed arrays.
+    t = S[:, L.S_T]
+    eta = S[:, L.S_ETA : L.S_ETA_END]
+    nu = S[:, L.S_NU : L.S_NU_END]
+    eta_m = S[:, L.S_ETA_M : L.S_ETA_M_END]
+    nu_m = S[:, L.S_NU_M : L.S_NU_M_END]
+    tau = S[:, L.S_TAU : L.S_TAU_END]
+    gm_b = S[:, L.S_GM_B : L.S_GM_B_END]
+    gm_w = S[:, L.S_GM_W : L.S_GM_W_END]
+    gm_elapsed = S[:, L.S_GM_ELAPSED]
+    dt = F[:, L.F_DT]
+    P = F[:, L.F_P : L.F_P_END]
+    act_scale = F[:, L.F_ACT_SCALE : L.F_ACT_SCALE_END]
+    act_limit = F[:, L.F_ACT_LIMIT : L.F_ACT_LIMIT_END]
+    noise_std = F[:, L.F_NOISE_STD : L.F_NOISE_STD_END]
+    gm_T = F[:, L.F_GM_T : L.F_GM_T_END]
+    gm_sigma_w = F[:, L.F_GM_SIGMA_W : L.F_GM_SIGMA_W_END]
+    gm_wmax = F[:, L.F_GM_WMAX : L.F_GM_WMAX_END]
+    gm_hold = F[:, L.F_GM_HOLD]
+    k = I[:, L.I_K]
+    substeps = I[:, L.I_SUBSTEPS]
+    dk = I[:, L.I_DIST_KIND]
+    noise_draw = X[:, L.X_NOISE_DRAW : L.X_NOISE_DRAW_END]
+    gm_draw = X[:, L.X_GM_DRAW : L.X_GM_DRAW_END]
+    weights = misc[L.MISC_WEIGHTS : L.MISC_WEIGHTS_END]
+    max_speed = misc[L.MISC_MAX_SPEED]
     for i in range(action.shape[0]):  # refuse a non-finite action before anything changes
         if active[i] and not (math.isfinite(action[i, 0]) and math.isfinite(action[i, 1])):
             return False
@@ -279,7 +333,7 @@ def engine_step(  # noqa: PLR0913
         tau[i, 0] = _clip(tu, -act_limit[i, 0], act_limit[i, 0])
         tau[i, 1] = _clip(tr, -act_limit[i, 1], act_limit[i, 1])
         if dk[i] != DK_SINE1:
-            _plant_one(i, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
+            _plant_one(i, xs, S, F, I, W, G)
         elif waiting >= 0 and substeps[waiting] == substeps[i]:
             w = waiting
             waiting = -1
@@ -287,20 +341,17 @@ def engine_step(  # noqa: PLR0913
                 (eta[w, 0], eta[w, 1], eta[w, 2], nu[w, 0], nu[w, 1], nu[w, 2]),
                 (eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2]),
                 tau[w, 0], tau[w, 1], tau[i, 0], tau[i, 1], t[w], t[i], dt[w], dt[i], substeps[i], P[w], P[i],
-                disturbance_params(w, G, c, amp, omega, phase, gm_T, gm_b, gm_w),
-                disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w),
+                _disturbance_params(w, S, F, W, G), _disturbance_params(i, S, F, W, G),
             )  # fmt: skip
             for j in range(6):
                 xs[w, j] = xw[j]
                 xs[i, j] = xi[j]
         else:
             if waiting >= 0:  # a different number of substeps: the waiting vehicle goes alone
-                _plant_one(waiting, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T,
-                           gm_b, gm_w)  # fmt: skip
+                _plant_one(waiting, xs, S, F, I, W, G)
             waiting = i
     if waiting >= 0:
-        _plant_one(waiting, xs, eta, nu, tau, t, dt, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b,
-                   gm_w)  # fmt: skip
+        _plant_one(waiting, xs, S, F, I, W, G)
     for i in range(n):
         if not active[i]:
             continue
@@ -333,7 +384,7 @@ def engine_step(  # noqa: PLR0913
             eta_m[i, j] = eta[i, j] + noise_draw[i, j] * noise_std[i, j]
             nu_m[i, j] = nu[i, j] + noise_draw[i, 3 + j] * noise_std[i, 3 + j]
         r = rep[i]
-        _report_into(r, obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd)
+        _report_into(r, obs[i], i, S, F, I, X, bnd)
         for a in range(3):
             r[R_NU + a] = nu[i, a]
         r[R_TAU] = tu
@@ -349,33 +400,20 @@ def engine_step(  # noqa: PLR0913
     return True
 
 
-@numba.njit(cache=True)
-def engine_step_packed(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):  # noqa: E741
-    """:func:`engine_step` on the engine's packed arrays (their columns: :mod:`usv_gym.layout`)."""
-    return engine_step(
-        action, S[:, L.S_T], I[:, L.I_K], S[:, L.S_ETA : L.S_ETA_END], S[:, L.S_NU : L.S_NU_END],
-        S[:, L.S_ETA_M : L.S_ETA_M_END], S[:, L.S_NU_M : L.S_NU_M_END], S[:, L.S_TAU : L.S_TAU_END], F[:, L.F_DT],
-        I[:, L.I_SUBSTEPS], F[:, L.F_P : L.F_P_END], F[:, L.F_ACT_SCALE : L.F_ACT_SCALE_END],
-        F[:, L.F_ACT_LIMIT : L.F_ACT_LIMIT_END], F[:, L.F_NOISE_STD : L.F_NOISE_STD_END], I[:, L.I_DIST_KIND],
-        I[:, L.I_DIST_SLOTS], G, F[:, L.F_C : L.F_C_END], W[:, :, L.W_AMP : L.W_AMP_END],
-        W[:, :, L.W_OMEGA : L.W_OMEGA_END], W[:, :, L.W_PHASE : L.W_PHASE_END], F[:, L.F_GM_T : L.F_GM_T_END],
-        F[:, L.F_GM_SIGMA_W : L.F_GM_SIGMA_W_END], F[:, L.F_GM_WMAX : L.F_GM_WMAX_END], S[:, L.S_GM_B : L.S_GM_B_END],
-        S[:, L.S_GM_W : L.S_GM_W_END], F[:, L.F_GM_HOLD], S[:, L.S_GM_ELAPSED], I[:, L.I_REF_KIND],
-        F[:, L.F_REF_PAR : L.F_REF_PAR_END], X[:, L.X_REF_EXT : L.X_REF_EXT_END], bnd,
-        X[:, L.X_NOISE_DRAW : L.X_NOISE_DRAW_END], X[:, L.X_GM_DRAW : L.X_GM_DRAW_END],
-        misc[L.MISC_WEIGHTS : L.MISC_WEIGHTS_END], misc[L.MISC_MAX_SPEED], active, obs, rep,
-    )  # fmt: skip
+#: The name the fused loop called the packed step by before :func:`engine_step` took the packed
+#: arrays itself.
+engine_step_packed = engine_step
 
 
 @numba.njit(cache=True)
-def engine_report(t, eta, nu, eta_m, nu_m, ref_kind, ref_par, ref_ext, bnd, idx, obs, rep):
+def engine_report(S, F, I, X, bnd, idx, obs, rep):
     """Report and observation of the vehicles ``idx`` at their current time (after a reset)."""
     for i in idx:
-        _report_into(rep[i], obs[i], i, t[i], eta, nu_m[i], eta_m[i], ref_kind, ref_par, ref_ext, bnd)
+        _report_into(rep[i], obs[i], i, S, F, I, X, bnd)
         for j in range(R_TRACK, R_FAULT + 1):
             rep[i, j] = 0.0
         for a in range(3):
-            rep[i, R_NU + a] = nu[i, a]
+            rep[i, R_NU + a] = S[i, L.S_NU + a]
         rep[i, R_TAU] = 0.0
         rep[i, R_TAU + 1] = 0.0
 
@@ -431,7 +469,7 @@ class Engine:
               "act_limit", "noise_std", "ref_par", "ref_ext", "dist", "dist_kind", "dist_slots")  # fmt: skip
 
     def _bind_views(self) -> None:
-        S, F, I, W, X = self.S, self.F, self.I, self.W, self.X  # noqa: E741
+        S, F, I, W, X = self.S, self.F, self.I, self.W, self.X
         self.t = S[:, L.S_T]
         self.eta = S[:, L.S_ETA : L.S_ETA_END]
         self.nu = S[:, L.S_NU : L.S_NU_END]
@@ -536,8 +574,7 @@ class Engine:
             self.eta_m[i] += draw[:3]
             self.nu_m[i] += draw[3:]
         self._user_references(np.array([i]), self.t)
-        engine_report(self.t, self.eta, self.nu, self.eta_m, self.nu_m, self.ref_kind, self.ref_par, self.ref_ext,
-                      self.bnd, np.array([i], dtype=np.int64), self.obs, self.rep)  # fmt: skip
+        engine_report(self.S, self.F, self.I, self.X, self.bnd, np.array([i], dtype=np.int64), self.obs, self.rep)
 
     def _user_references(self, idx: np.ndarray, t: np.ndarray) -> None:
         for i in idx:
@@ -578,7 +615,7 @@ class Engine:
             if self._draws and not np.isfinite(action[mask]).all():
                 raise ValueError(f"action must be finite, got {action!r}")
             act, obs, rep = self.prepare_step(rngs, active)
-        if not engine_step_packed(action, *self.kernel_args(), act, obs, rep):
+        if not engine_step(action, *self.kernel_args(), act, obs, rep):
             raise ValueError(f"action must be finite, got {action!r}")
         self.obs, self.rep = obs, rep
         return obs, rep
@@ -590,8 +627,8 @@ class Engine:
         references of the coming period, and fresh ``(obs, rep)`` buffers.
 
         Returns ``(active mask, obs, rep)``.  A caller fusing the compiled step into its own
-        kernel (``baselines.closed_loop``) calls this, then ``engine_step_packed`` on the packed
-        arrays, then stores ``(obs, rep)`` as :attr:`obs`, :attr:`rep`.
+        kernel (``baselines.closed_loop``) calls this, then :func:`engine_step` on
+        :meth:`kernel_args`, then stores ``(obs, rep)`` as :attr:`obs`, :attr:`rep`.
         """
         act = self._all_active if active is None else np.asarray(active, dtype=np.bool_)
         d = self.dist
