@@ -240,9 +240,9 @@ def _plant_one(i, xs, S, F, I, W, G):
     wv = wave_params(dk, i, W[:, :, L.W_AMP : L.W_AMP_END], W[:, :, L.W_OMEGA : L.W_OMEGA_END],
                      W[:, :, L.W_PHASE : L.W_PHASE_END])  # fmt: skip
     x = rk4_vehicle(
-        S[i, L.S_ETA], S[i, L.S_ETA + 1], S[i, L.S_ETA + 2], S[i, L.S_NU], S[i, L.S_NU + 1], S[i, L.S_NU + 2],
-        S[i, L.S_TAU], S[i, L.S_TAU + 1], S[i, L.S_T], F[i, L.F_DT], I[i, L.I_SUBSTEPS], F[i, L.F_P : L.F_P_END], dk,
-        I[i, L.I_DIST_SLOTS], dp, wv,
+        (S[i, L.S_ETA], S[i, L.S_ETA + 1], S[i, L.S_ETA + 2], S[i, L.S_NU], S[i, L.S_NU + 1], S[i, L.S_NU + 2]),
+        (S[i, L.S_TAU], S[i, L.S_TAU + 1]), S[i, L.S_T], F[i, L.F_DT], I[i, L.I_SUBSTEPS], F[i, L.F_P : L.F_P_END],
+        dk, I[i, L.I_DIST_SLOTS], dp, wv,
     )  # fmt: skip
     for j in range(6):
         xs[i, j] = x[j]
@@ -340,7 +340,7 @@ def engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
             xw, xi = rk4_sine1_pair(
                 (eta[w, 0], eta[w, 1], eta[w, 2], nu[w, 0], nu[w, 1], nu[w, 2]),
                 (eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2]),
-                tau[w, 0], tau[w, 1], tau[i, 0], tau[i, 1], t[w], t[i], dt[w], dt[i], substeps[i], P[w], P[i],
+                (tau[w, 0], tau[w, 1]), (tau[i, 0], tau[i, 1]), t[w], t[i], dt[w], dt[i], substeps[i], P[w], P[i],
                 _disturbance_params(w, S, F, W, G), _disturbance_params(i, S, F, W, G),
             )  # fmt: skip
             for j in range(6):

@@ -160,7 +160,7 @@ _NO_WAVES = (0.0,)
 
 
 @numba.njit(cache=True)
-def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
+def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):
     """``(ẋ, ẏ, ψ̇, u̇, v̇, ṙ)`` of eq. (1) for one vehicle, written as (11)-(12) solved for ``ν̇``.
 
     Scalars in, a tuple out, so the RK4 stages stay in registers; ``P`` is the packed row
@@ -172,7 +172,7 @@ def vessel_rates(psi, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
 
 
 @numba.njit(cache=True, inline="always")
-def _vessel_rates_cs(c, s, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PLR0913
+def _vessel_rates_cs(c, s, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):
     """:func:`vessel_rates` given ``c = cos ψ`` and ``s = sin ψ``."""
     m11, m22, m23, m33 = P[0], P[1], P[2], P[3]
     au, av, ar = abs(u), abs(v), abs(r)
@@ -191,17 +191,17 @@ def _vessel_rates_cs(c, s, u, v, r, tau_u, tau_r, tw0, tw1, tw2, P):  # noqa: PL
 
 
 @numba.njit(cache=True, inline="always")
-def _rates_pair(xa, xb, tua, tra, tub, trb, wa, wb, Pa, Pb):  # noqa: PLR0913
-    """:func:`vessel_rates` of two vehicles (6-tuples ``(η, ν)``, loads ``wa``, ``wb``), the
-    heading's cosine and sine of both first: each library call is a chain of dependent
-    operations the compiler keeps in order, so two independent ones in a row can overlap."""
+def _rates_pair(xa, xb, taua, taub, wa, wb, Pa, Pb):
+    """:func:`vessel_rates` of two vehicles (6-tuples ``(η, ν)``, held ``τ`` 2-tuples, loads
+    ``wa``, ``wb``), the heading's cosine and sine of both first: each library call is a chain of
+    dependent operations the compiler keeps in order, so two independent ones in a row can overlap."""
     ca = math.cos(xa[2])
     sa = math.sin(xa[2])
     cb = math.cos(xb[2])
     sb = math.sin(xb[2])
     return (
-        _vessel_rates_cs(ca, sa, xa[3], xa[4], xa[5], tua, tra, wa[0], wa[1], wa[2], Pa),
-        _vessel_rates_cs(cb, sb, xb[3], xb[4], xb[5], tub, trb, wb[0], wb[1], wb[2], Pb),
+        _vessel_rates_cs(ca, sa, xa[3], xa[4], xa[5], taua[0], taua[1], wa[0], wa[1], wa[2], Pa),
+        _vessel_rates_cs(cb, sb, xb[3], xb[4], xb[5], taub[0], taub[1], wb[0], wb[1], wb[2], Pb),
     )
 
 
@@ -225,9 +225,11 @@ def _rk4_sum6(x, g, a, b, c, d):
 
 
 @numba.njit(cache=True, inline="always")
-def _rk4_substep(x0, x1, x2, x3, x4, x5, tu, tr, t0, dt, step, Pi, dk, slots, dp, wv):  # noqa: PLR0913
+def _rk4_substep(x, tau, t0, dt, step, Pi, dk, slots, dp, wv):
     """RK4 substep ``step`` (of length ``dt``, from ``t0 + step * dt``) of :func:`rk4_vehicle`,
     with the disturbance of kind ``dk`` in every stage."""
+    x0, x1, x2, x3, x4, x5 = x
+    tu, tr = tau
     s0 = step * dt
     t = t0 + s0
     w0, w1, w2 = disturbance_value(dk, slots, dp, wv, t, s0)
@@ -255,29 +257,31 @@ def _rk4_substep(x0, x1, x2, x3, x4, x5, tu, tr, t0, dt, step, Pi, dk, slots, dp
 
 
 @numba.njit(cache=True)
-def rk4_vehicle(x0, x1, x2, x3, x4, x5, tu, tr, t0, h, substeps, Pi, dk, slots, dp, wv):  # noqa: PLR0913
-    """A vehicle's state ``[η, ν]`` after one period ``h``: ``substeps`` RK4 steps, as a tuple.
+def rk4_vehicle(x, tau, t0, h, substeps, Pi, dk, slots, dp, wv):
+    """A vehicle's state ``x = (η, ν)`` (a 6-tuple) after one period ``h``: ``substeps`` RK4 steps,
+    as a 6-tuple.
 
-    ``τ`` is held (zero-order hold); the disturbance (kind ``dk`` with ``slots`` sinusoid slots,
-    :func:`usv_gym.disturbances.disturbance_kinds`, terms ``dp`` and ``wv`` from
+    ``τ = (τ_u, τ_r)`` is held (zero-order hold); the disturbance (kind ``dk`` with ``slots``
+    sinusoid slots, :func:`usv_gym.disturbances.disturbance_kinds`, terms ``dp`` and ``wv`` from
     :func:`~usv_gym.disturbances.disturbance_params` and :func:`~usv_gym.disturbances.wave_params`)
     is evaluated at every RK4 stage time.  The stages live in registers: nothing is read from or
     written to memory until the period is done.
     """
     dt = h / substeps
     for step in range(substeps):
-        x0, x1, x2, x3, x4, x5 = _rk4_substep(x0, x1, x2, x3, x4, x5, tu, tr, t0, dt, step, Pi, dk, slots, dp, wv)
-    return x0, x1, x2, x3, x4, x5
+        x = _rk4_substep(x, tau, t0, dt, step, Pi, dk, slots, dp, wv)
+    return x
 
 
 @numba.njit(cache=True)
-def rk4_sine1_pair(xa, xb, tua, tra, tub, trb, t0a, t0b, h_a, h_b, substeps, Pa, Pb, dpa, dpb):  # noqa: PLR0913
+def rk4_sine1_pair(xa, xb, taua, taub, t0a, t0b, h_a, h_b, substeps, Pa, Pb, dpa, dpb):
     """:func:`rk4_vehicle` of two vehicles under the paper's load (kind ``DK_SINE1``, the same
     number of substeps) at once, stage by stage: each RK4 stage is a chain of dependent
     operations, and the two vehicles' stages side by side (their library calls paired,
     :func:`_rates_pair`) let the processor overlap the two chains.  Each state sees exactly the
     operations of :func:`rk4_vehicle`, so the numbers are the same.
-    ``xa``, ``xb`` are 6-tuples ``(η, ν)``; returns the two new 6-tuples."""
+    ``xa``, ``xb`` are 6-tuples ``(η, ν)``, ``taua``, ``taub`` the held ``(τ_u, τ_r)``; returns the
+    two new 6-tuples."""
     dta = h_a / substeps
     dtb = h_b / substeps
     for step in range(substeps):
@@ -287,14 +291,14 @@ def rk4_sine1_pair(xa, xb, tua, tra, tub, trb, t0a, t0b, h_a, h_b, substeps, Pa,
         tb = t0b + s0b
         wa = disturbance_value(DK_SINE1, 0, dpa, _NO_WAVES, ta, s0a)
         wb = disturbance_value(DK_SINE1, 0, dpb, _NO_WAVES, tb, s0b)
-        a, e = _rates_pair(xa, xb, tua, tra, tub, trb, wa, wb, Pa, Pb)
+        a, e = _rates_pair(xa, xb, taua, taub, wa, wb, Pa, Pb)
         wa = disturbance_value(DK_SINE1, 0, dpa, _NO_WAVES, ta + 0.5 * dta, s0a + 0.5 * dta)
         wb = disturbance_value(DK_SINE1, 0, dpb, _NO_WAVES, tb + 0.5 * dtb, s0b + 0.5 * dtb)
-        b, f = _rates_pair(_axpy6(xa, 0.5 * dta, a), _axpy6(xb, 0.5 * dtb, e), tua, tra, tub, trb, wa, wb, Pa, Pb)
-        c, g = _rates_pair(_axpy6(xa, 0.5 * dta, b), _axpy6(xb, 0.5 * dtb, f), tua, tra, tub, trb, wa, wb, Pa, Pb)
+        b, f = _rates_pair(_axpy6(xa, 0.5 * dta, a), _axpy6(xb, 0.5 * dtb, e), taua, taub, wa, wb, Pa, Pb)
+        c, g = _rates_pair(_axpy6(xa, 0.5 * dta, b), _axpy6(xb, 0.5 * dtb, f), taua, taub, wa, wb, Pa, Pb)
         wa = disturbance_value(DK_SINE1, 0, dpa, _NO_WAVES, ta + dta, s0a + dta)
         wb = disturbance_value(DK_SINE1, 0, dpb, _NO_WAVES, tb + dtb, s0b + dtb)
-        d, h = _rates_pair(_axpy6(xa, dta, c), _axpy6(xb, dtb, g), tua, tra, tub, trb, wa, wb, Pa, Pb)
+        d, h = _rates_pair(_axpy6(xa, dta, c), _axpy6(xb, dtb, g), taua, taub, wa, wb, Pa, Pb)
         xa = _rk4_sum6(xa, dta / 6.0, a, b, c, d)
         xb = _rk4_sum6(xb, dtb / 6.0, e, f, g, h)
     return xa, xb
@@ -305,17 +309,17 @@ def rk4_sine1_pair(xa, xb, tua, tra, tub, trb, t0a, t0b, h_a, h_b, substeps, Pa,
 
 
 @numba.njit(cache=True)
-def _plant_vehicle(i, eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+def _plant_vehicle(i, eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w):
     dp = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)
     wv = wave_params(dk[i], i, amp, omega, phase)
-    x = rk4_vehicle(eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2], tau[i, 0], tau[i, 1], t0[i], h,
-                    substeps, P[i], dk[i], slots[i], dp, wv)  # fmt: skip
+    x = rk4_vehicle((eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2]), (tau[i, 0], tau[i, 1]), t0[i],
+                    h, substeps, P[i], dk[i], slots[i], dp, wv)  # fmt: skip
     eta[i, 0], eta[i, 1], eta[i, 2] = x[0], x[1], x[2]
     nu[i, 0], nu[i, 1], nu[i, 2] = x[3], x[4], x[5]
 
 
 @numba.njit(cache=True)
-def plant_kernel(eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+def plant_kernel(eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, phase, gm_T, gm_b, gm_w):
     """Integrate ``N`` vehicles over one control period ``h`` with ``substeps`` RK4 steps, in place.
 
     This is the plant alone. ``P`` is ``(N, 19)`` (:meth:`VesselParams.packed`), ``t0`` is
@@ -333,7 +337,7 @@ def plant_kernel(eta, nu, tau, t0, h, substeps, P, dk, slots, G, c, amp, omega, 
             xw, xi = rk4_sine1_pair(
                 (eta[w, 0], eta[w, 1], eta[w, 2], nu[w, 0], nu[w, 1], nu[w, 2]),
                 (eta[i, 0], eta[i, 1], eta[i, 2], nu[i, 0], nu[i, 1], nu[i, 2]),
-                tau[w, 0], tau[w, 1], tau[i, 0], tau[i, 1], t0[w], t0[i], h, h, substeps, P[w], P[i],
+                (tau[w, 0], tau[w, 1]), (tau[i, 0], tau[i, 1]), t0[w], t0[i], h, h, substeps, P[w], P[i],
                 disturbance_params(w, G, c, amp, omega, phase, gm_T, gm_b, gm_w),
                 disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w),
             )  # fmt: skip
