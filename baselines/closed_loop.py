@@ -5,7 +5,7 @@ the env (:func:`baselines.policy.read_env`), computes ``τ``, the env validates 
 steps.  :class:`FusedLoop` binds a :class:`~baselines.policy.ReferenceController` to an
 :class:`usv_gym.core.Engine` and does both in :func:`baselines.kernels.closed_loop_step`: the
 period's action (the controller's own, or the residual composition ``sat(τ_ref + scale ∘ a)``
-of ``agents.residual``), the engine's step, then the controller's sample of the new measurement.
+of ``agents.envs.residual``), the engine's step, then the controller's sample of the new measurement.
 The numbers are those of the separate calls (tested equal, float for float).
 
 :class:`ClosedLoop` is the user-facing form over the native vector env: ``step()`` returns what
@@ -59,7 +59,7 @@ class FusedLoop:
         """The controller's sample of the engine's current measurement (its ordinary step,
         restarting the vehicles in ``start``), without stepping the engine."""
         e = self.engine
-        self.tau_ref, self.action = self.controller._step(e.controller_input(), e.scenarios, start)
+        self.tau_ref, self.action = self.controller.sample(e.controller_input(), e.scenarios, start)
 
     def step(
         self,
@@ -81,31 +81,28 @@ class FusedLoop:
         # Resets may have changed scenarios; comparing N of them costs more than it is worth when
         # the engine has packed none since the controller last packed them.
         packed = self._packed
-        if packed is None or packed[0] != e.scenario_epoch or packed[1] is not c._scenarios:
-            c._pack(e.scenarios)
-            self._packed = (e.scenario_epoch, c._scenarios)
-        if c._any_user:  # user references at each vehicle's time after this period
-            t_next = np.where(e._all_active if active is None else active, (e.k + 1) * e.dt, e.t)
-            c._user_references(t_next, e.scenarios)
+        if packed is None or packed[0] != e.scenario_epoch or packed[1] is not c.packed_scenarios:
+            c.pack(e.scenarios)
+            self._packed = (e.scenario_epoch, c.packed_scenarios)
+        if c.has_user_references:  # user references at each vehicle's time after this period
+            c.user_references(e.times_after_step(active), e.scenarios)
         act, obs, rep = e.prepare_step(rngs, active)
         if residual is None:
             mode, agent, res_scale, caps, act_scale = BK.MODE_CONTROLLER, _EMPTY2, _EMPTY2, _EMPTY2, _EMPTY2
         else:
             mode = BK.MODE_RESIDUAL_PRESATURATED if residual[4] else BK.MODE_RESIDUAL
             agent, res_scale, caps, act_scale = (np.ascontiguousarray(x, dtype=np.float64) for x in residual[:4])
-        out = np.empty((n, 6))
+        out = np.empty((n, BK.O_COLS))
         act_out = np.empty((n, 2), dtype=np.float32)
         ok = BK.closed_loop_step(
-            mode, self.action, self.tau_ref, agent, res_scale, caps, act_scale, np.empty((n, 2)),
-            e.S, e.F, e.I, e.W, e.G, e.bnd, e.X, e.misc, act, obs, rep,
-            c.kind, c.ref_kind, c.C, c.bnd, c.q, c.n1, c.n2, c.c1, c.c2, c.state, c.x0, c.terms, c.t_prev,
-            c._no_start, c.substeps, out, act_out,
+            mode, self.action, self.tau_ref, agent, res_scale, caps, act_scale,
+            *e.kernel_args(), act, obs, rep, *c.kernel_args(), out, act_out,
         )  # fmt: skip
         if not ok:
             raise ValueError("the residual action must be finite")
         e.obs, e.rep = obs, rep
-        c._diag = out
-        self.tau_ref, self.action = out[:, 0:2], act_out
+        c.record_output(out)
+        self.tau_ref, self.action = out[:, BK.O_TAU : BK.O_TAU_END], act_out
         return obs, rep
 
 

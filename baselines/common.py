@@ -65,8 +65,8 @@ def virtual_control(
     e = np.clip(eta - ref.eta, -(1.0 - edge) * b.low, (1.0 - edge) * b.up)
     bp = barrier_partials(e, b)
     return VirtualControl(
-        alpha=T[:, BK.T_ALPHA : BK.T_ALPHA + 3], dalpha=T[:, BK.T_DALPHA : BK.T_DALPHA + 3],
-        z1=bp.z, p=bp.p, l=bp.l, e=e, saturated=T[:, BK.T_SAT : BK.T_SAT + 3] > 0.5,
+        alpha=T[:, BK.T_ALPHA : BK.T_ALPHA_END], dalpha=T[:, BK.T_DALPHA : BK.T_DALPHA_END],
+        z1=bp.z, p=bp.p, l=bp.l, e=e, saturated=T[:, BK.T_SAT : BK.T_SAT_END] > 0.5,
     )  # fmt: skip
 
 

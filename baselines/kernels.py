@@ -1,13 +1,21 @@
 """Compiled kernels of both controllers: one implementation, per vehicle, batched over ``N``.
 
-Layout of the *sample terms* ``T`` (what is frozen over a control period), per vehicle::
+A controller's data is packed like the engine's (:mod:`usv_gym.layout`), its columns named here:
 
-    0 u, 1 v, 2 r, 3-5 α_1..α_3 (22)-(24), 6-8 α̇_1..α̇_3, 9 z_21 (13),
-    10-12 cross terms of (37)-(39)/(55)-(57), 13-15 φ_u, φ_v, φ_r (11), 16-18 f_u, f_v, f_r (12),
-    19-21 edge flags, then (ANNC) S_1(u) and S_2(v, r) of (48).
+``C`` (N, ``C_COLS``) float64, per vehicle, packed from its scenario
+    a built-in reference's parameters, a user reference's values at the sample time, the model
+    row ``M`` the controller believes, the actuator's scale.
+``Z`` (N, ``Z_STATE + n_state + n_terms``) float64, per vehicle, the controller's state
+    the time of its last sample, its internal state ``x`` (β, observer states, NN weights) and
+    the *sample terms* ``T`` frozen over a control period (``Z_STATE + n_state`` onwards).
+``O`` (N, ``O_COLS``) float64, written by every sample
+    the force ``τ``, ``β̇`` and three flags (0 or 1).
 
-Model rows ``M``: ``m11, m22, m23, m33, m̄33`` followed by the 19 packed coefficients' damping
-part (:meth:`usv_gym.params.VesselParams.packed`).
+Model rows ``M`` (``M_COLS``): ``m11, m22, m23, m33, m̄33`` followed by the 19 packed
+coefficients (:meth:`usv_gym.params.VesselParams.packed`).  Sample terms ``T`` (``N_TERMS``, then
+for ANNC ``S_1(u)`` and ``S_2(v, r)`` of (48)): ``u, v, r``, ``α_1..α_3`` (22)-(24),
+``α̇_1..α̇_3``, ``z_21`` (13), the cross terms of (37)-(39)/(55)-(57), ``φ_u, φ_v, φ_r`` (11),
+``f_u, f_v, f_r`` (12), the edge flags.
 """
 
 from __future__ import annotations
@@ -19,9 +27,58 @@ import numpy as np
 
 from usv_gym import core as UC
 from usv_gym import kernels as UK
+from usv_gym import layout as UL
+from usv_gym.layout import Columns
+from usv_gym.params import N_PACKED
 
-T_U, T_V, T_R, T_ALPHA, T_DALPHA, T_Z21, T_CROSS, T_PHI, T_F, T_SAT = 0, 1, 2, 3, 6, 9, 10, 13, 16, 19
-N_TERMS = 22
+# -- the sample terms T -------------------------------------------------------------------------------
+_T = Columns("T")
+T_U = _T.col("u")
+T_V = _T.col("v")
+T_R = _T.col("r")
+T_ALPHA, T_ALPHA_END = _T.cols("alpha", 3)
+T_DALPHA, T_DALPHA_END = _T.cols("dalpha", 3)
+T_Z21 = _T.col("z21")
+T_CROSS, T_CROSS_END = _T.cols("cross", 3)
+T_PHI, T_PHI_END = _T.cols("phi", 3)
+T_F, T_F_END = _T.cols("f", 3)
+T_SAT, T_SAT_END = _T.cols("sat", 3)  # the measured error was at the band's edge (1.0)
+N_TERMS = _T.width  # then ANNC's RBF features
+T_FIELDS = _T.fields
+
+# -- the model row M ----------------------------------------------------------------------------------
+_M = Columns("M")
+M_M11 = _M.col("m11")
+M_M22 = _M.col("m22")
+M_M23 = _M.col("m23")
+M_M33 = _M.col("m33")
+M_MB33 = _M.col("mb33")  # m̄33 = m22 m33 - m23²
+M_P, M_P_END = _M.cols("P", N_PACKED)  # VesselParams.packed (the damping part is read)
+M_COLS = _M.width
+M_FIELDS = _M.fields
+
+# -- C: per vehicle, from its scenario ----------------------------------------------------------------
+_C = Columns("C")
+C_REF_PAR, C_REF_PAR_END = _C.cols("ref_par", UK.N_REF_PARAMS)
+C_REF_EXT, C_REF_EXT_END = _C.cols("ref_ext", 9)  # η_d, η̇_d, η̈_d of a user reference
+C_M, C_M_END = _C.cols("M", M_COLS)
+C_SCALE, C_SCALE_END = _C.cols("scale", 2)  # N, N·m per unit action
+C_COLS = _C.width
+C_FIELDS = _C.fields
+
+# -- Z: per vehicle, the controller's state (the state's and the terms' widths are the controller's) ---
+Z_T_PREV = 0  # s, the time of the last sample
+Z_STATE = 1  # the state x (n_state columns), then the sample terms T
+
+# -- O: per vehicle, what a sample returns ------------------------------------------------------------
+_O = Columns("O")
+O_TAU, O_TAU_END = _O.cols("tau", 2)  # N, N·m (0 where not finite)
+O_BETA_DOT = _O.col("beta_dot")
+O_STATE_NON_FINITE = _O.col("state_non_finite")  # the state overflowed and was restarted
+O_TAU_NON_FINITE = _O.col("tau_non_finite")  # τ was not finite and was set to 0
+O_CLIPPED = _O.col("clipped")  # the action box cut τ
+O_COLS = _O.width
+O_FIELDS = _O.fields
 
 # MBC parameter vector: k11 k12 k13 k21 k22 k31 kd1 kd21 kd22 eps1 eps2 edge
 MBC_NP = 12
@@ -123,7 +180,7 @@ def expanded1(nu, M, T, with_damping):
     u = nu[0]
     v = nu[1]
     r = nu[2]
-    m11, m22, m23, m33, mb33 = M[0], M[1], M[2], M[3], M[4]
+    m11, m22, m23, m33, mb33 = M[M_M11], M[M_M22], M[M_M23], M[M_M33], M[M_MB33]
     T[T_U] = u
     T[T_V] = v
     T[T_R] = r
@@ -131,7 +188,7 @@ def expanded1(nu, M, T, with_damping):
     T[T_PHI + 1] = ((-m11 * m33 + m23 * m23) * u * r + (m22 * m23 - m11 * m23) * u * v) / mb33
     T[T_PHI + 2] = ((m11 * m22 - m22 * m22) * u * v + (m11 * m23 - m22 * m23) * u * r) / mb33
     if with_damping:
-        P = M[5:]
+        P = M[M_P:M_P_END]
         au = abs(u)
         av = abs(v)
         ar = abs(r)
@@ -155,14 +212,14 @@ def expanded1(nu, M, T, with_damping):
 @numba.njit(cache=True, inline="always")
 def _z3(beta, T, M, eps1, eps2, tr):
     """``z_22, z_23`` of (13) with the transverse functions (30) at ``β`` (fills ``tr``)."""
-    transverse1(beta, M[1], M[2], eps1, eps2, tr)
+    transverse1(beta, M[M_M22], M[M_M23], eps1, eps2, tr)
     return T[T_V] - T[T_ALPHA + 1] - tr[1], T[T_R] - T[T_ALPHA + 2] - tr[2]
 
 
 @numba.njit(cache=True, inline="always")
 def _finish(out, tau_u, zb22, zb31, z22, z23, beta, M, eps1, eps2, tr, Qi):
     """``[τ_r, β̇] = Q⁻¹ [z̄_22, z̄_31]`` ((38)-(39), (56)-(57)) and the outputs both laws share."""
-    _q_inverse_sq(beta, tr[5], tr[6], M[1], M[2], M[4], eps1, eps2, Qi)
+    _q_inverse_sq(beta, tr[5], tr[6], M[M_M22], M[M_M23], M[M_MB33], eps1, eps2, Qi)
     out[0] = tau_u
     out[1] = Qi[0, 0] * zb22 + Qi[0, 1] * zb31
     out[2] = Qi[1, 0] * zb22 + Qi[1, 1] * zb31
@@ -175,7 +232,7 @@ def _finish(out, tau_u, zb22, zb31, z22, z23, beta, M, eps1, eps2, tr, Qi):
 @numba.njit(cache=True)
 def _q_times(M, lw, tau_r):
     """``Q [τ_r, β̇]`` of (28) from the laws' outputs ``lw`` (β̇ and ∂h/∂β)."""
-    return -M[2] / M[4] * tau_r - lw[8] * lw[2], M[1] / M[4] * tau_r - lw[9] * lw[2]
+    return -M[M_M23] / M[M_MB33] * tau_r - lw[8] * lw[2], M[M_M22] / M[M_MB33] * tau_r - lw[9] * lw[2]
 
 
 # -- MBC, §3 ----------------------------------------------------------------------------------------
@@ -192,7 +249,7 @@ def mbc_laws(x, T, M, q, out, tr, Qi):
     tw_u = x[1] + q[6] * T[T_Z21]
     tw_v = x[2] + q[7] * z22
     tw_r = x[3] + q[8] * z23
-    tau_u = M[0] * (-q[5] * T[T_Z21] - T[T_PHI] + T[T_F] - tw_u + T[T_DALPHA] + T[T_CROSS])
+    tau_u = M[M_M11] * (-q[5] * T[T_Z21] - T[T_PHI] + T[T_F] - tw_u + T[T_DALPHA] + T[T_CROSS])
     zb22 = -q[3] * z22 - T[T_PHI + 1] + T[T_F + 1] + T[T_DALPHA + 1] - tw_v + T[T_CROSS + 1]
     zb31 = -q[4] * z23 - T[T_PHI + 2] + T[T_F + 2] + T[T_DALPHA + 2] - tw_r + T[T_CROSS + 2]
     _finish(out, tau_u, zb22, zb31, z22, z23, x[0], M, q[9], q[10], tr, Qi)
@@ -207,17 +264,17 @@ def mbc_deriv(x, T, M, q, tau_u, tau_r, dx, lw, tr, Qi):
     mbc_laws(x, T, M, q, lw, tr, Qi)
     q_v, q_r = _q_times(M, lw, tau_r)
     dx[0] = lw[2]
-    dx[1] = T[T_Z21] - q[6] * (T[T_PHI] - T[T_F] + tau_u / M[0] - T[T_DALPHA] + lw[5])
+    dx[1] = T[T_Z21] - q[6] * (T[T_PHI] - T[T_F] + tau_u / M[M_M11] - T[T_DALPHA] + lw[5])
     dx[2] = lw[3] - q[7] * (T[T_PHI + 1] - T[T_F + 1] + q_v - T[T_DALPHA + 1]) - q[7] * lw[6]
     dx[3] = lw[4] - q[8] * (T[T_PHI + 2] - T[T_F + 2] + q_r - T[T_DALPHA + 2]) - q[8] * lw[7]
 
 
 @numba.njit(cache=True)
-def mbc_rates(x0, x1, x2, x3, T, M, q, tau_u, tau_r):  # noqa: PLR0913
+def mbc_rates(x0, x1, x2, x3, T, M, q, tau_u, tau_r):
     """:func:`mbc_deriv` in registers: ``ẋ`` of ``[β, ξ_1, ξ_2, ξ_3]`` as a tuple, the same
     arithmetic in the same order (so the same numbers) with no scratch arrays, for the RK4
     stages of the sampled-data step."""
-    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    m11, m22, m23, mb33 = M[M_M11], M[M_M22], M[M_M23], M[M_MB33]
     eps1, eps2 = q[9], q[10]
     beta = x0
     # Transverse functions (30)-(31) at β, as transverse1.
@@ -316,7 +373,7 @@ def _mbc_period_factors(T, M, q, tau_u, tau_r):
     """The factors of :func:`mbc_rates` that the frozen sample ``T`` and the held ``τ`` fix for
     the whole period, each formed exactly as there (left to right), so every stage computes the
     same numbers."""
-    m11, m22, m23, mb33 = M[0], M[1], M[2], M[4]
+    m11, m22, m23, mb33 = M[M_M11], M[M_M22], M[M_M23], M[M_MB33]
     eps1, eps2 = q[9], q[10]
     return (eps1 * eps2, m22, m23, eps1 / (2.0 * m22), eps1 / (2.0 * m23), T[T_V] - T[T_ALPHA + 1],
             T[T_R] - T[T_ALPHA + 2], T[T_Z21], q[6] * T[T_Z21], T[T_PHI] - T[T_F] + tau_u / m11 - T[T_DALPHA],
@@ -372,7 +429,7 @@ def _mbc_rk4_pair(x, y, q, kx, ky, dtx, dty):
 # numba's zero-division checks, a branch after every division of every stage, only split the
 # stages into blocks the compiler cannot schedule across; without them the numbers are the same.
 @numba.njit(cache=True, error_model="numpy")
-def mbc_advance(x, T, M, q, tau_u, tau_r, h, substeps):  # noqa: PLR0913
+def mbc_advance(x, T, M, q, tau_u, tau_r, h, substeps):
     """The MBC state ``x`` (4,) advanced over ``h`` in place: ``substeps`` RK4 steps of
     :func:`mbc_rates` with the sample ``T`` frozen and the applied ``τ`` held (the stages in
     registers, the period's constant factors computed once)."""
@@ -385,7 +442,7 @@ def mbc_advance(x, T, M, q, tau_u, tau_r, h, substeps):  # noqa: PLR0913
 
 
 @numba.njit(cache=True, error_model="numpy")
-def mbc_advance_pair(x, y, Tx, Ty, Mx, My, q, taux, tauy, hx, hy, substeps):  # noqa: PLR0913
+def mbc_advance_pair(x, y, Tx, Ty, Mx, My, q, taux, tauy, hx, hy, substeps):
     """:func:`mbc_advance` of two vehicles' states ``x`` and ``y`` at once, stage by stage.
 
     Each stage is one long chain of dependent operations (``atan``, ``sin``, ``cos`` of β, then
@@ -428,7 +485,7 @@ def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
         s2 = T[N_TERMS + n1 + j]
         nn2 += x[4 + n1 + j] * s2
         nn3 += x[4 + n1 + n2 + j] * s2
-    tau_u = M[0] * (-q[3] * T[T_Z21] - T[T_PHI] + nn1 - q[15] * d_u + T[T_DALPHA] + T[T_CROSS])
+    tau_u = M[M_M11] * (-q[3] * T[T_Z21] - T[T_PHI] + nn1 - q[15] * d_u + T[T_DALPHA] + T[T_CROSS])
     zb22 = -q[4] * z22 - T[T_PHI + 1] + nn2 + T[T_DALPHA + 1] - q[16] * d_v + T[T_CROSS + 1]
     zb31 = -q[5] * z23 - T[T_PHI + 2] + nn3 + T[T_DALPHA + 2] - q[17] * d_r + T[T_CROSS + 2]
     _finish(out, tau_u, zb22, zb31, z22, z23, x[0], M, q[18], q[19], tr, Qi)
@@ -443,7 +500,7 @@ def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
 @numba.njit(cache=True)
 def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw, tr, Qi):
     """``ẋ`` of the ANNC state with the applied ``τ`` held: (57), (51), (53), (58)."""
-    m11 = M[0]
+    m11 = M[M_M11]
     annc_laws(x, T, M, q, n1, n2, lw, tr, Qi)
     beta_dot = lw[2]
     z21 = T[T_Z21]
@@ -492,19 +549,39 @@ def _deriv(kind, x, T, M, q, n1, n2, tu, tr, dx, lw, sc, Qi):
 # the band, the model's masses, ε_1 ε_2, the actuator scale), so the zero-division checks only
 # branch; an overflow still shows up as the non-finite flags.
 @numba.njit(cache=True, error_model="numpy")
-def controller_step(  # noqa: PLR0913
-    kind, t, eta, nu, tau_applied, ref_kind, ref_par, ref_ext, bnd, M, q, n1, n2, c1, c2,
-    state, x0, T, t_prev, start, substeps, scale, tau_out, act_out, beta_dot_out, flags,
-):  # fmt: skip
+def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, nu, tau, start, O, act_out):
     """One sample of the reference controller ``kind`` (0 MBC, 1 ANNC) for ``N`` vehicles.
 
-    For each vehicle: re-initialise the state on ``start``; otherwise advance it from ``t_prev``
-    to ``t`` with the frozen sample ``T`` and the applied force held (``substeps`` RK4 steps);
-    restart it if it is no longer finite (``flags[:, 0]``); form the new sample terms from the
-    measurement; compute ``τ`` (set to 0 and flagged in ``flags[:, 1]`` if not finite) and the
-    normalised action ``clip(τ / scale, -1, 1)`` as float32 (``flags[:, 2]``: it was clipped).
+    Parameters
+    ----------
+    kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z : the controller's packed data
+        (:meth:`baselines.policy.ReferenceController.kernel_args`): its kind, RK4 steps per
+        period, gains, initial state and RBF centres (``n1 = len(c1)``, ``n2 = len(c2)``; none
+        for MBC); per vehicle the reference kind, ``C``, the bounds' parameters (N, 6, 3) and ``Z``
+        (its state, updated in place).
+    t, eta, nu, tau : the measurement (``usv_gym.core.ControllerInput``: measured ``t, η, ν``
+        and the force applied over the last period).
+    start : (N,) bool, the vehicles whose state restarts (as does any whose time is 0).
+    O, act_out : written: ``O`` (N, ``O_COLS``) and the normalised action (N, 2) float32.
+
+    For each vehicle: re-initialise the state on a start; otherwise advance it from the last
+    sample to ``t`` with the frozen sample terms and the applied force held (``substeps`` RK4
+    steps); restart it if it is no longer finite (``O_STATE_NON_FINITE``); form the new sample
+    terms from the measurement; compute ``τ`` (set to 0 and flagged ``O_TAU_NON_FINITE`` if not
+    finite) and the normalised action ``clip(τ / scale, -1, 1)`` as float32 (``O_CLIPPED``: it was
+    clipped).
     """
-    nx = state.shape[1]
+    n = t.shape[0]
+    nx = x0.shape[0]
+    n1 = c1.shape[0]
+    n2 = c2.shape[0]
+    # Z's columns: the last sample's time, the state x (nx), the sample terms (to the end).
+    z_x = Z_STATE
+    z_terms = Z_STATE + nx
+    z_end = Z.shape[1]
+    restart = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        restart[i] = start[i] or t[i] <= 0.0
     # Every scratch array carved from one allocation (the single env pays for each one per step).
     buf = np.empty(5 * nx + 13 + 7 + 4 + 9 + 18 + 16)
     k1 = buf[0:nx]
@@ -524,34 +601,36 @@ def controller_step(  # noqa: PLR0913
         # chains overlap; each state only reads its own frozen sample, which the pass below
         # replaces afterwards, so the order changes no number).
         waiting = -1
-        for i in range(t.shape[0]):
-            h = t[i] - t_prev[i]
-            if start[i] or not h > 0.0:
+        for i in range(n):
+            h = t[i] - Z[i, Z_T_PREV]
+            if restart[i] or not h > 0.0:
                 continue
             if waiting < 0:
                 waiting = i
                 continue
             w = waiting
-            mbc_advance_pair(state[w], state[i], T[w], T[i], M[w], M[i], q, tau_applied[w], tau_applied[i],
-                             t[w] - t_prev[w], h, substeps)  # fmt: skip
+            mbc_advance_pair(Z[w, z_x:z_terms], Z[i, z_x:z_terms], Z[w, z_terms:z_end], Z[i, z_terms:z_end],
+                             C[w, C_M:C_M_END], C[i, C_M:C_M_END], q, tau[w], tau[i], t[w] - Z[w, Z_T_PREV], h,
+                             substeps)  # fmt: skip
             waiting = -1
         if waiting >= 0:
             w = waiting
-            mbc_advance(state[w], T[w], M[w], q, tau_applied[w, 0], tau_applied[w, 1], t[w] - t_prev[w], substeps)
-    for i in range(t.shape[0]):
-        x = state[i]
-        Ti = T[i]
-        h = t[i] - t_prev[i]
-        if start[i]:
+            mbc_advance(Z[w, z_x:z_terms], Z[w, z_terms:z_end], C[w, C_M:C_M_END], q, tau[w, 0], tau[w, 1],
+                        t[w] - Z[w, Z_T_PREV], substeps)  # fmt: skip
+    for i in range(n):
+        x = Z[i, z_x:z_terms]
+        Ti = Z[i, z_terms:z_end]
+        Mi = C[i, C_M:C_M_END]
+        h = t[i] - Z[i, Z_T_PREV]
+        if restart[i]:
             for j in range(nx):
                 x[j] = x0[j]
         elif kind == 0:
             pass  # advanced above
         elif h > 0.0:
             dt = h / substeps
-            tu = tau_applied[i, 0]
-            tr = tau_applied[i, 1]
-            Mi = M[i]
+            tu = tau[i, 0]
+            tr = tau[i, 1]
             for _ in range(substeps):
                 _deriv(kind, x, Ti, Mi, q, n1, n2, tu, tr, k1, lw, sc, Qi)
                 for j in range(nx):
@@ -569,66 +648,44 @@ def controller_step(  # noqa: PLR0913
         for j in range(nx):
             if not math.isfinite(x[j]):
                 bad = True
-        flags[i, 0] = bad
+        O[i, O_STATE_NON_FINITE] = bad
         if bad:  # never propagate NaN: restart this vehicle's controller state
             for j in range(nx):
                 x[j] = x0[j]
         # New sample terms from the measurement at t.
         if ref_kind[i] >= 0:
-            UK.ref_eval(ref_kind[i], ref_par[i], t[i], ref)
+            UK.ref_eval(ref_kind[i], C[i, C_REF_PAR:C_REF_PAR_END], t[i], ref)
         else:
-            for j in range(9):
-                ref[j] = ref_ext[i, j]
+            for j in range(C_REF_EXT_END - C_REF_EXT):
+                ref[j] = C[i, C_REF_EXT + j]
         UK.bound_eval(bnd[i], t[i], bv)
         edge = q[11] if kind == 0 else q[20]
         k1g = q[0:3]
         virtual_control1(eta[i], nu[i], ref, bv, k1g, edge, Ti, vcs)
-        expanded1(nu[i], M[i], Ti, kind == 0)
+        expanded1(nu[i], Mi, Ti, kind == 0)
         if kind == 1:
             rbf_into(Ti, n1, n2, nu[i, 0], nu[i, 1], nu[i, 2], c1, c2, q[21], q[22], q[23])
-        t_prev[i] = t[i]
+        Z[i, Z_T_PREV] = t[i]
         if kind == 0:
-            mbc_laws(x, Ti, M[i], q, lw, sc, Qi)
+            mbc_laws(x, Ti, Mi, q, lw, sc, Qi)
         else:
-            annc_laws(x, Ti, M[i], q, n1, n2, lw, sc, Qi)
+            annc_laws(x, Ti, Mi, q, n1, n2, lw, sc, Qi)
         if math.isfinite(lw[0]) and math.isfinite(lw[1]):
-            tau_out[i, 0] = lw[0]
-            tau_out[i, 1] = lw[1]
-            flags[i, 1] = False
+            O[i, O_TAU] = lw[0]
+            O[i, O_TAU + 1] = lw[1]
+            O[i, O_TAU_NON_FINITE] = False
         else:
-            tau_out[i, 0] = 0.0
-            tau_out[i, 1] = 0.0
-            flags[i, 1] = True
-        beta_dot_out[i] = lw[2]
+            O[i, O_TAU] = 0.0
+            O[i, O_TAU + 1] = 0.0
+            O[i, O_TAU_NON_FINITE] = True
+        O[i, O_BETA_DOT] = lw[2]
         clipped = False
         for j in range(2):
-            a = tau_out[i, j] / scale[i, j]
+            a = O[i, O_TAU + j] / C[i, C_SCALE + j]
             if a > 1.0 or a < -1.0:
                 clipped = True
             act_out[i, j] = min(max(a, -1.0), 1.0)
-        flags[i, 2] = clipped
-
-
-@numba.njit(cache=True)
-def controller_step_packed(  # noqa: PLR0913
-    kind, t, eta, nu, tau_applied, ref_kind, C, bnd, q, n1, n2, c1, c2, state, x0, T, t_prev, start_in,
-    substeps, O, act_out,
-):  # fmt: skip
-    """:func:`controller_step` with fewer arguments (numba's dispatch cost grows with them).
-
-    ``C`` (N, 43) packs ``ref_par`` (8), ``ref_ext`` (9), the model rows ``M`` (24) and the
-    actuator ``scale`` (2); a vehicle starts when ``start_in`` says so or its time is 0.  ``O``
-    (N, 6) receives ``τ`` (2), ``β̇`` and the three flags (as 0/1).
-    """
-    n = t.shape[0]
-    start = np.empty(n, dtype=np.bool_)
-    for i in range(n):
-        start[i] = start_in[i] or t[i] <= 0.0
-    # Written straight into O: τ, β̇ and the three flags (bool stored as 0.0 / 1.0).
-    controller_step(
-        kind, t, eta, nu, tau_applied, ref_kind, C[:, 0:8], C[:, 8:17], bnd, C[:, 17:41], q, n1, n2, c1, c2,
-        state, x0, T, t_prev, start, substeps, C[:, 41:43], O[:, 0:2], act_out, O[:, 2], O[:, 3:6],
-    )  # fmt: skip
+        O[i, O_CLIPPED] = clipped
 
 
 # -- the closed loop fused: env step and controller step in one compiled call ------------------------
@@ -637,24 +694,36 @@ MODE_CONTROLLER, MODE_RESIDUAL, MODE_RESIDUAL_PRESATURATED = 0, 1, 2
 
 
 @numba.njit(cache=True)
-def closed_loop_step(  # noqa: PLR0913
-    mode, act_in, tau_ref_in, agent, res_scale, caps, act_scale, action,
-    S, F, I, W, G, bnd, X, misc, active, obs, rep,  # noqa: E741
-    kind, ref_kind, C, cbnd, q, n1, n2, c1, c2, state, x0, T, t_prev, start, substeps, O, act_out,
+def closed_loop_step(
+    mode, act_in, tau_ref_in, agent, res_scale, caps, act_scale,
+    S, F, I, W, G, bnd, X, misc, active, obs, rep,
+    kind, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, O, act_out,
 ):  # fmt: skip
     """One period of ``N`` vehicles with a reference controller in the loop, in one call.
 
-    The action of each vehicle is, with ``mode`` 0, the controller's own normalised action
-    ``act_in`` (float32, from its last sample); with ``mode`` 1 the residual composition
-    ``clip(clip(τ_ref + scale ∘ a, ±cap) / actuator scale, ±1)`` rounded to float32, from
-    ``tau_ref_in`` and the agent's ``agent`` (finite, in [-1, 1]); ``mode`` 2 the same with
-    ``τ_ref`` saturated first.  It is written to ``action``
-    (float64, as the env converts it), the engine steps (:func:`usv_gym.core.engine_step`
-    on the engine's packed arrays), and the controller samples the new measurement
-    (:func:`controller_step_packed`, writing ``O`` and ``act_out``).  Every number is the one the
-    separate calls give.  Returns False (and changes nothing) if an action is not finite.
+    Parameters
+    ----------
+    mode, act_in, tau_ref_in, agent, res_scale, caps, act_scale : the period's action. With
+        ``mode`` 0 (``MODE_CONTROLLER``), the controller's own normalised action ``act_in``
+        (float32, from its last sample); with ``mode`` 1 the residual composition
+        ``clip(clip(τ_ref + scale ∘ a, ±cap) / actuator scale, ±1)`` rounded to float32, from
+        ``tau_ref_in`` and the agent's ``agent`` (finite, in [-1, 1]); ``mode`` 2 the same with
+        ``τ_ref`` saturated first (each (N, 2); the residual ones unused with ``mode`` 0).
+    S, F, I, W, G, bnd, X, misc, active, obs, rep : the engine's packed arrays
+        (``Engine.kernel_args()``) and the buffers of ``Engine.prepare_step``, as
+        :func:`usv_gym.core.engine_step` takes them.
+    kind, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z : the controller's packed data
+        (``ReferenceController.kernel_args()``), as :func:`controller_step` takes it.
+    O, act_out : written by the controller's sample of the new measurement.
+
+    The action is formed in float64 (as the env converts it), the engine steps, and the
+    controller samples the new measurement (restarting only the vehicles whose time is 0).
+    Every number is the one the separate calls give.  Returns False (and changes nothing) if an
+    action is not finite.
     """
-    for i in range(action.shape[0]):
+    n = S.shape[0]
+    action = np.empty((n, 2))
+    for i in range(n):
         if mode == MODE_CONTROLLER:
             action[i, 0] = act_in[i, 0]
             action[i, 1] = act_in[i, 1]
@@ -669,8 +738,8 @@ def closed_loop_step(  # noqa: PLR0913
     if not UC.engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
         return False
     # The controller reads the measurement exactly as ControllerInput holds it: t, η_m, ν_m, τ.
-    controller_step_packed(
-        kind, S[:, 0], S[:, 7:10], S[:, 10:13], S[:, 13:15], ref_kind, C, cbnd, q, n1, n2, c1, c2, state, x0, T,
-        t_prev, start, substeps, O, act_out,
+    controller_step(
+        kind, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, S[:, UL.S_T], S[:, UL.S_ETA_M : UL.S_ETA_M_END],
+        S[:, UL.S_NU_M : UL.S_NU_M_END], S[:, UL.S_TAU : UL.S_TAU_END], np.zeros(n, dtype=np.bool_), O, act_out,
     )  # fmt: skip
     return True

@@ -172,7 +172,13 @@ class ReferenceController:
     """Base of the paper's controllers: packing, the compiled sampled-data step, and ``predict``.
 
     Subclasses set ``kind`` (0 MBC, 1 ANNC) and fill ``q`` (gains), ``x0`` (initial state),
-    ``n1, n2, c1, c2`` (RBF layout; empty for MBC) in ``__init__``.
+    ``n1, n2, c1, c2`` (RBF layout; none for MBC) in ``__init__``.
+
+    The compiled step reads the controller's packed arrays (their columns are named in
+    :mod:`baselines.kernels`): ``C``, per vehicle from its scenario (reference, bounds are
+    ``bnd``, the believed model, the actuator scale), and ``Z``, per vehicle its state (the last
+    sample's time, the state, the frozen sample terms).  The named attributes (``state``,
+    ``terms``, ``t_prev``, ``M``, ``ref_par``, ``ref_ext``, ``scale``) are views of them.
     """
 
     kind: int = 0
@@ -185,30 +191,92 @@ class ReferenceController:
         self.env = env
         self._read = make_reader(env)
         self.substeps = substeps
-        self.state: np.ndarray | None = None
-        self.terms: np.ndarray | None = None  # the frozen sample terms T (see baselines.kernels)
-        self.t_prev: np.ndarray | None = None
+        self.Z: np.ndarray | None = None  # per vehicle: last sample's time, state, sample terms
         self._scenarios: list[Scenario] | None = None
-        self._diag: tuple | None = None
+        self._diag: np.ndarray | None = None
         self.n1 = self.n2 = 0
-        self.c1 = np.zeros((1, 1))
-        self.c2 = np.zeros((1, 2))
+        self.c1 = np.zeros((0, 1))  # no RBF centres (the compiled step reads n1, n2 off these)
+        self.c2 = np.zeros((0, 2))
+
+    def __setstate__(self, state: dict) -> None:
+        # A controller pickled before the state was packed into Z held the state, the sample
+        # terms and the last sample's times as arrays of their own (now views of Z).
+        if "Z" not in state:
+            old = (state.get("t_prev"), state.get("state"), state.get("terms"))
+            state["Z"] = None if old[1] is None else np.concatenate([old[0][:, None], old[1], old[2]], axis=1)
+        for name in ("state", "terms", "t_prev", "M", "ref_par", "ref_ext", "scale"):
+            state.pop(name, None)
+        self.__dict__.update(state)
 
     @property
     def n_state(self) -> int:
         return self.x0.shape[0]
 
+    # -- views of the packed arrays ---------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray | None:
+        """(N, n_state) the controller state of each vehicle (``β``, observer states, NN weights)."""
+        return None if self.Z is None else self.Z[:, BK.Z_STATE : BK.Z_STATE + self.n_state]
+
+    @property
+    def terms(self) -> np.ndarray | None:
+        """(N, n_terms) the sample terms ``T`` frozen over the period (``baselines.kernels.T_*``)."""
+        return None if self.Z is None else self.Z[:, BK.Z_STATE + self.n_state :]
+
+    @property
+    def t_prev(self) -> np.ndarray | None:
+        """(N,) s, the time of each vehicle's last sample."""
+        return None if self.Z is None else self.Z[:, BK.Z_T_PREV]
+
+    @property
+    def M(self) -> np.ndarray:
+        """(N, M_COLS) the model rows the controller believes (``baselines.kernels.M_*``)."""
+        return self.C[:, BK.C_M : BK.C_M_END]
+
+    @property
+    def ref_par(self) -> np.ndarray:
+        return self.C[:, BK.C_REF_PAR : BK.C_REF_PAR_END]
+
+    @property
+    def ref_ext(self) -> np.ndarray:
+        return self.C[:, BK.C_REF_EXT : BK.C_REF_EXT_END]
+
+    @property
+    def scale(self) -> np.ndarray:
+        return self.C[:, BK.C_SCALE : BK.C_SCALE_END]
+
     def initial_state(self, n: int) -> np.ndarray:
         return np.tile(self.x0, (n, 1))
 
+    def kernel_args(self) -> tuple:
+        """The controller's packed data, in the order :func:`baselines.kernels.controller_step`
+        (and the fused :func:`~baselines.kernels.closed_loop_step`) take it:
+        ``(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z)`` (the arrays themselves).  Valid
+        once scenarios are packed (:meth:`pack`) and the state allocated (:meth:`reset`)."""
+        return (self.kind, self.substeps, self.q, self.x0, self.c1, self.c2, self.ref_kind, self.C, self.bnd,
+                self.Z)  # fmt: skip
+
     # -- machinery -------------------------------------------------------------------------------
-    def _pack(self, scenarios: list[Scenario]) -> None:
+    @property
+    def packed_scenarios(self) -> list[Scenario] | None:
+        """The list of scenarios last packed (a new list object whenever :meth:`pack` packs)."""
+        return self._scenarios
+
+    @property
+    def has_user_references(self) -> bool:
+        """Whether a packed scenario's reference is a user reference (evaluated in Python)."""
+        return self._any_user
+
+    def pack(self, scenarios: list[Scenario]) -> None:
+        """Pack ``scenarios`` (one per vehicle) into ``C``, ``ref_kind`` and ``bnd`` for the
+        compiled step; nothing to do when they are the very scenarios packed last."""
         prev = self._scenarios
         if prev is not None and len(prev) == len(scenarios) and all(map(operator.is_, prev, scenarios)):
             return
         self._scenarios = list(scenarios)
         n = len(scenarios)
-        self.M = np.zeros((n, 24))
+        self.C = np.zeros((n, BK.C_COLS))
+        M = self.M
         for i, s in enumerate(scenarios):
             m = s.controller_model
             if m.m23 <= 0:
@@ -216,13 +284,8 @@ class ReferenceController:
                     f"{self.name}: the transverse function h_2 of (30) divides by m23; got m23 = {m.m23!r} "
                     "(the believed model needs x_g or Y_rdot giving m23 > 0)"
                 )
-            self.M[i, :5] = (m.m11, m.m22, m.m23, m.m33, m.mbar33)
-            self.M[i, 5:] = m.packed()
-        # Packed for the compiled step: reference parameters, user-reference values, model, scale.
-        self.C = np.zeros((n, 43))
-        self.ref_par, self.ref_ext, self.scale = self.C[:, 0:8], self.C[:, 8:17], self.C[:, 41:43]
-        self.C[:, 17:41] = self.M
-        self.M = self.C[:, 17:41]
+            M[i, [BK.M_M11, BK.M_M22, BK.M_M23, BK.M_M33, BK.M_MB33]] = (m.m11, m.m22, m.m23, m.m33, m.mbar33)
+            M[i, BK.M_P : BK.M_P_END] = m.packed()
         self.scale[:] = [s.actuator.scale for s in scenarios]
         self.ref_kind = np.array([s.reference.kind for s in scenarios], dtype=np.int64)
         self.ref_par[:] = [s.reference.params() if s.reference.kind >= 0 else np.zeros(8) for s in scenarios]
@@ -230,8 +293,9 @@ class ReferenceController:
         self._any_user = bool((self.ref_kind < 0).any())
         self._no_start = np.zeros(n, dtype=np.bool_)
 
-    def _user_references(self, t: np.ndarray, scenarios: list[Scenario]) -> None:
-        """``η_d, η̇_d, η̈_d`` of the user references at ``t`` (evaluated in Python)."""
+    def user_references(self, t: np.ndarray, scenarios: list[Scenario]) -> None:
+        """``η_d, η̇_d, η̈_d`` of the user references at ``t`` (evaluated in Python) into
+        ``ref_ext``, where the compiled step reads them."""
         if self._any_user:
             for i in np.flatnonzero(self.ref_kind < 0):
                 r = scenarios[i].reference.evaluate(t[i : i + 1])
@@ -239,11 +303,10 @@ class ReferenceController:
 
     def reset(self, mask: np.ndarray | None = None, n: int | None = None) -> None:
         """Re-initialise the state of the vehicles in ``mask`` (all when ``None``)."""
-        n = n if n is not None else (0 if self.state is None else self.state.shape[0])
-        if self.state is None or mask is None or self.state.shape[0] != n:
-            self.state = self.initial_state(n)
-            self.terms = np.zeros((n, self.n_terms))
-            self.t_prev = np.zeros(n)
+        n = n if n is not None else (0 if self.Z is None else self.Z.shape[0])
+        if self.Z is None or mask is None or self.Z.shape[0] != n:
+            self.Z = np.zeros((n, BK.Z_STATE + self.n_state + self.n_terms))
+            self.state[:] = self.initial_state(n)
         else:
             self.state[mask] = self.x0
 
@@ -258,13 +321,17 @@ class ReferenceController:
         inside the band and flagged in ``diagnostics["edge_saturated"]``.
         """
         ci = ControllerInput(_f64(ci.t), _f64(ci.eta), _f64(ci.nu), _f64(ci.tau))
-        return self._step(ci, scenarios, episode_start)[0]
+        return self.sample(ci, scenarios, episode_start)[0]
 
-    def _step(self, ci: ControllerInput, scenarios: list[Scenario], episode_start) -> tuple[np.ndarray, np.ndarray]:
-        # ``ci`` holds C-contiguous float64 arrays (the envs' controller_input() gives copies).
-        self._pack(scenarios)
+    def sample(
+        self, ci: ControllerInput, scenarios: list[Scenario], episode_start: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` for a measurement ``ci`` of C-contiguous float64 arrays (as the envs'
+        ``controller_input()`` hands them out, unchecked): ``(τ, normalised action)``, the
+        action (N, 2) float32."""
+        self.pack(scenarios)
         n = ci.t.shape[0]
-        if self.state is None or self.state.shape[0] != n:
+        if self.Z is None or self.Z.shape[0] != n:
             self.reset(n=n)
             start = np.ones(n, dtype=np.bool_)
         elif episode_start is None:
@@ -272,17 +339,18 @@ class ReferenceController:
         else:
             start = np.asarray(episode_start, dtype=np.bool_).reshape(n)
         if self._any_user:
-            self._user_references(ci.t, scenarios)
-        out = np.empty((n, 6))
+            self.user_references(ci.t, scenarios)
+        out = np.empty((n, BK.O_COLS))
         action = np.empty((n, 2), dtype=np.float32)
         # Compiled code raises no floating-point warnings; overflow shows up as the flags in ``out``.
-        BK.controller_step_packed(
-            self.kind, ci.t, ci.eta, ci.nu, ci.tau, self.ref_kind, self.C, self.bnd,
-            self.q, self.n1, self.n2, self.c1, self.c2, self.state, self.x0, self.terms, self.t_prev, start,
-            self.substeps, out, action,
-        )  # fmt: skip
+        BK.controller_step(*self.kernel_args(), ci.t, ci.eta, ci.nu, ci.tau, start, out, action)
         self._diag = out
-        return out[:, 0:2], action
+        return out[:, BK.O_TAU : BK.O_TAU_END], action
+
+    def record_output(self, out: np.ndarray) -> None:
+        """Keep ``out`` (``O`` of a sample taken outside :meth:`sample`, by the fused loop) as the
+        last step's, for :attr:`diagnostics`."""
+        self._diag = out
 
     @property
     def diagnostics(self) -> dict[str, np.ndarray]:
@@ -293,12 +361,12 @@ class ReferenceController:
             return {}
         out = self._diag
         return {
-            "tau": out[:, 0:2],
+            "tau": out[:, BK.O_TAU : BK.O_TAU_END],
             "beta": self.state[:, 0].copy(),
-            "beta_dot": out[:, 2],
-            "edge_saturated": self.terms[:, BK.T_SAT : BK.T_SAT + 3] > 0.5,
-            "non_finite": (out[:, 3] > 0) | (out[:, 4] > 0),
-            "clipped": out[:, 5] > 0,
+            "beta_dot": out[:, BK.O_BETA_DOT],
+            "edge_saturated": self.terms[:, BK.T_SAT : BK.T_SAT_END] > 0.5,
+            "non_finite": (out[:, BK.O_STATE_NON_FINITE] > 0) | (out[:, BK.O_TAU_NON_FINITE] > 0),
+            "clipped": out[:, BK.O_CLIPPED] > 0,
         }
 
     def predict(
@@ -318,7 +386,7 @@ class ReferenceController:
         measurement: ``gymnasium.error.ResetNeeded``.
         """
         ci, scenarios, start = checked_read(self._read, observation, episode_start)
-        action = self._step(ci, scenarios, start)[1]
+        action = self.sample(ci, scenarios, start)[1]
         if np.ndim(observation) == 1:
             return action[0], state
         return action, state
