@@ -76,14 +76,14 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
             heap0, rss0 = tracemalloc.get_traced_memory()[0], _rss_kib()
         for venv in venvs:
             if k % refuse_every == refuse_every - 1:
-                before = (venv.engine.S.copy(), [r.bit_generator.state for r in venv._rngs])
+                before = (venv.engine.S.copy(), [r.bit_generator.state for r in venv.rngs])
                 bad = _BAD_ACTIONS[(k // refuse_every) % len(_BAD_ACTIONS)](half)
                 try:
                     venv.step(bad)
                     counts["bad_actions_accepted"] += 1
                 except ValueError:
                     counts["bad_actions_refused"] += 1
-                after = (venv.engine.S, [r.bit_generator.state for r in venv._rngs])
+                after = (venv.engine.S, [r.bit_generator.state for r in venv.rngs])
                 if not (np.array_equal(before[0], after[0], equal_nan=True) and before[1] == after[1]):
                     counts["state_changed_by_refusal"] += 1
             actions = rng.uniform(-1.5, 1.5, (half, 2))  # beyond the box: clipped
