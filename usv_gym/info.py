@@ -18,25 +18,35 @@ from typing import Any
 
 import numpy as np
 
-from usv_gym.core import (
+from usv_gym.layout import (
     N_REPORT,
     R_COST,
     R_E,
+    R_E_END,
     R_EFFORT,
     R_ETA,
+    R_ETA_END,
     R_ETAM,
+    R_ETAM_END,
     R_LOW,
+    R_LOW_END,
     R_MARGIN,
+    R_MARGIN_END,
     R_NU,
+    R_NU_END,
     R_NUM,
+    R_NUM_END,
     R_REF,
     R_T,
     R_TAU,
+    R_TAU_END,
     R_TRACK,
     R_UP,
+    R_UP_END,
     R_VIOL,
     R_VIOLPEN,
     R_Z,
+    R_Z_END,
 )
 
 __all__ = ["row_info", "LazyInfo", "INFO_KEYS", "step_info"]
@@ -51,21 +61,21 @@ def row_info(rep: np.ndarray, i: int, fault: str | None) -> dict[str, Any]:
     r = rep[i]
     return {
         "t": float(r[R_T]),
-        "state": {"eta": r[R_ETA : R_ETA + 3], "nu": r[R_NU : R_NU + 3]},
-        "measurement": {"eta": r[R_ETAM : R_ETAM + 3], "nu": r[R_NUM : R_NUM + 3]},
+        "state": {"eta": r[R_ETA:R_ETA_END], "nu": r[R_NU:R_NU_END]},
+        "measurement": {"eta": r[R_ETAM:R_ETAM_END], "nu": r[R_NUM:R_NUM_END]},
         "reference": {
             "eta_d": r[R_REF : R_REF + 3],
             "deta_d": r[R_REF + 3 : R_REF + 6],
             "ddeta_d": r[R_REF + 6 : R_REF + 9],
         },  # fmt: skip
-        "bounds": {"low": r[R_LOW : R_LOW + 3], "up": r[R_UP : R_UP + 3]},
-        "error": r[R_E : R_E + 3],
-        "margin": r[R_MARGIN : R_MARGIN + 3],
-        "z": r[R_Z : R_Z + 3],
+        "bounds": {"low": r[R_LOW:R_LOW_END], "up": r[R_UP:R_UP_END]},
+        "error": r[R_E:R_E_END],
+        "margin": r[R_MARGIN:R_MARGIN_END],
+        "z": r[R_Z:R_Z_END],
         "violation": bool(r[R_VIOL]),
         "cost": float(r[R_COST]),
         "fault": fault,
-        "tau": r[R_TAU : R_TAU + 2],
+        "tau": r[R_TAU:R_TAU_END],
         "reward_tracking": float(r[R_TRACK]),
         "reward_effort": float(r[R_EFFORT]),
         "reward_violation": float(r[R_VIOLPEN]),
