@@ -609,14 +609,33 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
                 waiting = i
                 continue
             w = waiting
-            mbc_advance_pair(Z[w, z_x:z_terms], Z[i, z_x:z_terms], Z[w, z_terms:z_end], Z[i, z_terms:z_end],
-                             C[w, C_M:C_M_END], C[i, C_M:C_M_END], q, tau[w], tau[i], t[w] - Z[w, Z_T_PREV], h,
-                             substeps)  # fmt: skip
+            mbc_advance_pair(
+                Z[w, z_x:z_terms],
+                Z[i, z_x:z_terms],
+                Z[w, z_terms:z_end],
+                Z[i, z_terms:z_end],
+                C[w, C_M:C_M_END],
+                C[i, C_M:C_M_END],
+                q,
+                tau[w],
+                tau[i],
+                t[w] - Z[w, Z_T_PREV],
+                h,
+                substeps,
+            )
             waiting = -1
         if waiting >= 0:
             w = waiting
-            mbc_advance(Z[w, z_x:z_terms], Z[w, z_terms:z_end], C[w, C_M:C_M_END], q, tau[w, 0], tau[w, 1],
-                        t[w] - Z[w, Z_T_PREV], substeps)  # fmt: skip
+            mbc_advance(
+                Z[w, z_x:z_terms],
+                Z[w, z_terms:z_end],
+                C[w, C_M:C_M_END],
+                q,
+                tau[w, 0],
+                tau[w, 1],
+                t[w] - Z[w, Z_T_PREV],
+                substeps,
+            )
     for i in range(n):
         x = Z[i, z_x:z_terms]
         Ti = Z[i, z_terms:z_end]

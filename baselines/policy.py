@@ -253,8 +253,7 @@ class ReferenceController:
         (and the fused :func:`~baselines.kernels.closed_loop_step`) take it:
         ``(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z)`` (the arrays themselves).  Valid
         once scenarios are packed (:meth:`pack`) and the state allocated (:meth:`reset`)."""
-        return (self.kind, self.substeps, self.q, self.x0, self.c1, self.c2, self.ref_kind, self.C, self.bnd,
-                self.Z)  # fmt: skip
+        return (self.kind, self.substeps, self.q, self.x0, self.c1, self.c2, self.ref_kind, self.C, self.bnd, self.Z)
 
     # -- machinery -------------------------------------------------------------------------------
     @property

@@ -226,10 +226,16 @@ def _report_into(rep, obs, i, S, F, I, X, bnd):
 def _disturbance_params(i, S, F, W, G):
     """:func:`~usv_gym.disturbances.disturbance_params` of vehicle ``i`` from the packed arrays."""
     return disturbance_params(
-        i, G, F[:, L.F_C : L.F_C_END], W[:, :, L.W_AMP : L.W_AMP_END], W[:, :, L.W_OMEGA : L.W_OMEGA_END],
-        W[:, :, L.W_PHASE : L.W_PHASE_END], F[:, L.F_GM_T : L.F_GM_T_END], S[:, L.S_GM_B : L.S_GM_B_END],
+        i,
+        G,
+        F[:, L.F_C : L.F_C_END],
+        W[:, :, L.W_AMP : L.W_AMP_END],
+        W[:, :, L.W_OMEGA : L.W_OMEGA_END],
+        W[:, :, L.W_PHASE : L.W_PHASE_END],
+        F[:, L.F_GM_T : L.F_GM_T_END],
+        S[:, L.S_GM_B : L.S_GM_B_END],
         S[:, L.S_GM_W : L.S_GM_W_END],
-    )  # fmt: skip
+    )
 
 
 @numba.njit(cache=True)
@@ -237,13 +243,21 @@ def _plant_one(i, xs, S, F, I, W, G):
     """Vehicle ``i``'s state after the period (:func:`usv_gym.dynamics.rk4_vehicle`) into ``xs[i]``."""
     dk = I[i, L.I_DIST_KIND]
     dp = _disturbance_params(i, S, F, W, G)
-    wv = wave_params(dk, i, W[:, :, L.W_AMP : L.W_AMP_END], W[:, :, L.W_OMEGA : L.W_OMEGA_END],
-                     W[:, :, L.W_PHASE : L.W_PHASE_END])  # fmt: skip
+    wv = wave_params(
+        dk, i, W[:, :, L.W_AMP : L.W_AMP_END], W[:, :, L.W_OMEGA : L.W_OMEGA_END], W[:, :, L.W_PHASE : L.W_PHASE_END]
+    )
     x = rk4_vehicle(
         (S[i, L.S_ETA], S[i, L.S_ETA + 1], S[i, L.S_ETA + 2], S[i, L.S_NU], S[i, L.S_NU + 1], S[i, L.S_NU + 2]),
-        (S[i, L.S_TAU], S[i, L.S_TAU + 1]), S[i, L.S_T], F[i, L.F_DT], I[i, L.I_SUBSTEPS], F[i, L.F_P : L.F_P_END],
-        dk, I[i, L.I_DIST_SLOTS], dp, wv,
-    )  # fmt: skip
+        (S[i, L.S_TAU], S[i, L.S_TAU + 1]),
+        S[i, L.S_T],
+        F[i, L.F_DT],
+        I[i, L.I_SUBSTEPS],
+        F[i, L.F_P : L.F_P_END],
+        dk,
+        I[i, L.I_DIST_SLOTS],
+        dp,
+        wv,
+    )
     for j in range(6):
         xs[i, j] = x[j]
 
@@ -589,10 +603,15 @@ class Engine:
             # One vehicle (the single env, once per step): one copy of its row, four views of it,
             # each C-contiguous (a leading axis of length 1 is contiguous whatever its stride).
             m = S[:, :_MEASURED_COLS].copy()
-            return ControllerInput(m[:, L.S_T], m[:, L.S_ETA_M : L.S_ETA_M_END], m[:, L.S_NU_M : L.S_NU_M_END],
-                                   m[:, L.S_TAU : L.S_TAU_END])  # fmt: skip
-        return ControllerInput(S[:, L.S_T].copy(), S[:, L.S_ETA_M : L.S_ETA_M_END].copy(),
-                               S[:, L.S_NU_M : L.S_NU_M_END].copy(), S[:, L.S_TAU : L.S_TAU_END].copy())  # fmt: skip
+            return ControllerInput(
+                m[:, L.S_T], m[:, L.S_ETA_M : L.S_ETA_M_END], m[:, L.S_NU_M : L.S_NU_M_END], m[:, L.S_TAU : L.S_TAU_END]
+            )
+        return ControllerInput(
+            S[:, L.S_T].copy(),
+            S[:, L.S_ETA_M : L.S_ETA_M_END].copy(),
+            S[:, L.S_NU_M : L.S_NU_M_END].copy(),
+            S[:, L.S_TAU : L.S_TAU_END].copy(),
+        )
 
     # -- step ---------------------------------------------------------------------------------
     def step(
