@@ -757,8 +757,10 @@ def closed_loop_step(
     if not UC.engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
         return False
     # The controller reads the measurement exactly as ControllerInput holds it: t, η_m, ν_m, τ.
-    controller_step(
-        kind, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, S[:, UL.S_T], S[:, UL.S_ETA_M : UL.S_ETA_M_END],
-        S[:, UL.S_NU_M : UL.S_NU_M_END], S[:, UL.S_TAU : UL.S_TAU_END], np.zeros(n, dtype=np.bool_), O, act_out,
-    )  # fmt: skip
+    t = S[:, UL.S_T]
+    eta_m = S[:, UL.S_ETA_M : UL.S_ETA_M_END]
+    nu_m = S[:, UL.S_NU_M : UL.S_NU_M_END]
+    tau = S[:, UL.S_TAU : UL.S_TAU_END]
+    no_start = np.zeros(n, dtype=np.bool_)  # only a vehicle at time 0 restarts (as with start=None)
+    controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, t, eta_m, nu_m, tau, no_start, O, act_out)
     return True
