@@ -621,8 +621,9 @@ class Engine:
         (float64, C-contiguous; clipped to [-1, 1]; any non-finite action raises
         ``ValueError`` and changes nothing).
 
-        Returns ``(obs, rep)``: float32 observations (N, 21) and the report rows (N, 34) (see
-        ``R_*``); both are fresh arrays (inactive rows keep their last values).
+        Returns ``(obs, rep)``: float32 observations (N, OBS_DIM) and the report rows
+        (N, N_REPORT) (see ``R_*`` in :mod:`usv_gym.layout`); both are fresh arrays (inactive rows
+        keep their last values).
         """
         if active is None and not self._draws:
             # The common case (nothing to draw, every vehicle steps): fresh buffers, one call.
