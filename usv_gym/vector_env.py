@@ -69,7 +69,7 @@ _FAULT_NAMES = np.array([FAULTS[k] for k in sorted(FAULTS)], dtype=object)  # fa
 
 
 @numba.njit(cache=True)
-def _step_outcome(rep, restarted, k, limit, terminate_on_violation, faults, terminated, truncated, reward):  # noqa: PLR0913
+def _step_outcome(rep, restarted, k, limit, terminate_on_violation, faults, terminated, truncated, reward):
     """Per env, from its fresh report row: the fault code, ``terminated`` (a fault, or a violation
     when the env terminates on one), ``truncated`` (at its step limit, not terminated) and the
     reward; an env that restarted this step instead of stepping gets 0, False, False, 0.  One
