@@ -25,30 +25,42 @@ from usv_gym import validation as V
 from usv_gym.core import (
     FAULTS,
     OBS_DIM,
-    R_COST,
-    R_E,
-    R_EFFORT,
-    R_ETA,
-    R_ETAM,
-    R_FAULT,
-    R_LOW,
-    R_MARGIN,
-    R_NU,
-    R_NUM,
-    R_REF,
-    R_REWARD,
-    R_T,
-    R_TAU,
-    R_TRACK,
-    R_UP,
-    R_VIOL,
-    R_VIOLPEN,
-    R_Z,
     ControllerInput,
     Engine,
     RewardWeights,
 )
 from usv_gym.env import observation_bounds
+from usv_gym.layout import (
+    R_COST,
+    R_E,
+    R_E_END,
+    R_EFFORT,
+    R_ETA,
+    R_ETA_END,
+    R_ETAM,
+    R_ETAM_END,
+    R_FAULT,
+    R_LOW,
+    R_LOW_END,
+    R_MARGIN,
+    R_MARGIN_END,
+    R_NU,
+    R_NU_END,
+    R_NUM,
+    R_NUM_END,
+    R_REF,
+    R_REWARD,
+    R_T,
+    R_TAU,
+    R_TAU_END,
+    R_TRACK,
+    R_UP,
+    R_UP_END,
+    R_VIOL,
+    R_VIOLPEN,
+    R_Z,
+    R_Z_END,
+)
 from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
 
 __all__ = ["UnderactuatedUSVVectorEnv"]
@@ -57,7 +69,7 @@ _FAULT_NAMES = np.array([FAULTS[k] for k in sorted(FAULTS)], dtype=object)  # fa
 
 
 @numba.njit(cache=True)
-def _step_outcome(rep, restarted, k, limit, terminate_on_violation, faults, terminated, truncated, reward):  # noqa: PLR0913
+def _step_outcome(rep, restarted, k, limit, terminate_on_violation, faults, terminated, truncated, reward):
     """Per env, from its fresh report row: the fault code, ``terminated`` (a fault, or a violation
     when the env terminates on one), ``truncated`` (at its step limit, not terminated) and the
     reward; an env that restarted this step instead of stepping gets 0, False, False, 0.  One
@@ -235,21 +247,21 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         # so these views are never overwritten (no copies needed).
         info: dict[str, Any] = {
             "t": rep[:, R_T],
-            "state": {"eta": rep[:, R_ETA : R_ETA + 3], "nu": rep[:, R_NU : R_NU + 3]},
-            "measurement": {"eta": rep[:, R_ETAM : R_ETAM + 3], "nu": rep[:, R_NUM : R_NUM + 3]},
+            "state": {"eta": rep[:, R_ETA:R_ETA_END], "nu": rep[:, R_NU:R_NU_END]},
+            "measurement": {"eta": rep[:, R_ETAM:R_ETAM_END], "nu": rep[:, R_NUM:R_NUM_END]},
             "reference": {
                 "eta_d": rep[:, R_REF : R_REF + 3],
                 "deta_d": rep[:, R_REF + 3 : R_REF + 6],
                 "ddeta_d": rep[:, R_REF + 6 : R_REF + 9],
             },
-            "bounds": {"low": rep[:, R_LOW : R_LOW + 3], "up": rep[:, R_UP : R_UP + 3]},
-            "error": rep[:, R_E : R_E + 3],
-            "margin": rep[:, R_MARGIN : R_MARGIN + 3],
-            "z": rep[:, R_Z : R_Z + 3],
+            "bounds": {"low": rep[:, R_LOW:R_LOW_END], "up": rep[:, R_UP:R_UP_END]},
+            "error": rep[:, R_E:R_E_END],
+            "margin": rep[:, R_MARGIN:R_MARGIN_END],
+            "z": rep[:, R_Z:R_Z_END],
             "violation": rep[:, R_VIOL] > 0,
             "cost": rep[:, R_COST],
             "fault": _FAULT_NAMES[faults],
-            "tau": rep[:, R_TAU : R_TAU + 2],
+            "tau": rep[:, R_TAU:R_TAU_END],
             "reward_tracking": rep[:, R_TRACK],
             "reward_effort": rep[:, R_EFFORT],
             "reward_violation": rep[:, R_VIOLPEN],
