@@ -65,7 +65,7 @@ class FusedLoop:
         self,
         rngs: list[np.random.Generator],
         active: np.ndarray | None = None,
-        residual: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+        residual: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One period: returns the engine's fresh ``(obs, rep)`` (as :meth:`Engine.step`).
 
@@ -94,7 +94,7 @@ class FusedLoop:
             agent, res_scale, caps, act_scale = (np.ascontiguousarray(x, dtype=np.float64) for x in residual[:4])
         out = np.empty((n, BK.O_COLS))
         act_out = np.empty((n, 2), dtype=np.float32)
-        ok = BK.closed_loop_step(
+        ok = BK.closed_loop_step(  # type: ignore[call-arg]  # numba's Dispatcher declares no parameters
             mode, self.action, self.tau_ref, agent, res_scale, caps, act_scale,
             *e.kernel_args(), act, obs, rep, *c.kernel_args(), out, act_out,
         )  # fmt: skip
@@ -149,4 +149,6 @@ class ClosedLoop:
         if self.loop.tau_ref is None:
             raise RuntimeError("call reset() before step()")
         self.action = self.loop.action
-        return self.venv.step_with(lambda active: self.loop.step(self.venv.rngs, active))
+        rngs = self.venv.rngs
+        assert rngs is not None  # set by reset(), which tau_ref being set shows has run
+        return self.venv.step_with(lambda active: self.loop.step(rngs, active))

@@ -18,7 +18,6 @@ vehicles (:func:`baselines.kernels.controller_step`).
 from __future__ import annotations
 
 import operator
-from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -58,6 +57,11 @@ NO_ENV = _NoEnv()
 
 class _Reader:
     """``read_env`` for one env, with the kind of env worked out once (picklable)."""
+
+    mode: str  # "none", "one", "many", "sb3" or "gym-vector"
+    target: Any  # what is read: the env, its unwrapped env, or a vector env
+    n: int  # vehicles
+    trusted: bool  # hands out C-contiguous float64 copies already
 
     def __init__(self, env: Any) -> None:
         if env is NO_ENV:
@@ -139,13 +143,13 @@ def _describe(env: Any) -> str:
     return f"{type(env).__name__}" + (f" ({name})" if name else "") if env is not None else "None"
 
 
-def make_reader(env: Any) -> Callable[[], tuple[ControllerInput, list[Scenario]]]:
+def make_reader(env: Any) -> _Reader:
     """A callable returning :func:`read_env`'s answer for ``env`` (set up once, cheap per step)."""
     return _Reader(env)
 
 
 def checked_read(
-    read: Callable[[], tuple[ControllerInput, list[Scenario]]], observation: Any, episode_start: Any
+    read: _Reader, observation: Any, episode_start: Any
 ) -> tuple[ControllerInput, list[Scenario], np.ndarray | None]:
     """What every reference policy's ``predict`` does first: check ``observation`` (the env's
     shape, real and finite) and ``episode_start`` against the env behind ``read`` (a
@@ -184,6 +188,9 @@ class ReferenceController:
     kind: int = 0
     name: str = "controller"
     n_terms: int = BK.N_TERMS
+    # Set by each controller's __init__: its gains and initial state (the compiled step's q, x0).
+    q: np.ndarray
+    x0: np.ndarray
 
     def __init__(self, env: Any, *, substeps: int = 4) -> None:
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -202,8 +209,8 @@ class ReferenceController:
         # A controller pickled before the state was packed into Z held the state, the sample
         # terms and the last sample's times as arrays of their own (now views of Z).
         if "Z" not in state:
-            old = (state.get("t_prev"), state.get("state"), state.get("terms"))
-            state["Z"] = None if old[1] is None else np.concatenate([old[0][:, None], old[1], old[2]], axis=1)
+            t_prev, x, terms = state.get("t_prev"), state.get("state"), state.get("terms")
+            state["Z"] = None if x is None else np.concatenate([np.asarray(t_prev)[:, None], x, terms], axis=1)
         for name in ("state", "terms", "t_prev", "M", "ref_par", "ref_ext", "scale"):
             state.pop(name, None)
         self.__dict__.update(state)
@@ -214,19 +221,25 @@ class ReferenceController:
 
     # -- views of the packed arrays ---------------------------------------------------------------
     @property
-    def state(self) -> np.ndarray | None:
-        """(N, n_state) the controller state of each vehicle (``β``, observer states, NN weights)."""
-        return None if self.Z is None else self.Z[:, BK.Z_STATE : BK.Z_STATE + self.n_state]
+    def state(self) -> np.ndarray:
+        """(N, n_state) the controller state of each vehicle (``β``, observer states, NN weights);
+        (0, n_state) before the first reset."""
+        return self._z[:, BK.Z_STATE : BK.Z_STATE + self.n_state]
 
     @property
-    def terms(self) -> np.ndarray | None:
+    def terms(self) -> np.ndarray:
         """(N, n_terms) the sample terms ``T`` frozen over the period (``baselines.kernels.T_*``)."""
-        return None if self.Z is None else self.Z[:, BK.Z_STATE + self.n_state :]
+        return self._z[:, BK.Z_STATE + self.n_state :]
 
     @property
-    def t_prev(self) -> np.ndarray | None:
+    def t_prev(self) -> np.ndarray:
         """(N,) s, the time of each vehicle's last sample."""
-        return None if self.Z is None else self.Z[:, BK.Z_T_PREV]
+        return self._z[:, BK.Z_T_PREV]
+
+    @property
+    def _z(self) -> np.ndarray:
+        """``Z``, or no rows before the first reset (so the views above are always arrays)."""
+        return self.Z if self.Z is not None else np.zeros((0, BK.Z_STATE + self.n_state + self.n_terms))
 
     @property
     def M(self) -> np.ndarray:
@@ -342,7 +355,8 @@ class ReferenceController:
         out = np.empty((n, BK.O_COLS))
         action = np.empty((n, 2), dtype=np.float32)
         # Compiled code raises no floating-point warnings; overflow shows up as the flags in ``out``.
-        BK.controller_step(*self.kernel_args(), ci.t, ci.eta, ci.nu, ci.tau, start, out, action)
+        # (numba's Dispatcher declares no parameters of the compiled function; mypy sees too many)
+        BK.controller_step(*self.kernel_args(), ci.t, ci.eta, ci.nu, ci.tau, start, out, action)  # type: ignore[call-arg]
         self._diag = out
         return out[:, BK.O_TAU : BK.O_TAU_END], action
 

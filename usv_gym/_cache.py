@@ -56,6 +56,8 @@ __all__ = [
 #: that no such module is missing.
 KERNEL_MODULES = (
     "usv_gym.bounds",  # Z_CLIP, read by usv_gym.core's kernels
+    "usv_gym.layout",  # the packed arrays' columns, read by every kernel
+    "usv_gym.params",  # the packed parameters' columns, read by baselines.kernels
     "usv_gym.kernels",
     "usv_gym.disturbances",
     "usv_gym.dynamics",

@@ -635,7 +635,8 @@ class Engine:
             if self._draws and not np.isfinite(action[mask]).all():
                 raise ValueError(f"action must be finite, got {action!r}")
             act, obs, rep = self.prepare_step(rngs, active)
-        if not engine_step(action, *self.kernel_args(), act, obs, rep):
+        # (numba's Dispatcher declares no parameters of the compiled function; mypy sees too many)
+        if not engine_step(action, *self.kernel_args(), act, obs, rep):  # type: ignore[call-arg]
             raise ValueError(f"action must be finite, got {action!r}")
         self.obs, self.rep = obs, rep
         return obs, rep

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import partial
-from typing import Any
+from typing import Any, SupportsIndex
 
 import numpy as np
 
@@ -107,11 +107,12 @@ class LazyInfo(dict):
 
     def __init__(self, build: Callable[[], dict[str, Any]], keys: frozenset[str]) -> None:
         super().__init__()
-        self._build = build
+        self._build: Callable[[], dict[str, Any]] | None = build
         self._keys = keys
 
     def _fill(self) -> None:
         build, self._build = self._build, None
+        assert build is not None  # _fill runs only while the info is unbuilt
         dict.update(self, build())
 
     def get(self, key, default=None):
@@ -135,12 +136,12 @@ class LazyInfo(dict):
                   "popitem", "update", "clear", "__repr__"):  # fmt: skip
         locals()[_name] = _filled(_name)
     del _name
-    __hash__ = None  # type: ignore[assignment]
+    __hash__ = None
 
     def copy(self) -> dict[str, Any]:
         return dict(self.items())
 
-    def __reduce_ex__(self, protocol: int):
+    def __reduce_ex__(self, protocol: SupportsIndex):
         # Pickle and copy as the plain dict it stands for.
         return dict, (dict(self.items()),)
 
