@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import shutil
 import subprocess
@@ -64,7 +65,17 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.vec_env import VecNormalize
 
 import usv_gym
-from agents.format.files import AgentFileError, atomic_write, read_json, sha256, write_json, write_npz
+from agents.format.files import (
+    MAX_JSON_BYTES,
+    AgentFileError,
+    atomic_write,
+    check_dir,
+    read_json,
+    sha256,
+    verify_file,
+    write_json,
+    write_npz,
+)
 
 __all__ = [
     "ALGO_CLASSES",
@@ -462,8 +473,7 @@ def save_agent(model: BaseAlgorithm, out: str | Path, *, meta: dict[str, Any]) -
 def read_meta(path: str | Path) -> dict[str, Any]:
     """The training record ``meta.json`` of an agent directory (plain JSON, no checks of the rest)."""
     path = Path(path)
-    if not path.is_dir():
-        raise AgentFileError(f"{path}: not an agent directory (it does not exist or is not a directory)")
+    check_dir(path)
     data = read_json(path / META_FILE)
     return _Reader(path / META_FILE, data).data
 
@@ -495,10 +505,9 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
     ``augmentation_fields`` (where each record stands in the file, for messages).
     """
     path = Path(path)
-    if not path.is_dir():
-        raise AgentFileError(f"{path}: not an agent directory (it does not exist or is not a directory)")
+    check_dir(path)
     mpath = path / MANIFEST_FILE
-    if not mpath.exists():
+    if not os.path.lexists(mpath):
         hint = ""
         if (path / SB3_MODEL_FILE).exists():
             hint = (
@@ -548,9 +557,10 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
                 and set(ck) == {"path", "sha256"}):  # fmt: skip
             r.fail("residual_kwargs", f"controller_kwargs must be {{'path': {BASE_DIR!r}, 'sha256': <hex>}} "
                                       f"for a residual around a trained agent, got {ck!r}")  # fmt: skip
-        if not (path / BASE_DIR / MANIFEST_FILE).is_file():
+        if not os.path.lexists(path / BASE_DIR / MANIFEST_FILE):
             raise AgentFileError(f"{path / BASE_DIR}: the base agent is missing (a residual agent carries its base)")
-        if sha256(path / BASE_DIR / MANIFEST_FILE) != ck["sha256"]:
+        check_dir(path / BASE_DIR)
+        if sha256(path / BASE_DIR / MANIFEST_FILE, MAX_JSON_BYTES) != ck["sha256"]:
             field = "residual_kwargs.controller_kwargs.sha256"
             raise AgentFileError(f"{path / BASE_DIR / MANIFEST_FILE}: SHA-256 differs from {MANIFEST_FILE} "
                                  f"field '{field}' (the base agent was replaced)")  # fmt: skip
@@ -584,18 +594,13 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
         er = _Reader(mpath, entry)
         digest, size = er.get("sha256", str), er.get("bytes", int)
         fpath = path / name
-        if not fpath.is_file():
+        if not os.path.lexists(fpath):
             raise AgentFileError(f"{fpath}: file is missing (listed in {MANIFEST_FILE})")
-        if fpath.stat().st_size != size:
-            raise AgentFileError(
-                f"{fpath}: has {fpath.stat().st_size} bytes, {MANIFEST_FILE} field "
-                f"'files.{name}.bytes' says {size} (truncated or replaced)"
+        if name == META_FILE and size > MAX_JSON_BYTES:
+            r.fail(
+                f"files.{name}.bytes", f"is {size}, more than the {MAX_JSON_BYTES} a JSON file of the format may have"
             )
-        if sha256(fpath) != digest:
-            raise AgentFileError(
-                f"{fpath}: SHA-256 differs from {MANIFEST_FILE} field 'files.{name}.sha256' "
-                "(the file was modified or corrupted)"
-            )
+        verify_file(fpath, size, digest, f"{MANIFEST_FILE} field 'files.{name}")
     if norm is None and (path / VECNORM_FILE).exists():
         r.fail("normalization", f"is null but {VECNORM_FILE} is present: refusing to guess which is right")
     meta = read_meta(path)

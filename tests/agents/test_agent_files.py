@@ -295,3 +295,198 @@ def test_resume_falls_back_to_the_newest_intact_checkpoint_and_says_so(tmp_path,
     with pytest.raises(ValueError, match="is intact"):
         intact_checkpoint(run, cfg, cls, report=said.append)
     assert any("is missing" in s for s in said)
+
+
+# -- hostile files: every read is bounded, non-blocking and follows no link ---------------------------------
+def _npy_header(shape: tuple[int, ...], dtype: str = "<f4") -> bytes:
+    """A version 1.0 ``.npy`` header claiming ``shape`` (what a forger writes; no data follows)."""
+    import io
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": dtype, "fortran_order": False, "shape": shape})
+    return buf.getvalue()
+
+
+def _replace_member(npz: Path, name: str, write) -> None:
+    """Rewrite archive ``npz`` with member ``name`` written by ``write(stream)`` (added if absent)."""
+    import zipfile
+
+    tmp = npz.with_suffix(".tmp")
+    with zipfile.ZipFile(npz) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            if info.filename != f"{name}.npy":
+                dst.writestr(info.filename, src.read(info))
+        with dst.open(f"{name}.npy", "w", force_zip64=True) as out:
+            write(out)
+    tmp.replace(npz)
+
+
+def _zeros(n_bytes: int, shape: tuple[int, ...] | None = None):
+    """A member of ``n_bytes`` zeros behind a header claiming ``shape`` (default: the true one)."""
+
+    def write(out):
+        out.write(_npy_header((n_bytes // 4,) if shape is None else shape))
+        block = bytes(1 << 20)
+        for _ in range(n_bytes >> 20):  # streamed: building the bomb must not cost what reading it would
+            out.write(block)
+
+    return write
+
+
+_NET = f"{POLICY_FILE}: holds arrays other than those of the network {MANIFEST_FILE} field 'policy_kwargs'"
+
+
+def _hostile_agents(root: Path) -> dict[str, tuple[Path, str]]:
+    """Case name -> (agent directory, what the refusal must name), each forged consistently (re-hashed)."""
+    cases: dict[str, tuple[Path, str]] = {}
+
+    def copy(name: str) -> Path:
+        d = root / name
+        shutil.copytree(BARE, d)
+        return d
+
+    d = copy("fifo-manifest")
+    (d / MANIFEST_FILE).unlink()
+    os.mkfifo(d / MANIFEST_FILE)
+    cases["fifo-manifest"] = (d, f"{MANIFEST_FILE}: is a FIFO")
+    d = copy("fifo-meta")
+    (d / META_FILE).unlink()
+    os.mkfifo(d / META_FILE)
+    cases["fifo-meta"] = (d, f"{META_FILE}: is a FIFO")
+    d = copy("dev-zero-manifest")
+    (d / MANIFEST_FILE).unlink()
+    (d / MANIFEST_FILE).symlink_to("/dev/zero")
+    cases["dev-zero-manifest"] = (d, f"{MANIFEST_FILE}: is a symbolic link")
+    d = copy("dev-zero-policy")
+    (d / POLICY_FILE).unlink()
+    (d / POLICY_FILE).symlink_to("/dev/zero")
+    cases["dev-zero-policy"] = (d, f"{POLICY_FILE}: is a symbolic link")
+    d = copy("link-out-of-dir")  # the same bytes, elsewhere: hashes match, the link is still refused
+    shutil.copy(d / POLICY_FILE, root / "elsewhere.npz")
+    (d / POLICY_FILE).unlink()
+    (d / POLICY_FILE).symlink_to(root / "elsewhere.npz")
+    cases["link-out-of-dir"] = (d, f"{POLICY_FILE}: is a symbolic link")
+    shutil.copytree(BARE, root / "real-dir")
+    (root / "linked-dir").symlink_to(root / "real-dir")
+    cases["linked-agent-dir"] = (root / "linked-dir", "linked-dir: is a symbolic link")
+    d = copy("huge-manifest")
+    (d / MANIFEST_FILE).write_bytes(b" " * (2 << 20) + (BARE / MANIFEST_FILE).read_bytes())
+    cases["huge-manifest"] = (d, f"{MANIFEST_FILE}: has {(2 << 20) + (BARE / MANIFEST_FILE).stat().st_size} bytes")
+    d = copy("deep-json")
+    (d / MANIFEST_FILE).write_bytes(b"[" * 500_000 + b"]" * 500_000)
+    cases["deep-json"] = (d, f"{MANIFEST_FILE}: not valid JSON (nested too deeply)")
+    d = copy("zero-member")  # the 0.4 MB archive with a zero-filled extra member (~300 MB uncompressed)
+    _replace_member(d / POLICY_FILE, "extra", _zeros(300 << 20))
+    rewrite_agent(d)
+    cases["zero-member"] = (
+        d,
+        f"{POLICY_FILE}: holds arrays other than those of the network {MANIFEST_FILE} field 'policy_kwargs' "
+        "describes: missing [], unexpected ['extra']",
+    )
+    d = copy("bomb-in-place")  # an expected member, its header right, its declared size far beyond its shape
+    _replace_member(d / POLICY_FILE, "log_std", _zeros(300 << 20, (2,)))
+    rewrite_agent(d)
+    cases["bomb-in-place"] = (d, f"{POLICY_FILE}: array 'log_std' declares")
+    d = copy("lying-header")  # a header claiming 10^13 elements over a few bytes of data
+    _replace_member(d / POLICY_FILE, "log_std", lambda out: out.write(_npy_header((10**13,)) + bytes(8)))
+    rewrite_agent(d)
+    cases["lying-header"] = (
+        d,
+        f"{POLICY_FILE}: holds arrays other than those of the network {MANIFEST_FILE} field 'policy_kwargs'",
+    )
+    d = copy("lying-reference")
+    _replace_member(d / REFERENCE_FILE, "actions", lambda out: out.write(_npy_header((10**13, 2)) + bytes(8)))
+    rewrite_agent(d)
+    cases["lying-reference"] = (d, f"{REFERENCE_FILE}: array 'actions' has shape (10000000000000, 2)")
+    d = copy("object-dtype")
+    _replace_member(d / POLICY_FILE, "log_std", lambda out: out.write(_npy_header((2,), "|O") + bytes(16)))
+    rewrite_agent(d)
+    cases["object-dtype"] = (d, f"{POLICY_FILE}: member 'log_std.npy': holds Python objects")
+    man = json.loads((BARE / MANIFEST_FILE).read_text())
+    d = copy("hostile-net-arch")  # 2 x 40000^2 floats (12.8 GB) if it were built
+    rewrite_agent(d, manifest={"policy_kwargs": {**man["policy_kwargs"], "net_arch": [40000, 40000]}})
+    cases["hostile-net-arch"] = (
+        d,
+        f"{POLICY_FILE}: holds arrays other than those of the network {MANIFEST_FILE} field 'policy_kwargs'",
+    )
+    d = copy("deep-net-arch")  # 100 000 layers of width 1: cheap on paper, minutes to construct
+    rewrite_agent(d, manifest={"policy_kwargs": {**man["policy_kwargs"], "net_arch": [1] * 100_000}})
+    cases["deep-net-arch"] = (d, "field 'policy_kwargs.net_arch' asks for 100000 layers")
+    d = copy("negative-net-arch")
+    rewrite_agent(d, manifest={"policy_kwargs": {**man["policy_kwargs"], "net_arch": [-5]}})
+    cases["negative-net-arch"] = (d, f"{MANIFEST_FILE}: field 'policy_kwargs' does not build")
+    return cases
+
+
+_PROBE = """
+import json, resource, sys, time
+from agents.format import AgentFileError
+from agents.policies import verify_agent
+verify_agent(sys.argv[1])  # warm every import and the shapes' code path on an intact agent
+t = time.perf_counter()
+verify_agent(sys.argv[1])
+out = {"honest": {"seconds": time.perf_counter() - t}}
+for name, path in json.loads(sys.argv[2]).items():
+    before, t = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, time.perf_counter()
+    try:
+        verify_agent(path)
+        err = None
+    except Exception as exc:
+        err = [type(exc).__name__, str(exc)]
+    out[name] = {"error": err, "seconds": time.perf_counter() - t,
+                 "grew_mb": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024}
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def hostile_results(tmp_path_factory):
+    """Every hostile agent verified in one fresh process (its peak memory is its own), under a timeout."""
+    import subprocess
+    import sys
+
+    cases = _hostile_agents(tmp_path_factory.mktemp("hostile"))
+    arg = json.dumps({k: str(p) for k, (p, _) in cases.items()})
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", _PROBE, str(BARE), arg], capture_output=True, text=True,
+                          timeout=300, env=env)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return cases, json.loads(proc.stdout)
+
+
+HOSTILE = ["fifo-manifest", "fifo-meta", "dev-zero-manifest", "dev-zero-policy", "link-out-of-dir", "linked-agent-dir",
+           "huge-manifest", "deep-json", "zero-member", "bomb-in-place", "lying-header", "lying-reference",
+           "object-dtype", "hostile-net-arch", "deep-net-arch", "negative-net-arch"]  # fmt: skip
+
+
+@pytest.mark.parametrize("case", HOSTILE)
+def test_a_hostile_agent_file_is_refused_at_once_in_bounded_memory(hostile_results, case):
+    """FIFOs, links (to /dev/zero, out of the directory, the directory itself), oversized or deeply nested JSON,
+    zip bombs, lying .npy headers and a hostile net_arch each raise AgentFileError naming the file, within a
+    second more than an intact agent's check and 50 MB of peak memory: nothing is read or allocated beyond
+    what an honest agent needs."""
+    cases, results = hostile_results
+    path, needle = cases[case]
+    got = results[case]
+    # a refusal late in the checks has paid for the earlier ones: the bound is the honest agent's time + 1 s
+    assert got["error"] is not None and got["error"][0] == "AgentFileError", got
+    assert str(path) in got["error"][1] and needle in got["error"][1], got["error"][1]
+    assert got["seconds"] < results["honest"]["seconds"] + 1.0, (got, results["honest"])
+    assert got["grew_mb"] < 50, got
+
+
+def test_usv_agent_verify_refuses_a_fifo_manifest_at_once(tmp_path):
+    """`usv-agent verify DIR` on a directory whose manifest.json is a FIFO exits 2 with one line, promptly
+    (it blocked forever when the reader waited for a writer)."""
+    import subprocess
+    import sys
+
+    d = tmp_path / "a"
+    shutil.copytree(BARE, d)
+    (d / MANIFEST_FILE).unlink()
+    os.mkfifo(d / MANIFEST_FILE)
+    proc = subprocess.run([sys.executable, "-m", "agents.training.sb3_files", "verify", str(d)], capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"{d / MANIFEST_FILE}: is a FIFO" in lines[0], proc.stderr
