@@ -175,6 +175,7 @@ class UnderactuatedUSVEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         # Options are checked before the seed is taken: a refused reset changes nothing.
         options = V.check_reset_options(options)
+        seed = V.check_seed(seed)
         chosen = get_scenario(options["scenario"]) if "scenario" in options else None
         super().reset(seed=seed)
         scenario = self.base_scenario

@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from usv_gym.core import ControllerInput
 from usv_gym.info import LazyInfo
-from usv_gym.validation import check_action
+from usv_gym.validation import check_action, check_seed
 from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
 __all__ = ["SB3VectorAdapter", "make_sb3_vec"]
@@ -56,7 +56,7 @@ class SB3VectorAdapter(VecEnv):
             raise ValueError(f"SB3VectorAdapter needs an UnderactuatedUSVVectorEnv, got {type(venv).__name__}")
         self.venv = venv
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
-        self._seed = seed
+        self._seed = check_seed(seed, "seed")
         self._actions: np.ndarray | None = None
 
     # The native protocol, so a controller reads the batch in one call (not env by env).
@@ -73,7 +73,7 @@ class SB3VectorAdapter(VecEnv):
         return obs
 
     def seed(self, seed: int | None = None) -> Sequence[None | int]:
-        self._seed = seed
+        seed = self._seed = check_seed(seed, "seed")
         return [None if seed is None else seed + i for i in range(self.num_envs)]
 
     def step_async(self, actions: np.ndarray) -> None:

@@ -37,6 +37,7 @@ __all__ = [
     "check_sampler",
     "check_reward_weights",
     "check_bool",
+    "check_seed",
 ]
 
 #: The keys ``reset(options=...)`` understands: ``scenario`` (a name or a ``Scenario``) for
@@ -139,6 +140,17 @@ def check_reset_options(options: Any, allowed: Iterable[str] = RESET_OPTIONS) ->
     if unknown:
         raise ValueError(f"reset options {unknown} are not understood; the known keys are {list(allowed)}")
     return options
+
+
+def check_seed(seed: Any, what: str = "reset(seed=...)") -> int | None:
+    """``seed`` as a Python int (numpy integers accepted) or None; a bool, a negative number, a
+    float or anything else raises ``ValueError`` naming the value, the same at every entry point
+    (Gymnasium's own check raises its ``Error`` for some of these and accepts none of numpy's)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"{what} must be a non-negative int or None, got {_short(seed)} ({type(seed).__name__})")
+    return int(seed)
 
 
 def check_bool(name: str, value: Any) -> bool:

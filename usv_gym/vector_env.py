@@ -157,8 +157,11 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         chosen = get_scenario(options["scenario"]) if "scenario" in options else None
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
+        elif isinstance(
+            seed, (int, np.integer, np.bool_, float, np.floating, str, bytes)
+        ):  # one seed: env i gets seed + i
+            first = V.check_seed(seed)
+            seeds = [None if first is None else first + i for i in range(n)]
         else:
             try:
                 seeds = list(seed)
@@ -166,9 +169,7 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
                 raise ValueError(f"reset(seed=...) needs an int, None or {n} seeds, got {seed!r}") from None
             if len(seeds) != n:
                 raise ValueError(f"reset(seed=...) needs {n} seeds, got {len(seeds)}")
-            for s in seeds:
-                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
-                    raise ValueError(f"reset(seed=...) seeds must be non-negative ints or None, got {s!r}")
+            seeds = [V.check_seed(s, "reset(seed=...) seeds") for s in seeds]
         if self._rngs is None:
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         else:
