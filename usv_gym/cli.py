@@ -2,8 +2,9 @@
 exit status 2; a traceback only with ``--debug``.
 
 A user error is a ``ValueError`` (bad arguments, bad files: the messages name the field and the
-value), a missing or unreadable file, Gymnasium's own errors, or a ``SystemExit`` carrying a
-message.  Anything else is a bug and keeps its traceback.
+value), any ``OSError`` (a missing or unreadable file, an ``--out`` that is a file, a full or
+read-only disk: the message names the path), Gymnasium's own errors, or a ``SystemExit``
+carrying a message.  Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ __all__ = ["USER_ERRORS", "run_cli"]
 def _user_errors() -> tuple[type[BaseException], ...]:
     from gymnasium.error import Error as GymError
 
-    return (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError, GymError)
+    # OSError as a whole: what the file system refuses is the user's to fix, never a bug of the tool
+    return (ValueError, OSError, GymError)
 
 
 USER_ERRORS = _user_errors()

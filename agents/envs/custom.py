@@ -10,7 +10,7 @@ a YAML file, validated field by field like every ``Scenario`` (:func:`scenario_f
     reference: {type: Circle, radius: 8.0, omega: 0.1}
     bounds: {up0: [2, 2, 3.5], up_inf: [0.3, 0.3, 0.3], low0: [2, 2, 3.5], low_inf: [0.3, 0.3, 0.3]}
     disturbance: {type: ConstantDisturbance, force: [1.0, 0.5, 0.1]}
-    eta0: [8.0, 0.5, 1.5]
+    eta0: [0.5, -0.5, 0.3]                # the circle starts at its origin, heading 0
     nu0: [0.8, 0.0, 0.1]
     horizon: 60.0
 
@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import usv_gym
+from agents.envs.yaml_files import load_yaml
 from usv_gym.scenarios import Scenario, get_scenario
 
 __all__ = ["load_object", "load_scenario", "scenario_from_mapping", "scenario_from_yaml"]
@@ -145,12 +146,6 @@ def scenario_from_mapping(raw: Any, *, source: str = "<scenario>") -> Scenario:
 
 
 def scenario_from_yaml(path: str | Path) -> Scenario:
-    """A validated ``Scenario`` from a YAML file (``yaml.safe_load``: nothing is constructed from tags)."""
-    import yaml
-
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"scenario file {str(path)!r} does not exist")
-    with open(path, encoding="utf-8") as fh:
-        raw = yaml.safe_load(fh)
-    return scenario_from_mapping(raw, source=str(path))
+    """A validated ``Scenario`` from a YAML file (:func:`agents.envs.yaml_files.load_yaml`: nothing
+    is constructed from tags, aliases are refused)."""
+    return scenario_from_mapping(load_yaml(path, "scenario file"), source=str(path))

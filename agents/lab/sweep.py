@@ -5,7 +5,7 @@
     python -m agents.lab.sweep experiments/sweeps/main.yml --out runs/main --collect results/sweep-main
     python -m agents.lab.sweep experiments/sweeps/main.yml --out runs/main --ship agents/trained
 
-A sweep file (YAML, loaded with ``yaml.safe_load`` into :class:`SweepSpec`)::
+A sweep file (YAML, read by :func:`agents.envs.yaml_files.load_yaml` into :class:`SweepSpec`)::
 
     name: main
     seeds: [1000, 2000, 3000, 4000, 5000]      # training seeds (run s seeds its envs s, s+1, ...)
@@ -54,9 +54,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from agents.envs import seeds as seeding
+from agents.envs.yaml_files import load_yaml
 from usv_gym.cli import run_cli
 
 __all__ = [
@@ -189,8 +189,7 @@ def parse_sweep(raw: Any, *, source: str = "<sweep>", base_dir: Path | None = No
 
 
 def load_sweep(path: str | Path) -> SweepSpec:
-    with open(path, encoding="utf-8") as fh:
-        return parse_sweep(yaml.safe_load(fh), source=str(path), base_dir=Path(path).resolve().parent)
+    return parse_sweep(load_yaml(path, "sweep file"), source=str(path), base_dir=Path(path).resolve().parent)
 
 
 # -- tasks ---------------------------------------------------------------------------------------
@@ -658,18 +657,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.ship is not None:
         families = args.families
         if families is None:  # the families the sweep file marks ``ship: true``
-            try:
-                families = [f.name for f in load_sweep(args.sweep).families if f.ship]
-            except (OSError, ValueError) as exc:
-                raise SystemExit(f"{args.sweep}: {exc}") from None
+            families = [f.name for f in load_sweep(args.sweep).families if f.ship]  # errors name the file
         for d in ship(args.out, args.ship, families):
             info = json.loads((d / SHIP_FILE).read_text())
             print(f"{info['family']}: seed {info['train_seed']} of {info['seeds']} -> {d}")
         return 0
-    try:
-        spec = load_sweep(args.sweep)
-    except (OSError, ValueError) as exc:
-        raise SystemExit(f"{args.sweep}: {exc}") from None
+    spec = load_sweep(args.sweep)  # its errors name the file (and the line): one line through run_cli
     summary = run_sweep(spec, args.out, use_ray=not args.no_ray, address=args.address, workers=args.workers,
                         train=not args.only_eval, evaluate=not args.only_train, families=args.families,
                         results=args.results)  # fmt: skip

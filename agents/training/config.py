@@ -46,11 +46,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import AfterValidator, ConfigDict, Field, ValidationError
 from pydantic.dataclasses import dataclass
 
 from agents.envs.mixes import MIXES
+from agents.envs.yaml_files import load_yaml
 from usv_gym.scenarios import SCENARIOS
 
 __all__ = [
@@ -571,8 +571,7 @@ def _merge(entry: Any, extra: Any) -> Any:
 def load_file(path: str | Path, algo: str) -> dict[str, AgentConfig]:
     """Every entry of one YAML file, validated (with its ``agents.training.train`` keys merged in)."""
     path = Path(path)
-    with open(path, encoding="utf-8") as fh:
-        raw = yaml.safe_load(fh)
+    raw = load_yaml(path, "hyperparameter file")
     if not isinstance(raw, Mapping):
         raise ValueError(f"{path}: the file must map env ids to hyperparameters, got {type(raw).__name__}")
     section = raw.get(TRAIN_SECTION, {})

@@ -185,3 +185,21 @@ def test_cost_error_bars_never_reach_below_zero():
     lo, hi = cost_error_bars(mean, std)
     assert np.all(np.nan_to_num(mean) - lo >= 0) and lo.tolist() == [0.0, 10.0, 100.0, 0.0]
     assert hi.tolist() == [0.0, 40.0, 100.0, 0.0]
+
+
+def test_the_example_scenario_in_the_docs_of_agents_envs_custom_builds(tmp_path):
+    """The YAML block of agents.envs.custom's docstring, written to a file as a user would copy it, is a valid
+    scenario with the fields it shows (it started 8 m off its circle, outside the bounds it declared)."""
+    import agents.envs.custom as custom
+
+    doc = custom.__doc__
+    assert doc is not None and "::\n\n" in doc
+    block = textwrap.dedent(doc.split("::\n\n", 1)[1].split("\n\n", 1)[0])
+    path = tmp_path / "circle.yml"
+    path.write_text(block)
+    s = scenario_from_yaml(path)
+    assert s.name == "circle-8m" and type(s.reference).__name__ == "Circle" and s.reference.radius == 8.0
+    assert s.horizon == 60.0 and tuple(s.eta0) == (0.5, -0.5, 0.3) and tuple(s.nu0) == (0.8, 0.0, 0.1)
+    env = usv_gym.make(s)
+    env.reset(seed=0)
+    assert env.step(np.zeros(2, np.float32))[2] is False  # inside the bounds at the start: no violation

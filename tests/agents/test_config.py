@@ -96,9 +96,8 @@ def test_residual_keys_are_refused_for_the_bare_env_and_unknown_ids_or_algos():
 
 
 def test_load_file_uses_safe_load(tmp_path):
-    """A YAML python tag is refused by safe_load (nothing is constructed from the file)."""
-    import yaml
-
+    """A YAML python tag is refused (nothing is constructed from the file), as a ValueError naming the file,
+    the line and the tag."""
     path = tmp_path / "sac.yml"
     path.write_text(
         textwrap.dedent(f"""
@@ -106,7 +105,7 @@ def test_load_file_uses_safe_load(tmp_path):
           n_timesteps: !!python/object/apply:os.getcwd []
     """)
     )
-    with pytest.raises(yaml.constructor.ConstructorError):
+    with pytest.raises(ValueError, match=r"sac.yml, line 3, column \d+: invalid YAML: .*python/object/apply:os.getcwd"):
         load_file(path, "sac")
     path.write_text("- just\n- a list\n")
     with pytest.raises(ValueError, match="must map env ids"):
