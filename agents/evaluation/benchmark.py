@@ -45,6 +45,7 @@ import numpy as np
 
 from agents.envs import seeds as seeding
 from agents.envs.custom import load_scenario
+from agents.envs.digest import agent_digest, scenario_digest
 from agents.evaluation.evaluate import (
     METRICS,
     SOLVE_METRICS,
@@ -55,7 +56,7 @@ from agents.evaluation.evaluate import (
     trained_policy,
 )
 from agents.evaluation.suites import RESULTS
-from agents.format import BASE_DIR, TRAINED_DIR, AgentFileError, read_meta
+from agents.format import BASE_DIR, TRAINED_DIR, AgentFileError, atomic_write, read_meta
 from agents.policies import verify_agent
 from usv_gym.cli import run_cli
 from usv_gym.scenarios import Scenario, get_scenario
@@ -204,9 +205,9 @@ def run(
 CELLS_FILE = "cells.jsonl"
 
 
-def _open_cells(out: Path, config: dict[str, Any], *, resume: bool) -> dict[tuple[str, str], list[dict[str, Any]]]:
-    """The cells already in ``out/cells.jsonl`` (``resume``), after checking they were run with the
-    same settings; without ``resume`` a fresh file is started."""
+def _open_cells(out: Path, config: dict[str, Any], *, resume: bool) -> dict[tuple[str, str], dict[str, Any]]:
+    """The cells already in ``out/cells.jsonl`` (``resume``; the last line of a cell wins), after
+    checking they were run with the same settings; without ``resume`` a fresh file is started."""
     path = out / CELLS_FILE
     if not resume or not path.exists():
         if path.exists() and path.stat().st_size and not resume:
@@ -214,7 +215,7 @@ def _open_cells(out: Path, config: dict[str, Any], *, resume: bool) -> dict[tupl
                              "another --out")  # fmt: skip
         _append(path, {"config": config}, fresh=True)
         return {}
-    done: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    done: dict[tuple[str, str], dict[str, Any]] = {}
     lines = path.read_text(encoding="utf-8").splitlines()
     try:
         head = json.loads(lines[0])["config"]
@@ -227,12 +228,62 @@ def _open_cells(out: Path, config: dict[str, Any], *, resume: bool) -> dict[tupl
         raise SystemExit(f"--resume: {path} was run with other settings ({', '.join(diff)}); use the same "
                          "arguments or another --out")  # fmt: skip
     for k, line in enumerate(lines[1:], start=2):
-        try:
-            cell = json.loads(line)
-            done[(cell["policy"], cell["scenario"])] = cell["rows"]
-        except (json.JSONDecodeError, KeyError, TypeError):  # a line cut short by a crash: that cell runs again
+        if not _complete(line):  # a line cut short by a crash: that cell runs again
             print(f"{path}: line {k} is incomplete; its cell runs again", file=sys.stderr)
+            continue
+        cell = json.loads(line)
+        done[(cell["policy"], cell["scenario"])] = cell
     return done
+
+
+def digests(specs: Sequence[PolicySpec], scenarios: Sequence[str | Scenario]) -> tuple[dict[str, str], dict[str, str]]:
+    """What each cell ran, by content: policy name -> digest (a trained agent's manifest SHA-256,
+    else its kind and controller or factory) and scenario name -> the SHA-256 of its definition."""
+    pol = {
+        s.name: agent_digest(s.path) if s.kind == "trained" and s.path else f"{s.kind}:{s.controller or s.factory!s}"
+        for s in specs
+    }
+    scen = {(x if isinstance(x, str) else x.name): scenario_digest(x) for x in scenarios}
+    return pol, scen
+
+
+def _keep_current(
+    path: Path, cells: dict[tuple[str, str], dict[str, Any]], policies: dict[str, str], scenarios: dict[str, str]
+) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """The recorded cells that ran what this run would (same agent manifest, same scenario
+    definition), as rows; any other cell of this run's policies and scenarios is dropped, with one
+    line saying which and why, and ``cells.jsonl`` rewritten without it so it is never reported."""
+    kept, stale = {}, []
+    for (pol, scen), cell in cells.items():
+        if pol not in policies or scen not in scenarios:
+            continue  # not part of this run: kept in the file, not reported
+        why = []
+        if cell.get("policy_digest") != policies[pol]:
+            why.append(f"policy {pol!r} changed (agent manifest or definition)")
+        if cell.get("scenario_digest") != scenarios[scen]:
+            why.append(f"scenario {scen!r} has another definition")
+        if why:
+            if "policy_digest" not in cell:
+                why = ["it was recorded without content digests"]
+            print(f"--resume: cell ({pol}, {scen}) runs again: {'; '.join(why)}", file=sys.stderr)
+            stale.append((pol, scen))
+        else:
+            kept[(pol, scen)] = cell["rows"]
+    if stale:
+        lines = path.read_text(encoding="utf-8").splitlines()
+        head, body = lines[:1], [json.loads(x) for x in lines[1:] if _complete(x)]
+        text = "\n".join([*head, *(json.dumps(c, default=str) for c in body
+                                     if (c["policy"], c["scenario"]) not in stale)]) + "\n"  # fmt: skip
+        atomic_write(path, lambda fh: fh.write(text.encode()))
+    return kept
+
+
+def _complete(line: str) -> bool:
+    try:
+        cell = json.loads(line)
+        return isinstance(cell, dict) and {"policy", "scenario", "rows"} <= set(cell)
+    except json.JSONDecodeError:
+        return False
 
 
 def _append(path: Path, obj: dict[str, Any], *, fresh: bool = False) -> None:
@@ -577,13 +628,15 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = tuple(load_scenario(s) for s in args.scenario) if args.scenario else SUITES[args.suite]
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {"seeds": seeds, "max_steps": args.max_steps, "t_steady": args.t_steady}
-    done = _open_cells(args.out, settings, resume=args.resume)
-    if done:
-        print(f"--resume: {len(done)} finished cell(s) in {args.out / CELLS_FILE} are kept", file=sys.stderr)
     cells_path = args.out / CELLS_FILE
+    pol_digest, scen_digest = digests(specs, scenarios)
+    done = _keep_current(cells_path, _open_cells(args.out, settings, resume=args.resume), pol_digest, scen_digest)
+    if done:
+        print(f"--resume: {len(done)} finished cell(s) in {cells_path} are kept", file=sys.stderr)
 
     def on_cell(policy: str, scenario: str, cell_rows: list[dict[str, Any]]) -> None:
-        _append(cells_path, {"policy": policy, "scenario": scenario, "rows": cell_rows})
+        _append(cells_path, {"policy": policy, "scenario": scenario, "policy_digest": pol_digest[policy],
+                             "scenario_digest": scen_digest[scenario], "rows": cell_rows})  # fmt: skip
 
     t0 = time.perf_counter()
     rows = run(specs, scenarios, seeds, max_steps=args.max_steps, t_steady=args.t_steady,

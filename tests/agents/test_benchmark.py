@@ -183,3 +183,52 @@ def test_fused_baseline_evaluation_equals_dummy_vec_env(controller):
                 same_nan = isinstance(b[k], float) and math.isnan(b[k]) and math.isnan(a[k])
                 assert a[k] == b[k] or same_nan, (k, a[k], b[k])
     assert any(r["violated"] for r in dummy) and not all(r["violated"] for r in dummy)  # both outcomes covered
+
+
+def test_resume_reruns_a_cell_whose_scenario_or_agent_changed_and_never_reports_the_old_one(tmp_path, capsys):
+    """Cells are keyed by content: between two runs a scenario file keeps its name but gets another disturbance,
+    and an agent directory is replaced by another agent; --resume re-runs exactly the cells they touch (one line
+    each saying why), keeps the untouched one as recorded, and neither episodes.json nor cells.jsonl holds a
+    stale cell."""
+    import shutil
+
+    from agents.format import TRAINED_DIR
+
+    from .conftest import rewrite_agent
+
+    agent = tmp_path / "agent-x"
+    shutil.copytree(TRAINED_DIR / "ppo-residual-mbc-lab", agent)
+    rewrite_agent(agent, meta={"name": "agent-x"})
+    scen_a, scen_b = tmp_path / "a.yml", tmp_path / "b.yml"
+    scen_a.write_text("name: mine-a\nbase: paper\nhorizon: 5.0\n")
+    scen_b.write_text("name: mine-b\nbase: paper-calm\nhorizon: 5.0\n")
+    out = tmp_path / "bench"
+    args = ["--out", str(out), "--episodes", "1", "--max-steps", "20", "--t-steady", "0.2", "--baselines", "mbc",
+            "--agents", str(agent), "--scenario", str(scen_a), "--scenario", str(scen_b), "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    first = {(r["policy"], r["scenario"]): r for r in json.loads((out / "episodes.json").read_text())}
+    assert set(first) == {(p, s) for p in ("MBC", "agent-x") for s in ("mine-a", "mine-b")}
+    capsys.readouterr()
+
+    scen_a.write_text("name: mine-a\nbase: paper\nhorizon: 5.0\ndisturbance: {type: ConstantDisturbance, "
+                      "force: [3.0, 2.0, 1.0]}\n")  # fmt: skip
+    shutil.rmtree(agent)
+    shutil.copytree(TRAINED_DIR / "lagppo-residual-mbc-lab", agent)  # another agent under the same name
+    rewrite_agent(agent, meta={"name": "agent-x"})
+    assert main([*args, "--resume"]) == 0
+    err = capsys.readouterr().err
+    reran = sorted(ln for ln in err.splitlines() if ln.startswith("--resume: cell"))
+    assert reran == [
+        "--resume: cell (MBC, mine-a) runs again: scenario 'mine-a' has another definition",
+        "--resume: cell (agent-x, mine-a) runs again: policy 'agent-x' changed (agent manifest or definition); "
+        "scenario 'mine-a' has another definition",
+        "--resume: cell (agent-x, mine-b) runs again: policy 'agent-x' changed (agent manifest or definition)",
+    ], err
+    assert "--resume: 1 finished cell(s)" in err
+    second = {(r["policy"], r["scenario"]): r for r in json.loads((out / "episodes.json").read_text())}
+    assert len(json.loads((out / "episodes.json").read_text())) == 4
+    assert second[("MBC", "mine-b")] == first[("MBC", "mine-b")]  # kept as recorded, wall time included
+    for key in [("MBC", "mine-a"), ("agent-x", "mine-a"), ("agent-x", "mine-b")]:
+        assert second[key]["env_return"] != first[key]["env_return"], key  # the new definition ran
+    cells = [json.loads(x) for x in (out / "cells.jsonl").read_text().splitlines()[1:]]
+    assert sorted((c["policy"], c["scenario"]) for c in cells) == sorted(second)  # one line per cell, none stale
