@@ -48,8 +48,9 @@ def canonical(x: Any) -> Any:
     return {"__repr__": repr(x)}
 
 
-def scenario_digest(scenario: str | Scenario) -> str:
-    """The SHA-256 (hex) of the full definition of ``scenario`` (a name is looked up)."""
+def scenario_digest(scenario: str | Scenario | Any) -> str:
+    """The SHA-256 (hex) of the full definition of ``scenario`` (a name is looked up; any other
+    object, a suite case say, is taken field by field as it is)."""
     s = get_scenario(scenario) if isinstance(scenario, str) else scenario
     text = json.dumps(canonical(s), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()

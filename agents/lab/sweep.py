@@ -31,8 +31,11 @@ once finished), ``eval/<family>/seed-<s>/<scenario>.csv`` (one row per episode),
 
 Resuming: a run whose directory holds ``DONE`` is skipped; one with a checkpoint continues from
 it (``agents.training.train``'s resume: same settings, the step count kept); one with neither starts
-afresh.  An evaluation cell whose CSV exists is skipped.  So the same command, stopped at any
-point, continues where it was.
+afresh.  An evaluation cell whose CSV exists is skipped if it was written for what it would run
+now: beside each CSV, ``<scenario>.key.json`` records the SHA-256 of the agent's ``manifest.json``
+and of the scenario's full definition, and a cell whose agent was replaced or whose scenario was
+redefined under the same name is deleted (one line says which and why) and runs again.  So the
+same command, stopped at any point, continues where it was.
 
 Every run and cell is one Ray task of one CPU (``ray.init()`` locally, ``--address`` for a
 cluster); ``--workers`` caps how many run at once on a local cluster.  ``--no-ray`` runs the same
@@ -311,21 +314,70 @@ def eval_tasks(spec: SweepSpec, out: str | Path, families: Sequence[str] | None 
     ev = spec.evaluation
     runs: list[EvalTask] = []
     needed: list[str] = []
+    scenario_digests: dict[str, str] = {}
     for run in plan(spec, out, families):
         if not is_done(Path(run.out)):
             continue
         for scen in run.family.scenarios or ev.scenarios:
             needed.append(scen)
-            f = _eval_file(out, run.family.name, run.seed, scen)
-            if not f.exists():
-                runs.append(EvalTask(run.family.name, run.seed, run.out, scen, ev.episodes, ev.max_steps, str(f)))
+            task = EvalTask(run.family.name, run.seed, run.out, scen, ev.episodes, ev.max_steps,
+                            str(_eval_file(out, run.family.name, run.seed, scen)))  # fmt: skip
+            if not _is_current(task, scenario_digests):
+                runs.append(task)
     base = []
     for b in ev.baselines:
         for scen in dict.fromkeys(needed):
-            f = _eval_file(out, b.upper(), None, scen)
-            if not f.exists():
-                base.append(EvalTask(b.upper(), None, b, scen, ev.episodes, ev.max_steps, str(f)))
+            task = EvalTask(
+                b.upper(), None, b, scen, ev.episodes, ev.max_steps, str(_eval_file(out, b.upper(), None, scen))
+            )
+            if not _is_current(task, scenario_digests):
+                base.append(task)
     return base + runs
+
+
+def _cell_key(task: EvalTask, scenario_digests: dict[str, str] | None = None) -> dict[str, str]:
+    """What a cell runs, by content: its agent's manifest SHA-256 (a baseline by name) and the
+    SHA-256 of its scenario's full definition (``scenario_digests`` caches them by name)."""
+    from agents.envs.digest import agent_digest, scenario_digest
+
+    cache = {} if scenario_digests is None else scenario_digests
+    if task.scenario not in cache:
+        cache[task.scenario] = scenario_digest(resolve_scenario(task.scenario))
+    policy = f"baseline:{task.policy}" if task.seed is None else agent_digest(task.policy)
+    return {"policy_digest": policy, "scenario_digest": cache[task.scenario]}
+
+
+def _key_file(csv_path: Path) -> Path:
+    return csv_path.with_name(csv_path.stem + ".key.json")
+
+
+def _is_current(task: EvalTask, scenario_digests: dict[str, str]) -> bool:
+    """Whether the cell's CSV exists and was written for what the task would run now; a stale one
+    (its agent replaced, its scenario redefined under the same name, or written without a key) is
+    deleted, with one line saying which and why, so it is run again and never aggregated."""
+    path = Path(task.out)
+    if not path.exists():
+        return False
+    key = _cell_key(task, scenario_digests)
+    try:
+        recorded = json.loads(_key_file(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        recorded = None
+    if recorded == key:
+        return True
+    if not isinstance(recorded, dict):
+        why = "it was written without a content key"
+    else:
+        why = "; ".join(
+            problem
+            for field, problem in (("policy_digest", f"the agent in {task.policy} was replaced"),
+                                   ("scenario_digest", f"scenario {task.scenario!r} has another definition"))
+            if recorded.get(field) != key[field]
+        )  # fmt: skip
+    print(f"sweep: cell {task.key} runs again: {why}", file=sys.stderr)
+    path.unlink()
+    _key_file(path).unlink(missing_ok=True)
+    return False
 
 
 def resolve_scenario(name: str):
@@ -360,6 +412,10 @@ def run_evaluation(task: EvalTask) -> dict[str, Any]:
         r["scenario"] = task.scenario
     path = Path(task.out)
     path.parent.mkdir(parents=True, exist_ok=True)
+    # the key first: a crash between the two leaves a key without a CSV, which is simply run again
+    key_tmp = _key_file(path).with_suffix(".json.tmp")
+    key_tmp.write_text(json.dumps(_cell_key(task)) + "\n", encoding="utf-8")
+    key_tmp.replace(_key_file(path))
     tmp = path.with_suffix(".csv.tmp")
     fields = [*EPISODE_FIELDS, *[k for k in rows[0] if k not in EPISODE_FIELDS]]
     with open(tmp, "w", newline="", encoding="utf-8") as fh:
@@ -424,7 +480,8 @@ def collect(out: str | Path, dest: str | Path) -> list[Path]:
                 (tgt / f.relative_to(src)).parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(f, tgt / f.relative_to(src))
         runs.append(tgt)
-    for f in [*(out / "eval").glob("*/*/*.csv"), *out.glob("aggregate.*"), *out.glob("sweep.json")]:
+    cells = [*(out / "eval").glob("*/*/*.csv"), *(out / "eval").glob("*/*/*.key.json")]  # a cell and its key
+    for f in [*cells, *out.glob("aggregate.*"), *out.glob("sweep.json")]:
         (dest / f.relative_to(out)).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(f, dest / f.relative_to(out))
     return runs

@@ -202,3 +202,46 @@ def test_ship_waits_for_every_seed(tmp_path):
     assert sw.ship(out, tmp_path / "t") == []
     with pytest.raises(ValueError, match="finish the sweep"):
         sw.ship(out, tmp_path / "t", families=["fam"])
+
+
+def test_eval_cells_are_keyed_on_content_a_stale_one_runs_again(tmp_path, monkeypatch, capsys):
+    """An evaluation CSV records its agent's manifest digest and its scenario's definition digest: it is kept
+    while both hold; replacing the run's agent, or redefining the scenario under the same name, deletes the stale
+    CSV with one line saying which and why, and the cell is planned again (never aggregated stale)."""
+    import shutil
+
+    from agents.format import TRAINED_DIR
+    from usv_gym.scenarios import get_scenario
+
+    from .conftest import rewrite_agent
+
+    raw = _spec(tmp_path, seeds=(11,))
+    raw["evaluation"] = {"scenarios": ["paper"], "episodes": 1, "baselines": ["mbc"], "max_steps": 5}
+    spec = sw.parse_sweep(raw)
+    out = tmp_path / "o"
+    run = sw._run_dir(out, "ppo-tiny", 11)
+    shutil.copytree(TRAINED_DIR / "ppo-residual-mbc-lab", run)
+    (run / sw.DONE_FILE).write_text("{}")
+    tasks = sw.eval_tasks(spec, out)
+    assert sorted(t.key for t in tasks) == ["MBC/-/paper", "ppo-tiny/11/paper"]
+    for t in tasks:
+        sw.run_evaluation(t)
+    assert sw.eval_tasks(spec, out) == [] and "runs again" not in capsys.readouterr().err
+
+    shutil.rmtree(run)  # another agent in the run's directory
+    shutil.copytree(TRAINED_DIR / "lagppo-residual-mbc-lab", run)
+    rewrite_agent(run, meta={"name": "ppo-tiny"})
+    (run / sw.DONE_FILE).write_text("{}")
+    csv_path = out / "eval" / "ppo-tiny" / "seed-11" / "paper.csv"
+    assert [t.key for t in sw.eval_tasks(spec, out)] == ["ppo-tiny/11/paper"]
+    assert capsys.readouterr().err == f"sweep: cell ppo-tiny/11/paper runs again: the agent in {run} was replaced\n"
+    assert not csv_path.exists()
+    sw.run_evaluation(next(t for t in sw.eval_tasks(spec, out)))
+    capsys.readouterr()
+
+    changed = get_scenario("paper").replace(horizon=70.0)  # "paper", redefined
+    monkeypatch.setattr(sw, "resolve_scenario", lambda name: changed if name == "paper" else get_scenario(name))
+    assert sorted(t.key for t in sw.eval_tasks(spec, out)) == ["MBC/-/paper", "ppo-tiny/11/paper"]
+    err = capsys.readouterr().err.splitlines()
+    assert sorted(err) == [f"sweep: cell {k} runs again: scenario 'paper' has another definition"
+                           for k in ("MBC/-/paper", "ppo-tiny/11/paper")]  # fmt: skip
