@@ -369,6 +369,11 @@ def _hostile_agents(root: Path) -> dict[str, tuple[Path, str]]:
     shutil.copytree(BARE, root / "real-dir")
     (root / "linked-dir").symlink_to(root / "real-dir")
     cases["linked-agent-dir"] = (root / "linked-dir", "linked-dir: is a symbolic link")
+    d = root / "linked-base"  # a residual agent whose base/ is a link to (an intact copy of) its base
+    shutil.copytree(TRAINED_DIR / "lagppo-residual-student-lab", d)
+    shutil.move(d / "base", root / "base-elsewhere")
+    (d / "base").symlink_to(root / "base-elsewhere")
+    cases["linked-base"] = (d, "base: is a symbolic link")
     d = copy("huge-manifest")
     (d / MANIFEST_FILE).write_bytes(b" " * (2 << 20) + (BARE / MANIFEST_FILE).read_bytes())
     cases["huge-manifest"] = (d, f"{MANIFEST_FILE}: has {(2 << 20) + (BARE / MANIFEST_FILE).stat().st_size} bytes")
@@ -454,17 +459,18 @@ def hostile_results(tmp_path_factory):
     return cases, json.loads(proc.stdout)
 
 
-HOSTILE = ["fifo-manifest", "fifo-meta", "dev-zero-manifest", "dev-zero-policy", "link-out-of-dir", "linked-agent-dir",
-           "huge-manifest", "deep-json", "zero-member", "bomb-in-place", "lying-header", "lying-reference",
-           "object-dtype", "hostile-net-arch", "deep-net-arch", "negative-net-arch"]  # fmt: skip
+HOSTILE = ["fifo-manifest", "fifo-meta", "dev-zero-manifest", "dev-zero-policy", "link-out-of-dir",
+           "linked-agent-dir", "linked-base", "huge-manifest", "deep-json", "zero-member", "bomb-in-place",
+           "lying-header", "lying-reference", "object-dtype", "hostile-net-arch", "deep-net-arch",
+           "negative-net-arch"]  # fmt: skip
 
 
 @pytest.mark.parametrize("case", HOSTILE)
 def test_a_hostile_agent_file_is_refused_at_once_in_bounded_memory(hostile_results, case):
-    """FIFOs, links (to /dev/zero, out of the directory, the directory itself), oversized or deeply nested JSON,
-    zip bombs, lying .npy headers and a hostile net_arch each raise AgentFileError naming the file, within a
-    second more than an intact agent's check and 50 MB of peak memory: nothing is read or allocated beyond
-    what an honest agent needs."""
+    """FIFOs, links (to /dev/zero, out of the directory, the directory itself, a residual's base/), oversized or
+    deeply nested JSON, zip bombs, lying .npy headers and a hostile net_arch each raise AgentFileError naming the
+    file, within a second more than an intact agent's check and 50 MB of peak memory: nothing is read or
+    allocated beyond what an honest agent needs."""
     cases, results = hostile_results
     path, needle = cases[case]
     got = results[case]
