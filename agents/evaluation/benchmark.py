@@ -374,7 +374,11 @@ def load_verdicts(path: Path | None = FEASIBILITY_FILE) -> dict[str, str]:
     ``python -m baselines.mpc.feasibility`` (empty if there is none)."""
     if path is None or not Path(path).exists():
         return {}
-    return {name: r["verdict"] for name, r in json.loads(Path(path).read_text()).items()}
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        return {str(name): str(r["verdict"]) for name, r in data.items()}
+    except (UnicodeDecodeError, json.JSONDecodeError, AttributeError, KeyError, TypeError) as exc:
+        raise ValueError(f"--feasibility {path}: not a feasibility.json ({type(exc).__name__}: {exc})") from None
 
 
 def _ms(x: float) -> str:

@@ -126,3 +126,31 @@ def test_an_unwritable_out_is_one_line(tmp_path, capsys, monkeypatch, errno_, ne
     assert run_cli(benchmark.main, argv, prog="tool") == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err and needle in err and str(out) in err, err
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe{", b"{not json", b"[1, 2]", b'{"paper": {"no": 1}}'])
+def test_an_undecodable_or_malformed_feasibility_file_is_one_line(tmp_path, capsys, content):
+    """--feasibility with bytes that are not UTF-8, not JSON, or JSON of another shape: exit 2, one line naming
+    the file (they were a raw UnicodeDecodeError, a JSON message without the file, or an AttributeError)."""
+    feas = tmp_path / "feasibility.json"
+    feas.write_bytes(content)
+    out = tmp_path / "b"
+    argv = [
+        "--out",
+        str(out),
+        "--agents",
+        "--baselines",
+        "mbc",
+        "--scenario",
+        "paper",
+        "--episodes",
+        "1",
+        "--max-steps",
+        "3",
+        "--no-progress",
+        "--feasibility",
+        str(feas),
+    ]
+    assert run_cli(benchmark.main, argv, prog="tool") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and f"--feasibility {feas}: not a feasibility.json" in err
