@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -24,6 +24,9 @@ from usv_gym.core import (
 )
 from usv_gym.info import row_info, step_info
 from usv_gym.scenarios import Scenario, ScenarioSampler, get_scenario
+
+if TYPE_CHECKING:  # imported where an env first renders (matplotlib)
+    from usv_gym.rendering import Renderer
 
 __all__ = ["UnderactuatedUSVEnv", "EpisodeGuard", "validate_action", "observation_bounds"]
 
@@ -156,7 +159,7 @@ class UnderactuatedUSVEnv(gym.Env):
         self._horizon_steps = self.base_scenario.horizon_steps
         self._was_reset = False
         self._history: list[dict] = []
-        self._renderer = None
+        self._renderer: Renderer | None = None
 
     # -- the documented path for controllers -------------------------------------------------------
     @property

@@ -135,4 +135,5 @@ def make_sb3_vec(num_envs: int, *, seed: int | None = None, **kwargs: Any) -> SB
     import usv_gym
 
     venv = gym.make_vec(usv_gym.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    assert isinstance(venv, UnderactuatedUSVVectorEnv)  # the registered vector entry point, unwrapped
     return SB3VectorAdapter(venv, seed=seed)

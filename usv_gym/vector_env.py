@@ -154,6 +154,7 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def _reset_one(self, i: int, chosen: Scenario | None) -> None:
+        assert self._rngs is not None  # seeded by the first reset, before any vehicle restarts
         scen = self.base_scenario
         if chosen is not None:
             scen = chosen
@@ -200,9 +201,10 @@ class UnderactuatedUSVVectorEnv(VectorEnv):
         if self._rngs is None:
             raise ResetNeeded("call reset() before step()")
         a = V.check_action(actions, self.num_envs, clip=False)  # the kernel clips
-        return self.step_with(lambda active: self.engine.step(a, self._rngs, active=active))
+        rngs = self._rngs
+        return self.step_with(lambda active: self.engine.step(a, rngs, active=active))
 
-    def step_with(self, advance: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]):
+    def step_with(self, advance: Callable[[np.ndarray | None], tuple[np.ndarray, np.ndarray]]):
         """:meth:`step` with the engine advanced by ``advance(active) -> (obs, rep)`` instead of
         ``engine.step(actions, ...)``: the autoresets, termination, truncation, rewards and infos
         are those of :meth:`step`.  A closed loop fusing the controller into the engine's compiled
