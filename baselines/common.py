@@ -32,7 +32,7 @@ class VirtualControl(NamedTuple):
     dalpha: np.ndarray  # their total time derivatives
     z1: np.ndarray  # transformed errors z_11, z_12, z_13 of (10)
     p: np.ndarray  # p_i of (19)
-    l: np.ndarray  # l_i of (20)  # noqa: E741
+    l: np.ndarray  # l_i of (20)
     e: np.ndarray  # tracking errors (after the edge saturation)
     saturated: np.ndarray  # bool (N, 3): the measured error was at or past the edge
 

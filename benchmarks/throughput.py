@@ -101,7 +101,7 @@ def vector_env_rate(n: int, steps: int, policy_entry: str | None = None) -> Call
 
 
 @numba.njit(cache=True)
-def limit_kernel(eta, nu, tau, t0, h, substeps, P, scale):  # noqa: PLR0913
+def limit_kernel(eta, nu, tau, t0, h, substeps, P, scale):
     """The machine's reference: the paper's plant as lean as it can be written, in place.
 
     RK4 of eq. (1) (the engine's own :func:`usv_gym.dynamics.vessel_rates`, so the model is the

@@ -141,7 +141,7 @@ class BarrierPartials(NamedTuple):
 
     z: np.ndarray
     p: np.ndarray
-    l: np.ndarray  # noqa: E741 - the paper's symbol
+    l: np.ndarray
     p_e: np.ndarray
     p_t: np.ndarray
     l_e: np.ndarray

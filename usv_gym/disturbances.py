@@ -123,7 +123,7 @@ class DisturbanceState:
 
 
 @numba.njit(cache=True, fastmath=False)
-def _force_into(out, i, t, s, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+def _force_into(out, i, t, s, G, c, amp, omega, phase, gm_T, gm_b, gm_w):
     w0 = c[i, 0]
     w1 = c[i, 1]
     w2 = c[i, 2]
@@ -185,7 +185,7 @@ def disturbance_kinds(st: DisturbanceState, rows: slice | np.ndarray | None = No
 
 
 @numba.njit(cache=True, inline="always")
-def disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+def disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w):
     """Vehicle ``i``'s gain, bias, sinusoid slot 0 and Gauss-Markov terms as one tuple (30 floats:
     ``G`` row-major, ``c``, ``a_0, ω_0, φ_0``, ``T, b, w``), read once per period so the stages
     evaluate ``τ_w`` from registers."""
@@ -275,7 +275,7 @@ def disturbance_value(kind, slots, p, wv, t, s):
 
 
 @numba.njit(cache=True)
-def disturbance_at(kind, slots, i, t, s, G, c, amp, omega, phase, gm_T, gm_b, gm_w):  # noqa: PLR0913
+def disturbance_at(kind, slots, i, t, s, G, c, amp, omega, phase, gm_T, gm_b, gm_w):
     """:func:`disturbance_value` for vehicle ``i`` of the arrays (the per-kind form, checked
     against :func:`disturbance_force` by the tests)."""
     p = disturbance_params(i, G, c, amp, omega, phase, gm_T, gm_b, gm_w)

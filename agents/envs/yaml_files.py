@@ -38,7 +38,7 @@ class _NoAliasLoader(yaml.SafeLoader):
 def parse_yaml(text: str, source: str) -> Any:
     """The YAML document ``text`` (from ``source``, for messages), aliases refused."""
     try:
-        return yaml.load(text, Loader=_NoAliasLoader)  # noqa: S506 - a SafeLoader subclass
+        return yaml.load(text, Loader=_NoAliasLoader)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{source}, line {mark.line + 1}, column {mark.column + 1}" if mark is not None else source

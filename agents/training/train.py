@@ -179,14 +179,14 @@ def _checkpoint_problem(out: Path, steps: int, path: Path, cfg: AgentConfig, cls
             return f"{vn.name} is missing (the run normalises observations; fresh statistics would change the policy)"
         try:
             with open(vn, "rb") as fh:
-                stats = pickle.load(fh)  # noqa: S301 - the run's own checkpoint (see the module docstring)
-        except Exception as exc:  # noqa: BLE001 - any failure means unreadable
+                stats = pickle.load(fh)
+        except Exception as exc:
             return f"{vn.name} cannot be read ({type(exc).__name__}: {exc})"
         if not isinstance(stats, VecNormalize):
             return f"{vn.name} does not hold VecNormalize statistics"
     try:
         cls.load(path, device="cpu")
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         return f"{path.name} cannot be read ({type(exc).__name__}: {exc or 'truncated or empty'})"
     return None
 
@@ -248,7 +248,7 @@ def train(
         if hasattr(model, "load_replay_buffer"):
             try:
                 model.load_replay_buffer(rb)
-            except Exception as exc:  # noqa: BLE001 - a missing or unreadable buffer: said, then an empty one
+            except Exception as exc:
                 print(f"{out}: no usable replay buffer for the checkpoint at {steps} steps ({type(exc).__name__}); "
                       "continuing with an empty buffer", file=sys.stderr)  # fmt: skip
     else:

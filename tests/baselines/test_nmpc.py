@@ -8,11 +8,11 @@ import pytest
 
 pytest.importorskip("casadi")
 
-import usv_gym  # noqa: E402, F401
-from baselines.mpc.feasibility import certificate, steady_needs, verdict  # noqa: E402
-from baselines.mpc.policy import NMPC, NMPCParams, privileged  # noqa: E402
-from usv_gym.disturbances import GaussMarkovDisturbance  # noqa: E402
-from usv_gym.scenarios import get_scenario  # noqa: E402
+import usv_gym  # noqa: F401
+from baselines.mpc.feasibility import certificate, steady_needs, verdict
+from baselines.mpc.policy import NMPC, NMPCParams, privileged
+from usv_gym.disturbances import GaussMarkovDisturbance
+from usv_gym.scenarios import get_scenario
 
 
 def _env(scenario: str = "paper", **kw):

@@ -13,13 +13,13 @@ import pytest
 
 pytest.importorskip("casadi")
 
-import casadi as ca  # noqa: E402
-from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+import casadi as ca
+from stable_baselines3.common.vec_env import DummyVecEnv
 
-import usv_gym  # noqa: E402, F401
-from baselines.mpc import NMPC, NMPCParams  # noqa: E402
-from baselines.mpc.rti import RTISolver, compiled  # noqa: E402
-from usv_gym.scenarios import get_scenario  # noqa: E402
+import usv_gym  # noqa: F401
+from baselines.mpc import NMPC, NMPCParams
+from baselines.mpc.rti import RTISolver, compiled
+from usv_gym.scenarios import get_scenario
 
 # A CPU budget no cold start here needs: the first (IPOPT) solve must succeed for the checks below.
 # The linearisation interpreted: compiling the default horizon's takes a minute; the compiled one
