@@ -141,7 +141,7 @@ class BarrierPartials(NamedTuple):
 
     z: np.ndarray
     p: np.ndarray
-    l: np.ndarray
+    l: np.ndarray  # the paper's symbol
     p_e: np.ndarray
     p_t: np.ndarray
     l_e: np.ndarray

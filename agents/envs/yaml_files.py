@@ -38,7 +38,7 @@ class _NoAliasLoader(yaml.SafeLoader):
 def parse_yaml(text: str, source: str) -> Any:
     """The YAML document ``text`` (from ``source``, for messages), aliases refused."""
     try:
-        return yaml.load(text, Loader=_NoAliasLoader)
+        return yaml.load(text, Loader=_NoAliasLoader)  # a SafeLoader subclass
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{source}, line {mark.line + 1}, column {mark.column + 1}" if mark is not None else source

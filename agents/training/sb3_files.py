@@ -93,7 +93,7 @@ def load_sb3_agent(
     cls = model_class(meta)
     try:
         model = cls.load(model_file, device="cpu")
-    except Exception as exc:
+    except Exception as exc:  # any failure of SB3's reader is a bad file here
         raise AgentFileError(
             f"{model_file}: cannot be loaded by Stable-Baselines3 ({type(exc).__name__}: {exc})"
         ) from None
@@ -140,7 +140,7 @@ def convert_sb3_agent(src: str | Path, out: str | Path | None = None, *, trust: 
     vn = None
     if (src / SB3_VECNORM_FILE).exists():
         with open(src / SB3_VECNORM_FILE, "rb") as fh:
-            vn = pickle.load(fh)
+            vn = pickle.load(fh)  # trusted by the caller, said above
     elif (meta.get("config") or {}).get("normalize") is not None:
         raise AgentFileError(f"{src / SB3_VECNORM_FILE}: file is missing, but the agent was trained with normalisation")
     if out != src:

@@ -179,8 +179,8 @@ def _checkpoint_problem(out: Path, steps: int, path: Path, cfg: AgentConfig, cls
             return f"{vn.name} is missing (the run normalises observations; fresh statistics would change the policy)"
         try:
             with open(vn, "rb") as fh:
-                stats = pickle.load(fh)
-        except Exception as exc:
+                stats = pickle.load(fh)  # the run's own checkpoint (see the module docstring)
+        except Exception as exc:  # any failure means unreadable
             return f"{vn.name} cannot be read ({type(exc).__name__}: {exc})"
         if not isinstance(stats, VecNormalize):
             return f"{vn.name} does not hold VecNormalize statistics"
@@ -248,7 +248,7 @@ def train(
         if hasattr(model, "load_replay_buffer"):
             try:
                 model.load_replay_buffer(rb)
-            except Exception as exc:
+            except Exception as exc:  # a missing or unreadable buffer: said, then an empty one
                 print(f"{out}: no usable replay buffer for the checkpoint at {steps} steps ({type(exc).__name__}); "
                       "continuing with an empty buffer", file=sys.stderr)  # fmt: skip
     else:

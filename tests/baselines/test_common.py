@@ -68,7 +68,7 @@ def test_alpha_matches_22_to_24_written_out():
     z = 0.5 * np.log((b.low + e) / ((b.low / b.up) * (b.up - e)))  # (10), with e_low in the numerator
     p = 0.5 * (1 / a + 1 / c)  # (19)
     gdot_g = b.dlow / b.low - b.dup / b.up
-    l = 0.5 * (b.dlow / a - b.dup / c - gdot_g)
+    l = 0.5 * (b.dlow / a - b.dup / c - gdot_g)  # (20)
     Psi = (-K1 * z - l) / p + ref.deta
     cs, sn = np.cos(eta[:, 2]), np.sin(eta[:, 2])
     expected = np.column_stack([cs * Psi[:, 0] + sn * Psi[:, 1], -sn * Psi[:, 0] + cs * Psi[:, 1], Psi[:, 2]])
