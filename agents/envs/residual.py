@@ -167,7 +167,7 @@ class ResidualCore:
             raise ValueError(f"scale_fraction must be a finite positive number, got {scale_fraction!r}")
         self.scale_fraction = float(f)
 
-    def _arrays(self, scenarios: list[Scenario]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def arrays(self, scenarios: list[Scenario]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(residual scale, caps, action scale)``, each (N, 2), recomputed only when the
         scenarios change (they change at resets, the arrays are needed every step)."""
         cached = getattr(self, "_cache", None)
@@ -186,13 +186,13 @@ class ResidualCore:
         return res, caps, act
 
     def residual_scale(self, scenarios: list[Scenario]) -> np.ndarray:
-        return self._arrays(scenarios)[0]
+        return self.arrays(scenarios)[0]
 
     def caps(self, scenarios: list[Scenario]) -> np.ndarray:
-        return self._arrays(scenarios)[1]
+        return self.arrays(scenarios)[1]
 
     def action_scale(self, scenarios: list[Scenario]) -> np.ndarray:
-        return self._arrays(scenarios)[2]
+        return self.arrays(scenarios)[2]
 
     def base_action(self, tau_ref: np.ndarray, scenarios: list[Scenario]) -> np.ndarray:
         """The observed base action ``clip(τ_ref / actuator.scale, -1, 1)``, float32 (N, 2)."""
@@ -200,7 +200,7 @@ class ResidualCore:
 
     def compose(self, tau_ref: np.ndarray, action: np.ndarray, scenarios: list[Scenario]):
         """``(τ, residual, inner action)`` for ``τ_ref`` (N, 2) and agent actions (N, 2) in [-1, 1]."""
-        res, cap, act = self._arrays(scenarios)
+        res, cap, act = self.arrays(scenarios)
         residual = res * action
         base = np.clip(tau_ref, -cap, cap) if self.presaturate else tau_ref
         tau = np.clip(base + residual, -cap, cap)
@@ -383,7 +383,7 @@ class ResidualVecEnv(VecEnvWrapper):
         measurement (for the others that sample is the one already taken: no time has passed,
         so it changes nothing)."""
         fl, adapter = self._fused, self.venv
-        res, caps, act = self.core._arrays(self._scenarios)
+        res, caps, act = self.core.arrays(self._scenarios)
         residual = (self._agent, res, caps, act, self.core.presaturate)
         tau_used, res_used = self._pending  # fresh arrays of this step: their rows go in as views
         obs, rewards, dones, infos = adapter.finish_step(

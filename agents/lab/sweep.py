@@ -59,8 +59,17 @@ from typing import Any
 import numpy as np
 
 from agents.envs import seeds as seeding
+from agents.envs.digest import agent_digest, scenario_digest
 from agents.envs.yaml_files import load_yaml
+from agents.evaluation import stats
+from agents.evaluation.evaluate import baseline_policy, evaluate, trained_policy
+from agents.evaluation.suites import get_case
+from agents.training.config import load_config
+from agents.training.imitation import train_dagger
+from agents.training.lagrangian import train_lagrangian
+from agents.training.train import RUN_FILE, latest_checkpoint, train, with_timesteps
 from usv_gym.cli import run_cli
+from usv_gym.scenarios import get_scenario
 
 __all__ = [
     "KINDS",
@@ -246,28 +255,20 @@ def plan(spec: SweepSpec, out: str | Path, families: Sequence[str] | None = None
 
 
 def _load_cfg(fam: FamilySpec):
-    from agents.training.config import load_config
-    from agents.training.train import _with_timesteps
 
     cfg = load_config(fam.algo, fam.env, fam.config)
-    return cfg if fam.timesteps is None else _with_timesteps(cfg, fam.timesteps)
+    return cfg if fam.timesteps is None else with_timesteps(cfg, fam.timesteps)
 
 
 def _trainer(kind: str) -> Callable[..., Any]:
     if kind == "lagppo":
-        from agents.training.lagrangian import train_lagrangian
-
         return train_lagrangian
     if kind == "dagger":
-        from agents.training.imitation import train_dagger
-
         return train_dagger
     return _train_sb3
 
 
 def _train_sb3(fam: FamilySpec, cfg, *, seed: int, out: Path, resume: bool) -> None:
-    from agents.training.train import train
-
     if fam.options:
         raise ValueError(f"family {fam.name}: kind sb3 takes no options, got {dict(fam.options)}")
     argv = ["python", "-m", "agents.lab.sweep", f"family={fam.name}", f"seed={seed}"]
@@ -278,8 +279,6 @@ def _train_sb3(fam: FamilySpec, cfg, *, seed: int, out: Path, resume: bool) -> N
 def run_training(task: RunTask) -> dict[str, Any]:
     """Train one run unless it is done; resume it from its checkpoint if it has one."""
     import torch
-
-    from agents.training.train import RUN_FILE, latest_checkpoint
 
     torch.set_num_threads(1)
     out = Path(task.out)
@@ -338,7 +337,6 @@ def eval_tasks(spec: SweepSpec, out: str | Path, families: Sequence[str] | None 
 def _cell_key(task: EvalTask, scenario_digests: dict[str, str] | None = None) -> dict[str, str]:
     """What a cell runs, by content: its agent's manifest SHA-256 (a baseline by name) and the
     SHA-256 of its scenario's full definition (``scenario_digests`` caches them by name)."""
-    from agents.envs.digest import agent_digest, scenario_digest
 
     cache = {} if scenario_digests is None else scenario_digests
     if task.scenario not in cache:
@@ -382,24 +380,13 @@ def _is_current(task: EvalTask, scenario_digests: dict[str, str]) -> bool:
 
 def resolve_scenario(name: str):
     """A benchmark scenario or a case of the generalisation suite (:mod:`agents.evaluation.suites`)."""
-    try:
-        from agents.evaluation.suites import get_case
-    except ImportError:  # pragma: no cover - the suite module ships with the package
-        get_case = None
-    if get_case is not None:
-        case = get_case(name, missing_ok=True)
-        if case is not None:
-            return case
-    from usv_gym.scenarios import get_scenario
-
-    return get_scenario(name)
+    case = get_case(name, missing_ok=True)
+    return case if case is not None else get_scenario(name)
 
 
 def run_evaluation(task: EvalTask) -> dict[str, Any]:
     """One (policy, scenario) cell over the sweep's evaluation seeds; rows written to its CSV."""
     import torch
-
-    from agents.evaluation.evaluate import baseline_policy, evaluate, trained_policy
 
     torch.set_num_threads(1)
     spec = baseline_policy(task.policy) if task.seed is None else trained_policy(task.policy)
@@ -428,7 +415,6 @@ def run_evaluation(task: EvalTask) -> dict[str, Any]:
 
 def aggregate(out: str | Path, *, results: str | Path | None = None, reps: int | None = None) -> Path | None:
     """``aggregate.json`` and ``aggregate.png`` from every evaluation CSV under ``out/eval``."""
-    from agents.evaluation import stats
 
     out = Path(out)
     rows = [r for p in sorted((out / "eval").glob("*/*/*.csv")) for r in stats.read_episodes(p)]
@@ -503,7 +489,6 @@ def ship(out: str | Path, dest: str | Path, families: Sequence[str] | None = Non
     A family is shipped only once every seed of the sweep has a finished run and evaluation rows
     (a median of a partial set would change as the sweep goes on); ``dest/<family>`` is replaced.
     Returns the directories written."""
-    from agents.evaluation import stats
 
     out, dest = Path(out), Path(dest)
     spec = json.loads((out / "sweep.json").read_text()) if (out / "sweep.json").exists() else None

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from agents.evaluation import stats
+from agents.evaluation.suites import verdicts
 from usv_gym.cli import run_cli
 
 __all__ = ["compare", "main"]
@@ -110,8 +111,6 @@ def main(argv: list[str] | None = None) -> int:
     if not files:
         raise SystemExit(f"{args.sweep_dir}: no evaluation CSVs under eval/")
     rows = [r for f in files for r in stats.read_episodes(f)]
-    from agents.evaluation.suites import verdicts
-
     cmp = compare(rows, base=args.base, verdicts=verdicts())
     (args.sweep_dir / "targets.json").write_text(json.dumps(cmp, indent=2) + "\n")
     (args.sweep_dir / "targets.md").write_text(markdown(cmp, args.base))

@@ -346,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"--resume {args.resume}: {flag} {given} differs from the saved run's {saved}")
         cfg = load_config(algo, env_id, run.get("config_path"))
         target = args.timesteps or run["config"]["n_timesteps"]
-        cfg = _with_timesteps(cfg, target)
+        cfg = with_timesteps(cfg, target)
         out = args.out or args.resume
         if Path(out).resolve() != args.resume.resolve():
             raise SystemExit("--resume continues in place; omit --out or give the same directory")
@@ -358,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--algo, --env and --out are required (or --resume DIR)")
     cfg = load_config(args.algo, args.env, args.config)
     if args.timesteps is not None:
-        cfg = _with_timesteps(cfg, args.timesteps)
+        cfg = with_timesteps(cfg, args.timesteps)
     if (args.out / META_FILE).exists() or (args.out / RUN_FILE).exists():
         raise SystemExit(f"{args.out} already holds a run; use --resume {args.out} or another --out")
     train(cfg, seed=args.seed, out=args.out, progress_bar=not args.no_progress, argv=full_argv, name=args.name,
@@ -389,7 +389,7 @@ def _read_run(path: Path) -> dict[str, Any]:
     return run
 
 
-def _with_timesteps(cfg: AgentConfig, n: int) -> AgentConfig:
+def with_timesteps(cfg: AgentConfig, n: int) -> AgentConfig:
     import dataclasses
 
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:

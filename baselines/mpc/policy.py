@@ -120,8 +120,8 @@ def privileged(env: Any) -> list[_Privileged]:
     eng = getattr(base, "engine", None)
     if eng is not None and hasattr(base, "np_random") and eng.n == 1:  # the single env
         return [_Privileged(eng, 0, lambda: base.np_random)]
-    if eng is not None and hasattr(base, "_rngs"):  # the native vector env
-        return [_Privileged(eng, i, lambda i=i: base._rngs[i]) for i in range(eng.n)]
+    if eng is not None and hasattr(base, "rngs"):  # the native vector env
+        return [_Privileged(eng, i, lambda i=i: base.rngs[i]) for i in range(eng.n)]
     if hasattr(env, "envs"):  # an SB3 DummyVecEnv of single envs
         return [p for e in env.envs for p in privileged(e)]
     raise ValueError(f"NMPC(oracle=True) needs a usv_gym env (it reads the true state), got {type(env).__name__}")
@@ -163,7 +163,7 @@ class NMPC:
         self._read = make_reader(env)
         self._truth = privileged(env) if oracle else None
         self._problems: dict[tuple[float, int], Problem] = {}
-        self._rti: dict[tuple[float, int], Any] = {}  # the real-time iteration's solver per problem
+        self.rti_solvers: dict[tuple[float, int], Any] = {}  # the real-time iteration's solver per problem (rti)
         self._scenarios: list[Scenario] | None = None
         self.solve_times: list[float] = []  # every solve of this policy, s
         self.status_log: list[str] = []  # every solve's return status
@@ -229,7 +229,7 @@ class NMPC:
         self.params = params
         self.observer.time_constant = params.observer_time_constant
         self._problems.clear()
-        self._rti.clear()
+        self.rti_solvers.clear()
 
     def _problem(self, s: Scenario) -> Problem:
         h = float(round(self.params.period / s.dt) * s.dt)

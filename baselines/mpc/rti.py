@@ -504,10 +504,10 @@ class RTISolver:
 def rti_solver(mpc, prob) -> RTISolver:
     """The real-time solver of ``mpc`` (a :class:`baselines.mpc.NMPC`) for ``prob``, built once."""
     key = id(prob)
-    rt = mpc._rti.get(key)
+    rt = mpc.rti_solvers.get(key)
     if rt is None:
         p = mpc.params
-        rt = mpc._rti[key] = RTISolver(prob, damping=p.rti_damping, codegen=p.rti_codegen)
+        rt = mpc.rti_solvers[key] = RTISolver(prob, damping=p.rti_damping, codegen=p.rti_codegen)
     return rt
 
 

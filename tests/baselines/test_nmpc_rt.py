@@ -140,7 +140,7 @@ def test_failed_qp_falls_back_to_the_shifted_plan():
     assert mpc.status_log == ["Solve_Succeeded", "RTI step"]
     plan = mpc.plan[0].copy()
     prob = next(iter(mpc._problems.values()))
-    mpc._rti[id(prob)] = RTISolver(prob, max_qp_iter=1)
+    mpc.rti_solvers[id(prob)] = RTISolver(prob, max_qp_iter=1)
     action, _ = mpc.predict(obs)
     d = mpc.diagnostics
     assert mpc.n_solves == 3 and len(mpc.solve_times) == 3
@@ -211,14 +211,14 @@ def test_failed_qp_is_rescued_by_ipopt():
     for _ in range(2 * hold):
         obs, *_ = env.step(mpc.predict(obs)[0])
     prob = next(iter(mpc._problems.values()))
-    good = mpc._rti[id(prob)]
-    mpc._rti[id(prob)] = RTISolver(prob, max_qp_iter=1)
+    good = mpc.rti_solvers[id(prob)]
+    mpc.rti_solvers[id(prob)] = RTISolver(prob, max_qp_iter=1)
     for _ in range(hold):
         obs, *_ = env.step(mpc.predict(obs)[0])
     assert mpc.status_log[-1] == "rescued: Solve_Succeeded" and mpc.n_rescues == 1
     assert not mpc.diagnostics["fallback"][0] and mpc.n_fallbacks == 0
     np.testing.assert_allclose(mpc.diagnostics["tau"][0], mpc.plan[0][0])  # the new plan's first input
-    mpc._rti[id(prob)] = good
+    mpc.rti_solvers[id(prob)] = good
     mpc.predict(obs)
     assert mpc.status_log[-1] == "RTI step"
 
