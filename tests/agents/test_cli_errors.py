@@ -55,7 +55,8 @@ YAML_CASES = {
     "syntax": ("name: x\nreference: [1, 2\nhorizon: 3\n", "line 3, column 8: invalid YAML"),
     "python-tag": ("name: x\nhorizon: !!python/object/apply:os.system ['echo pwned']\n", "line 2, column 10"),
     "billion-laughs": (_LAUGHS + "eta0: *i\n", "line 2, column 8: invalid YAML: alias *a is not allowed"),
-    "merge-key": ("base: &b {horizon: 3}\nname: x\n<<: *b\n", "line 3, column 5: invalid YAML: alias *b"),
+    "merge-key": ("base: &b {horizon: 3}\nname: x\n<<: *b\n", "line 3, column 1: invalid YAML: merge keys"),
+    "many-aliases": ("a: &a [x]\nb: [" + ", ".join(["*a"] * 101) + "]\n", "more than 100 aliases"),
     "undecodable": (b"name: \xff\xfe\n", "is not UTF-8 text (invalid start byte at byte 6)"),
 }
 
@@ -91,8 +92,8 @@ def test_a_bad_yaml_file_is_one_line_naming_the_file_and_line(tmp_path, capsys, 
 
 
 def test_the_billion_laughs_is_refused_at_once_by_the_loader(tmp_path):
-    """load_yaml refuses the first alias: no expansion is ever built (the same file under yaml.safe_load is a list
-    of 9^8 references, and walking it is 387 million strings)."""
+    """load_yaml refuses the first nested alias: no expansion is ever built (the same file under yaml.safe_load
+    is a list of 9^8 references, and walking it is 387 million strings)."""
     import time
 
     from agents.envs.yaml_files import load_yaml
