@@ -7,6 +7,10 @@ steps.  :class:`FusedLoop` binds a :class:`~baselines.policy.ReferenceController
 period's action (the controller's own, or the residual composition ``sat(τ_ref + scale ∘ a)``
 of ``agents.envs.residual``), the engine's step, then the controller's sample of the new measurement.
 The numbers are those of the separate calls (tested equal, float for float).
+:meth:`usv_gym.vector_env.UnderactuatedUSVVectorEnv.step_with` and
+:meth:`usv_gym.sb3_vec.SB3VectorAdapter.finish_step` wrap the fused call in the envs' own
+autoreset and info logic.  The controller re-packs the scenarios only when the engine has packed
+one since (``Engine.scenario_epoch``, one count per vehicle per reset).
 
 :class:`ClosedLoop` is the user-facing form over the native vector env: ``step()`` returns what
 ``venv.step(controller.predict(obs)[0])`` returns, autoresets included.

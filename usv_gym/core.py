@@ -4,6 +4,21 @@ Everything here is plain arrays; Gymnasium lives one layer up (:mod:`usv_gym.env
 follows ARCHITECTURE's data flow: saturate ``τ``, integrate the plant over the control period
 (RK4, disturbance inside every stage), advance the disturbance state, measure, then evaluate the
 reference and bounds at the new time and report the constraint check and the reward terms.
+
+How it is built: each vehicle's scenario data is packed into a few arrays at reset (``S`` the
+state, ``F`` the float parameters, ``I`` the integer ones, ``W`` the wave slots, ``X`` the
+reference and bounds, ...), their columns named once in :mod:`usv_gym.layout`; the named
+attributes (``eta``, ``nu``, ``t``, ...) are views of them, and :meth:`Engine.kernel_args`
+hands the arrays to the compiled step (:func:`engine_step`), which binds the fields by name.
+The engine owns no random generator: the caller draws the numbers from each env's
+``np_random`` and passes them in.  The step runs in two passes over the vehicles: first the
+plant of every stepping vehicle (each RK4 reads only its own row), then the checks, the
+Gauss-Markov update, the measurement, the report and the reward.  Vehicles under the paper's
+load are integrated two at a time, stage by stage (:func:`usv_gym.dynamics.rk4_sine1_pair`): one
+RK4 stage is a chain of dependent operations around library calls (sine and cosine of the
+heading) that the compiler keeps in program order, so the two vehicles' calls are written side
+by side and the processor overlaps the two chains, with every number the same as one vehicle at
+a time (tested).
 """
 
 from __future__ import annotations

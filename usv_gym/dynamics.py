@@ -10,6 +10,9 @@ Two forms of the same model live here:
   kernel (:func:`rk4_period`) that integrates the plant for ``N`` vehicles at once.
 
 Tests check the forms against each other.  Arrays are batched: ``nu`` has shape ``(N, 3)``.
+
+The plant's equations are compiled once, :func:`vessel_rates` (scalars in, a tuple out), so the
+RK4 stages stay in registers; every integrator here and the benchmark's limit kernel call it.
 """
 
 from __future__ import annotations
