@@ -127,6 +127,9 @@ class UnderactuatedUSVEnv(gym.Env):
       refuses unknown ``options`` keys; every action and argument goes through the shared checks
       of :mod:`usv_gym.validation` (a refused action changes nothing, random state included);
       ``render_fps`` is ``1 / dt``.
+    * v0, revised before any release: ``reset(seed=...)`` takes numpy integers as ints and refuses
+      bools, negatives, floats and strings with a ``ValueError`` naming the value, as the vector
+      env does (rollouts for the same seeds unchanged).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
