@@ -3,7 +3,9 @@
 ``python -m benchmarks.throughput --soak STEPS [--soak-envs N]`` steps ``N`` native vector envs
 (random scenario draws at every reset; half terminate on violations, so episodes end and
 restart all the time, half never do and run to a 400-step time limit) with random actions
-beyond the box (clipped), and every ``refuse_every`` steps
+beyond the box (clipped), or with MBC in the loop (``--soak-policy mbc``: the fused closed loop of
+:class:`baselines.closed_loop.ClosedLoop`, the controller's state carried across autoresets), and
+every ``refuse_every`` steps
 offers a bad action (NaN, a wrong shape, booleans) that must be refused with a ``ValueError``
 and leave the state bit-equal.  Reported: vehicle-steps, episodes, terminations and
 truncations, faults (``info["fault"]``), non-finite values in observations, rewards and infos
@@ -47,12 +49,20 @@ _BAD_ACTIONS = (
 )
 
 
-def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 97) -> dict[str, Any]:
-    """Run ``steps`` vector steps of ``num_envs`` envs (see the module docstring); the counts."""
+POLICIES = ("random", "mbc")
+
+
+def soak(
+    steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 97, policy: str = "random"
+) -> dict[str, Any]:
+    """Run ``steps`` vector steps of ``num_envs`` envs (see the module docstring); the counts.
+    ``policy``: ``"random"`` (actions beyond the box) or ``"mbc"`` (MBC in the fused loop)."""
     from usv_gym.vector_env import UnderactuatedUSVVectorEnv
 
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 10:
         raise ValueError(f"soak steps must be an int >= 10, got {steps!r}")
+    if policy not in POLICIES:
+        raise ValueError(f"soak policy must be one of {POLICIES}, got {policy!r}")
     half = max(num_envs // 2, 1)
     # One half terminates on violations (short episodes, constant resets), the other never does
     # and runs to a 400-step time limit (truncations, long episodes far outside the bounds).
@@ -61,8 +71,16 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
         UnderactuatedUSVVectorEnv(half, "paper", sampler=True, terminate_on_violation=False, max_episode_steps=400),
     ]
     rng = np.random.default_rng(seed)
-    for j, venv in enumerate(venvs):
-        venv.reset(seed=seed + j * half)
+    loops: list[Any] = []
+    if policy == "mbc":
+        from baselines.closed_loop import ClosedLoop
+
+        loops = [ClosedLoop(venv, "mbc") for venv in venvs]
+        for j, loop in enumerate(loops):
+            loop.reset(seed=seed + j * half)
+    else:
+        for j, venv in enumerate(venvs):
+            venv.reset(seed=seed + j * half)
     counts = {"vehicle_steps": 0, "episodes_ended": 0, "terminated": 0, "truncated": 0, "faults": 0,
               "non_finite_obs": 0, "non_finite_reward": 0, "non_finite_info": 0, "bad_actions_refused": 0,
               "bad_actions_accepted": 0, "state_changed_by_refusal": 0}  # fmt: skip
@@ -74,7 +92,7 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
     for k in range(steps):
         if k == mark:  # after warm-up: the reference point for memory growth
             heap0, rss0 = tracemalloc.get_traced_memory()[0], _rss_kib()
-        for venv in venvs:
+        for j, venv in enumerate(venvs):
             if k % refuse_every == refuse_every - 1:
                 before = (venv.engine.S.copy(), [r.bit_generator.state for r in venv.rngs])
                 bad = _BAD_ACTIONS[(k // refuse_every) % len(_BAD_ACTIONS)](half)
@@ -86,8 +104,11 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
                 after = (venv.engine.S, [r.bit_generator.state for r in venv.rngs])
                 if not (np.array_equal(before[0], after[0], equal_nan=True) and before[1] == after[1]):
                     counts["state_changed_by_refusal"] += 1
-            actions = rng.uniform(-1.5, 1.5, (half, 2))  # beyond the box: clipped
-            obs, reward, term, trunc, info = venv.step(actions)
+            if loops:
+                obs, reward, term, trunc, info = loops[j].step()
+            else:
+                actions = rng.uniform(-1.5, 1.5, (half, 2))  # beyond the box: clipped
+                obs, reward, term, trunc, info = venv.step(actions)
             counts["vehicle_steps"] += half
             counts["terminated"] += int(term.sum())
             counts["truncated"] += int(trunc.sum())
@@ -108,6 +129,7 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
         **counts,
         "steps": steps,
         "num_envs": 2 * half,
+        "policy": policy,
         "fault_kinds": fault_kinds,
         "heap_growth_bytes": int(heap1 - (heap0 or 0)),
         "heap_peak_bytes": int(peak),
@@ -118,8 +140,8 @@ def soak(steps: int, *, num_envs: int = 64, seed: int = 0, refuse_every: int = 9
 
 def report(result: dict[str, Any]) -> str:
     """The soak figures as lines, the ones that must be 0 marked."""
-    lines = [f"soak: {result['steps']} steps x {result['num_envs']} envs = {result['vehicle_steps']} vehicle-steps "
-             f"in {result['wall_time_s']:.1f} s"]  # fmt: skip
+    lines = [f"soak ({result['policy']} actions): {result['steps']} steps x {result['num_envs']} envs = "
+             f"{result['vehicle_steps']} vehicle-steps in {result['wall_time_s']:.1f} s"]  # fmt: skip
     for k in ("episodes_ended", "terminated", "truncated", "faults", "bad_actions_refused", *MUST_BE_ZERO):
         flag = "  (must be 0)" if k in MUST_BE_ZERO else ""
         lines.append(f"  {k}: {result[k]}{flag}")

@@ -343,11 +343,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--soak", type=int, default=0, metavar="STEPS",
                     help="instead: a soak run of STEPS vector steps (NaNs, faults, memory growth)")  # fmt: skip
     ap.add_argument("--soak-envs", type=int, default=64, metavar="N", help="envs in the soak run")
+    ap.add_argument("--soak-policy", choices=("random", "mbc"), default="random",
+                    help="the soak's actions: random beyond the box, or MBC in the fused loop")  # fmt: skip
     args = ap.parse_args(argv)
     if args.soak:
         from benchmarks.soak import report, soak
 
-        result = soak(args.soak, num_envs=args.soak_envs)
+        result = soak(args.soak, num_envs=args.soak_envs, policy=args.soak_policy)
         print(report(result))
         if args.json:
             args.json.write_text(json.dumps({"soak": result}, indent=1) + "\n")

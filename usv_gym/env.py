@@ -247,8 +247,10 @@ class UnderactuatedUSVEnv(gym.Env):
 class EpisodeGuard(gym.Wrapper):
     """Refuses ``step()`` after any episode end, truncation included, until ``reset()``.
 
-    The env itself knows when it terminates but not when Gymnasium's ``TimeLimit`` truncates, so
-    ``gym.make`` puts this outermost (it is registered as an additional wrapper).
+    The env itself knows when it terminates and when it reaches its scenario's horizon, but not
+    when a Gymnasium ``TimeLimit`` wrapped around it truncates, so :func:`usv_gym.make` puts this
+    outermost.  It is not registered as an additional wrapper of the id: Gymnasium refuses
+    ``make_vec`` in ``vector_entry_point`` mode for ids that have one.
     """
 
     def __init__(self, env: gym.Env) -> None:
