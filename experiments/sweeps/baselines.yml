@@ -1,0 +1,68 @@
+# The baselines an RL user looks for first: SAC and PPO from scratch and as residuals on MBC, at
+# both ship scales, 5 training seeds each, on the budgets of the main sweep (300 000 steps a run,
+# four envs, the same time limit, normalisation and shaping: ppo-*.yml and sac-*.yml differ only in
+# the learner).  Each family is evaluated only at the scale it was trained for.
+#   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --workers 1
+#   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --collect results/sweep-baselines
+# A run takes about 17-20 min of one core of the reference machine; the families are trained in
+# this order (all seeds of one before the next), so a stopped sweep has whole families first.
+name: baselines
+seeds: [1000, 2000, 3000, 4000, 5000]
+families:
+  - name: sac-residual-mbc-paper
+    kind: sb3
+    algo: sac
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: sac-paper.yml
+    timesteps: 300000
+    scenarios: &paper [paper, paper-limited, paper-saturated, paper-noisy, paper-mismatch, paper-2x, paper-4x,
+                       paper-figure-eight, paper-fast, paper-strong-current, paper-strong-waves, paper-6x,
+                       paper-high-noise, paper-damping-low, paper-damping-high, paper-initial-edge]
+  - name: sac-residual-mbc-lab
+    kind: sb3
+    algo: sac
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: sac-lab.yml
+    timesteps: 300000
+    scenarios: &lab [cybership-lab, lab-figure-eight, lab-fast, lab-slow-line, lab-strong-current, lab-strong-waves,
+                     lab-high-noise, lab-damping-low, lab-damping-high, lab-initial-edge]
+  - name: ppo-residual-mbc-paper
+    kind: sb3
+    algo: ppo
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: ppo-paper.yml
+    timesteps: 300000
+    scenarios: *paper
+  - name: sac-scratch-lab
+    kind: sb3
+    algo: sac
+    env: UnderactuatedUSV-v0
+    config: sac-lab.yml
+    timesteps: 300000
+    scenarios: *lab
+  - name: ppo-scratch-lab
+    kind: sb3
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: ppo-lab.yml
+    timesteps: 300000
+    scenarios: *lab
+  - name: sac-scratch-paper
+    kind: sb3
+    algo: sac
+    env: UnderactuatedUSV-v0
+    config: sac-paper.yml
+    timesteps: 300000
+    scenarios: *paper
+  - name: ppo-scratch-paper
+    kind: sb3
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: ppo-paper.yml
+    timesteps: 300000
+    scenarios: *paper
+evaluation:
+  scenarios: [paper]
+  episodes: 5
+  baselines: [mbc, annc]
+  max_steps: null
