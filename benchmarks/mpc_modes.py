@@ -1,5 +1,9 @@
 """NMPC's real-time mode against its full IPOPT solve, side by side in one process.
 
+Three modes: ``ipopt`` (every call solved to convergence), ``rti`` (the real-time iteration with
+its QP in stages, solved by HPIPM: the default) and ``rti-condensed`` (the same iteration with
+the states condensed out and the dense QP solved by qpOASES, the fallback).
+
 ``python -m benchmarks.mpc_modes --out DIR`` runs two parts and writes ``DIR/nmpc_rt.json`` and
 ``DIR/nmpc_rt.md``:
 
@@ -46,9 +50,20 @@ SUITE = (
     "cybership-lab", "station-keeping", "station-keeping-lab",
 )  # fmt: skip
 SEED0 = 1_000_000_000  # the benchmark's first evaluation seed
-MODES = ("ipopt", "rti")
+MODES = ("ipopt", "rti", "rti-condensed")
+RTI_MODES = ("rti", "rti-condensed")
+
+
+def mode_params(mode: str) -> NMPCParams:
+    """The ``NMPCParams`` of a mode of the comparison."""
+    if mode == "rti-condensed":
+        return NMPCParams(solver="rti", rti_qp="condensed")
+    return NMPCParams(solver=mode)
+
+
 #: The settings the report records.
-RTI_PARAMS = ("horizon", "period", "rti_damping", "rti_max_iter", "rti_gap_tol", "rti_rescue_gap", "rti_codegen")
+RTI_PARAMS = ("horizon", "period", "rti_damping", "rti_max_iter", "rti_cold_iter", "rti_gap_tol", "rti_rescue_gap",
+              "rti_codegen", "rti_qp")  # fmt: skip
 
 
 def _env(scenario: str, steps: int):
@@ -70,12 +85,13 @@ def time_side_by_side(scenario: str, seconds: float, repeats: int, seed: int = S
     for r in range(repeats):
         env = _env(scenario, steps)
         obs, _ = env.reset(seed=seed + r)
-        mpcs = {m: NMPC(env, NMPCParams(solver=m)) for m in MODES}
-        driver = MODES[r % 2]
+        mpcs = {m: NMPC(env, mode_params(m)) for m in MODES}
+        driver = MODES[r % len(MODES)]
+        order = MODES[r % len(MODES) :] + MODES[: r % len(MODES)]  # who solves first rotates too
         calls: dict[str, list[float]] = {m: [] for m in MODES}
         for _ in range(steps):
             actions = {}
-            for m in MODES if r % 2 == 0 else MODES[::-1]:
+            for m in order:
                 n0 = mpcs[m].n_solves
                 t0 = time.perf_counter()
                 actions[m], _ = mpcs[m].predict(obs)
@@ -85,7 +101,7 @@ def time_side_by_side(scenario: str, seconds: float, repeats: int, seed: int = S
             obs, _, term, trunc, _ = env.step(actions[driver])
             if term or trunc:
                 break
-        for m in MODES:  # the episode's first call (building the problem, a cold IPOPT solve) apart
+        for m in MODES:  # the episode's first call (building the problem, a cold start) apart
             st = mpcs[m].solve_times
             out.append({"repeat": r, "mode": m, "driver": driver, "solve": _stats(st[1:]), "call": _stats(calls[m][1:]),
                         "first_solve": st[0], "first_call": calls[m][0], "fallbacks": mpcs[m].n_fallbacks,
@@ -100,7 +116,7 @@ def closed_loop_cell(scenario: str, seed: int, mode: str, seconds: float | None)
     steps = sc.horizon_steps if seconds is None else min(sc.horizon_steps, int(round(seconds / sc.dt)))
     env = _env(scenario, steps)
     obs, _ = env.reset(seed=seed)
-    mpc = NMPC(env, NMPCParams(solver=mode))
+    mpc = NMPC(env, mode_params(mode))
     cost, outside, n = 0.0, 0, 0
     err, margin, tau = [], [], []
     t0 = time.perf_counter()
@@ -147,7 +163,7 @@ def _spread(v: list[float]) -> str:
 
 
 def _timing_md(timing: list[dict[str, Any]], scenario: str, seconds: float) -> list[str]:
-    lines = [f"## Time per MPC call ({scenario}, {len(timing) // 2} repeats of {seconds:g} s, ms, "
+    lines = [f"## Time per MPC call ({scenario}, {len(timing) // len(MODES)} repeats of {seconds:g} s, ms, "
              "min / median / max over repeats)", "",
              "| mode | solve median | solve p95 | solve max | call median | call p95 | call max | first call "
              "| fallbacks | rescues |",
@@ -159,27 +175,30 @@ def _timing_md(timing: list[dict[str, Any]], scenario: str, seconds: float) -> l
         cells.append(_spread([1e3 * r["first_call"] for r in rows]))
         lines.append(f"| {m} | " + " | ".join(cells) + f" | {sum(r['fallbacks'] for r in rows)} "
                      f"| {sum(r.get('rescues', 0) for r in rows)} |")  # fmt: skip
-    ratio = []
-    for r in sorted({t["repeat"] for t in timing}):
-        pair = {t["mode"]: t for t in timing if t["repeat"] == r}
-        ratio.append(pair["ipopt"]["solve"]["median"] / pair["rti"]["solve"]["median"])
-    lines += [
-        "",
-        f"IPOPT / real-time, median solve time per call: {_spread(ratio)} (min / median / max over repeats); "
-        "the first call of an episode (building the problem, a cold IPOPT solve in both modes) apart.",
-    ]
+    pairs = [{t["mode"]: t for t in timing if t["repeat"] == r} for r in sorted({t["repeat"] for t in timing})]
+    lines.append("")
+    for other in ("ipopt", "rti-condensed"):
+        ratio = [p[other]["solve"]["median"] / p["rti"]["solve"]["median"] for p in pairs if other in p and "rti" in p]
+        if ratio:
+            lines.append(f"{other} / rti, median solve time per call: {_spread(ratio)} (min / median / max over "
+                         "repeats).")  # fmt: skip
+    lines.append(
+        "The first call of an episode (building the problem, then the cold start: IPOPT, or the real-time "
+        "iteration from the rollout of the held input, handed to IPOPT where it does not converge) is apart."
+    )
     return lines
 
 
 def _cells_md(cells: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
     lines = ["## Closed loop, honest variant (per scenario: sums over the seeds)", "",
-             "| scenario | seeds | episode cost ipopt | rti | steps outside ipopt | rti | episodes outside ipopt | rti "
-             "| min margin ipopt | rti | fallbacks ipopt | rti | rescues rti | within 5 % |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "| scenario | seeds | episode cost ipopt | rti | rti-condensed | steps outside ipopt | rti "
+             "| rti-condensed | min margin ipopt | rti | rti-condensed | fallbacks ipopt / rti / cond. "
+             "| rescues rti / cond. | rti within 5 % | rti-condensed within 5 % |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     verdict = {}
     for scen in SUITE:
         by = {m: {c["seed"]: c for c in cells if c["scenario"] == scen and c["mode"] == m} for m in MODES}
-        seeds = sorted(set(by["ipopt"]) & set(by["rti"]))
+        seeds = sorted(set(by["ipopt"]) & set(by["rti"]) & set(by["rti-condensed"]))
         if not seeds:
             continue
         agg = {m: {"cost": sum(by[m][s]["episode_cost"] for s in seeds),
@@ -188,13 +207,20 @@ def _cells_md(cells: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
                    "margin": min(by[m][s]["min_margin"] for s in seeds),
                    "fallbacks": sum(by[m][s]["fallbacks"] for s in seeds),
                    "rescues": sum(by[m][s].get("rescues", 0) for s in seeds)} for m in MODES}  # fmt: skip
-        a, b = agg["ipopt"], agg["rti"]
-        ok = _within(b["cost"], a["cost"]) and _within(b["outside"], a["outside"])
-        no_worse = ok or (b["outside"] <= a["outside"] and b["cost"] <= a["cost"])
-        verdict[scen] = {"seeds": seeds, "within_5pct": ok, "no_worse": no_worse, **{m: agg[m] for m in MODES}}
-        lines.append(f"| {scen} | {len(seeds)} | {a['cost']:.4g} | {b['cost']:.4g} | {a['outside']} | {b['outside']} "
-                     f"| {a['violated']} | {b['violated']} | {a['margin']:.3f} | {b['margin']:.3f} "
-                     f"| {a['fallbacks']} | {b['fallbacks']} | {b['rescues']} | {_verdict(ok, a, b)} |")  # fmt: skip
+        a = agg["ipopt"]
+        verdict[scen] = {"seeds": seeds, **{m: agg[m] for m in MODES}}
+        words = []
+        for m in RTI_MODES:
+            b = agg[m]
+            ok = _within(b["cost"], a["cost"]) and _within(b["outside"], a["outside"])
+            verdict[scen][f"{m}_within_5pct"] = ok
+            verdict[scen][f"{m}_no_worse"] = ok or (b["outside"] <= a["outside"] and b["cost"] <= a["cost"])
+            words.append(_verdict(ok, a, b))
+        r, c = agg["rti"], agg["rti-condensed"]
+        lines.append(f"| {scen} | {len(seeds)} | {a['cost']:.4g} | {r['cost']:.4g} | {c['cost']:.4g} | {a['outside']} "
+                     f"| {r['outside']} | {c['outside']} | {a['margin']:.3f} | {r['margin']:.3f} | {c['margin']:.3f} "
+                     f"| {a['fallbacks']} / {r['fallbacks']} / {c['fallbacks']} | {r['rescues']} / {c['rescues']} "
+                     f"| {words[0]} | {words[1]} |")  # fmt: skip
     return lines, verdict
 
 
@@ -212,7 +238,7 @@ def write_report(out: Path, meta: dict[str, Any]) -> None:
     if cells:
         secs = sorted({round(c["seconds"], 3) for c in cells})
         md += lines + ["", f"Episodes of {', '.join(f'{s:g}' for s in secs)} s from seeds {SEED0}...; "
-                       "within 5 %: the real-time mode's episode cost and steps outside each within 5 % of IPOPT's "
+                       "within 5 %: a real-time mode's episode cost and steps outside each within 5 % of IPOPT's "
                        "(two zeros agree); \"better\": outside 5 % because the real-time mode left the band less, "
                        "at no higher cost. Rescues: real-time calls solved by IPOPT instead "
                        "(`NMPCParams.rti_rescue_gap`)."]  # fmt: skip

@@ -28,7 +28,7 @@ from usv_gym._cache import (
     verify_sha256,
 )
 
-__all__ = ["cache_dir", "compiled"]
+__all__ = ["cache_dir", "compiled", "library"]
 
 
 #: The C compiler's flags for the linearisation (``-O1``: the generated function is one long
@@ -65,17 +65,32 @@ def compiled(f: ca.Function, cache: Path | None = None) -> ca.Function:
     (``<library>.sha256``) pass the same checks and the hash matches; otherwise it is compiled
     anew, with a warning, and never loaded.
     """
-    cc = shutil.which(os.environ.get("CC", "gcc"))
-    if cc is None:
-        warnings.warn(f"{f.name()}: no C compiler found; CasADi's interpreter is used", RuntimeWarning, stacklevel=2)
-        return f
     name = f.name()
     gen = ca.CodeGenerator(f"{name}.c")
     gen.add(f)
-    src = gen.dump()
+    try:
+        lib = library(name, gen.dump(), cache=cache)
+    except OSError as exc:
+        warnings.warn(f"{name}: {exc}; CasADi's interpreter is used", RuntimeWarning, stacklevel=2)
+        return f
+    return ca.external(name, str(lib))
+
+
+def library(name: str, src: str, *, cflags: tuple[str, ...] = _CFLAGS, ldflags: tuple[str, ...] = (),
+            cache: Path | None = None) -> Path:  # fmt: skip
+    """The shared library compiled from the C source ``src``, kept in ``cache`` (default
+    :func:`cache_dir`) under the hash of its source, flags and CasADi's version; ``OSError``
+    (saying why) where no compiler is found or compiling fails.
+
+    The checks of :func:`compiled` apply: the directory is private to the user, and the library
+    is returned only if the SHA-256 recorded beside it when it was built matches.
+    """
+    cc = shutil.which(os.environ.get("CC", "gcc"))
+    if cc is None:
+        raise OSError("no C compiler found")
     # casadi/__init__.pyi omits __version__, which casadi/__init__.py sets.
     version: str = ca.__version__  # type: ignore[attr-defined]
-    key = hashlib.sha256("\n".join([src, version, *_CFLAGS]).encode()).hexdigest()[:20]
+    key = hashlib.sha256("\n".join([src, version, *cflags, *ldflags]).encode()).hexdigest()[:20]
     try:
         root = private_dir(cache_dir() if cache is None else Path(cache))
     except (UnsafeCacheDir, RuntimeError) as exc:  # RuntimeError: no home directory
@@ -85,18 +100,20 @@ def compiled(f: ca.Function, cache: Path | None = None) -> ca.Function:
         why = verify_sha256(lib)
         if why is not None:
             if os.path.lexists(lib):
-                warnings.warn(f"{name}: {why}; not loaded, compiled anew", RuntimeWarning, stacklevel=2)
+                warnings.warn(f"{name}: {why}; not loaded, compiled anew", RuntimeWarning, stacklevel=3)
             with tempfile.TemporaryDirectory(dir=root) as tmp:
                 c, so = Path(tmp) / f"{name}.c", Path(tmp) / f"{name}.so"
                 c.write_text(src)
-                subprocess.run([cc, *_CFLAGS, str(c), "-o", str(so)], check=True, capture_output=True)
+                subprocess.run([cc, *cflags, str(c), "-o", str(so), *ldflags], check=True, capture_output=True)
                 # a process reading between the two renames sees a mismatch and compiles again
                 os.replace(record_sha256(so), sha256_record(lib))
                 os.replace(so, lib)  # atomic: a process compiling the same function at once is harmless
             why = verify_sha256(lib)
             if why is not None:
                 raise OSError(why)
-        return ca.external(name, str(lib))
-    except (OSError, subprocess.CalledProcessError, RuntimeError) as exc:
-        warnings.warn(f"{name}: compiling failed ({exc}); CasADi's interpreter is used", RuntimeWarning, stacklevel=2)
-        return f
+        return lib
+    except subprocess.CalledProcessError as exc:
+        err = exc.stderr.decode(errors="replace").strip().splitlines() if exc.stderr else []
+        raise OSError(f"compiling failed ({err[0] if err else exc})") from None
+    except (OSError, RuntimeError) as exc:
+        raise OSError(f"compiling failed ({exc})") from None

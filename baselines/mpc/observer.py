@@ -19,8 +19,8 @@ import numpy as np
 
 from usv_gym import _validate as _v
 from usv_gym.core import ControllerInput
-from usv_gym.disturbances import DisturbanceState
-from usv_gym.dynamics import rk4_period
+from usv_gym.disturbances import DK_CONSTANT, DisturbanceState
+from usv_gym.dynamics import plant_kernel
 from usv_gym.scenarios import Scenario
 
 __all__ = ["LoadObserver"]
@@ -48,6 +48,13 @@ class LoadObserver:
         self.n = int(n)
         self._dist = DisturbanceState.zeros(1)  # the constant-load model the prediction runs with
         self._dist.G[0] = np.eye(3)
+        # Its kind is fixed (a constant load, G = I: usv_gym.disturbances.disturbance_kinds says
+        # so whatever the estimate), so the compiled plant is called with it directly; reading it
+        # off the arrays at every period cost more than the prediction itself.
+        self._dk, self._slots = np.array([DK_CONSTANT], dtype=np.int64), np.zeros(1, dtype=np.int64)
+        self._eta, self._nu = np.zeros((1, 3)), np.zeros((1, 3))
+        self._tau, self._t0 = np.zeros((1, 2)), np.zeros(1)
+        self._model: tuple[object, np.ndarray, np.ndarray] | None = None
         self.reset()
 
     def reset(self, mask: np.ndarray | None = None) -> None:
@@ -65,9 +72,14 @@ class LoadObserver:
         prev = self.prev[i]
         if prev is not None and ci.t[i] > prev[0]:
             h = float(ci.t[i] - prev[0])
-            self._dist.c[0] = self.d_hat[i]
+            d = self._dist
+            d.c[0] = self.d_hat[i]
             model = s.controller_model
-            _, nu = rk4_period(prev[1][None], prev[2][None], ci.tau[i : i + 1], np.array([prev[0]]), h, s.substeps,
-                               model.packed()[None], self._dist)  # fmt: skip
-            self.d_hat[i] += model.mass_matrix() @ (ci.nu[i] - nu[0]) / self.time_constant
+            if self._model is None or self._model[0] is not model:
+                self._model = (model, model.packed()[None].copy(), model.mass_matrix())
+            _, P, M = self._model
+            self._eta[0], self._nu[0], self._tau[0], self._t0[0] = prev[1], prev[2], ci.tau[i], prev[0]
+            plant_kernel(self._eta, self._nu, self._tau, self._t0, h, int(s.substeps), P, self._dk, self._slots,
+                         d.G, d.c, d.amp, d.omega, d.phase, d.gm_T, d.gm_b, d.gm_w)  # fmt: skip
+            self.d_hat[i] += M @ (ci.nu[i] - self._nu[0]) / self.time_constant
         self.prev[i] = (float(ci.t[i]), ci.eta[i].copy(), ci.nu[i].copy())

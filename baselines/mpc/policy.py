@@ -303,15 +303,15 @@ class NMPC:
         start = time.perf_counter()
         try:
             rescue = False
-            if self.params.solver == "rti" and warm is not None:  # SQP steps (baselines.mpc.rti)
+            if self.params.solver == "rti":  # SQP steps (baselines.mpc.rti), a cold start from the rollout
                 from baselines.mpc.rti import rti_solve  # imported when the solver was built, above
 
-                res = rti_solve(self, prob, par, lbx, ubx, warm["x0"])
+                res = rti_solve(self, prob, par, lbx, ubx, args["x0"], cold=warm is None)
                 ok, status, w, sol = res.ok, res.status, res.w, None
                 rescue = res.rescue
                 if rescue:
                     self.n_rescues += 1
-            if self.params.solver != "rti" or warm is None or rescue:
+            if self.params.solver != "rti" or rescue:
                 sol = solver(p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg, **args)
                 status = ("rescued: " if rescue else "") + solver.stats().get("return_status", "")
                 ok = bool(solver.stats().get("success", False))

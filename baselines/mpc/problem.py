@@ -59,14 +59,17 @@ class NMPCParams:
     tol: float = 1e-6
     # "ipopt": every call solved to convergence.  "rti": the real-time iteration of
     # baselines.mpc.rti, one Gauss-Newton SQP step per call from the shifted last solution, with a
-    # merit line search (the first call of an episode still solved by IPOPT); a few ms instead of
-    # tens, the plan one step behind the exact optimum.
+    # merit line search (the first call of an episode from the rollout of the held input, with
+    # rti_cold_iter steps); a few ms instead of tens, the plan one step behind the exact optimum.
     solver: str = "ipopt"
     rti_damping: float = 0.1  # Levenberg-Marquardt term of the RTI's QP (its inputs scaled by the cap)
     # The RTI's SQP iterations per call at most: another is taken while the last step was
     # shortened by the line search or left a shooting gap (the linearisation's error over the
     # step) above rti_gap_tol.
     rti_max_iter: int = 3
+    # The SQP iterations of an episode's first call, from the rollout of the current input held
+    # (the real-time mode's cold start, instead of an IPOPT solve): the same rule, a larger budget.
+    rti_cold_iter: int = 8
     rti_gap_tol: float = 0.05
     # A call whose steps fail, or leave a gap above this after rti_max_iter, is solved by IPOPT
     # from the shifted last solution (the plan has moved where the linearisation is not to be
@@ -75,10 +78,14 @@ class NMPCParams:
     # The RTI's linearisation compiled to C by the system's compiler at first use (about a minute
     # for the default horizon, then cached; see baselines.mpc.rti.compiled), else interpreted.
     rti_codegen: bool = True
+    # The RTI's QP: "hpipm", in stages, by HPIPM's Riccati interior-point method (baselines.mpc.ocp_qp;
+    # needs a C compiler at first use, a few seconds), or "condensed", the states eliminated and
+    # the dense QP solved by qpOASES (the fallback where "hpipm" cannot be built).
+    rti_qp: str = "hpipm"
 
     def __post_init__(self) -> None:
         o = "NMPCParams"
-        for n in ("horizon", "substeps", "max_iter", "rti_max_iter"):
+        for n in ("horizon", "substeps", "max_iter", "rti_max_iter", "rti_cold_iter"):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{o}.{n} must be an int >= 1, got {v!r}")
@@ -87,6 +94,8 @@ class NMPCParams:
         if self.solver not in ("ipopt", "rti"):
             raise ValueError(f"{o}.solver must be 'ipopt' or 'rti', got {self.solver!r}")
         _v.positive(o, "rti_damping", self.rti_damping, allow_zero=True)
+        if self.rti_qp not in ("hpipm", "condensed"):
+            raise ValueError(f"{o}.rti_qp must be 'hpipm' or 'condensed', got {self.rti_qp!r}")
         if not isinstance(self.rti_codegen, bool):
             raise ValueError(f"{o}.rti_codegen must be a bool, got {self.rti_codegen!r}")
         for n in ("rti_gap_tol", "rti_rescue_gap"):
@@ -106,13 +115,43 @@ class NMPCParams:
             raise ValueError(f"{o}.tighten must be in [0, 1), got {self.tighten!r}")
 
 
+def _stage_functions(p: NMPCParams) -> tuple[ca.Function, ca.Function]:
+    """The cost and band constraint of one node, the pieces both the NLP (:class:`Problem`) and the
+    structured real-time QP (:mod:`baselines.mpc.ocp_qp`) are assembled from.
+
+    ``stage_cost(x, u, u_last, s, ref, chi, low, up, cap, w_track, w_input, w_slack)``: the node's
+    tracking terms (weight ``w_track``: 1, ``q_terminal`` on the last node), the effort and rate of
+    the input ``u`` that follows ``u_last`` (weight ``w_input``) and the exact penalty of the
+    node's band slack ``s`` (weight ``w_slack``); ``band(x, s, ref, low, up)``: the six rows
+    (lower, then upper bound) that must stay ``>= 0``, the env's margin kept at or above δ.
+    """
+    x, u, u_last, s = ca.SX.sym("x", 6), ca.SX.sym("u", 2), ca.SX.sym("u_last", 2), ca.SX.sym("s", 3)
+    ref, chi, low, up = ca.SX.sym("ref", 3), ca.SX.sym("chi"), ca.SX.sym("low", 3), ca.SX.sym("up", 3)
+    cap = ca.SX.sym("cap", 2)
+    wt, wu, ws = ca.SX.sym("w_track"), ca.SX.sym("w_input"), ca.SX.sym("w_slack")
+    q = ca.vertcat(p.q_position, p.q_position, p.q_heading)
+    e = x[:3] - ref
+    w = 0.5 * (low + up)
+    dpsi = x[2] - chi
+    course = 0.5 * (1.0 - ca.cos(2.0 * dpsi)) if p.reverse else 1.0 - ca.cos(dpsi)
+    cost = wt * (ca.sum1(q * (e / w) ** 2) + p.q_course * course)
+    cost += wu * (p.r_effort * ca.sumsqr(u / cap) + p.r_rate * ca.sumsqr((u - u_last) / cap))
+    cost += ws * (p.slack_l1 * ca.sum1(s) + p.slack_l2 * ca.sumsqr(s))
+    # The env's margin, min(e + e_low, e_up - e) / w, kept at or above δ.
+    rows = ca.vertcat((e + low) / w - p.tighten + s, (up - e) / w - p.tighten + s)
+    stage_cost = ca.Function("stage_cost", [x, u, u_last, s, ref, chi, low, up, cap, wt, wu, ws], [cost])
+    return stage_cost, ca.Function("band", [x, s, ref, low, up], [rows])
+
+
 class Problem:
     """The multiple-shooting NLP for one (interval, substeps, horizon) and its solver."""
 
     def __init__(self, h: float, p: NMPCParams) -> None:
         N, ns = p.horizon, p.substeps
+        self.params = p
         self.N, self.ns, self.nt = N, ns, 2 * ns + 1
         self.F = F = cp.period_function(h, ns, sampled=True)
+        self.stage_cost, self.band = _stage_functions(p)
         U = ca.SX.sym("U", 2, N)
         X = ca.SX.sym("X", 6, N)  # nodes 1..N
         S = ca.SX.sym("S", 3, N)
@@ -128,21 +167,13 @@ class Problem:
         J: ca.SX | int = 0
         g = []
         x, u_last = x0, u_prev
-        q = ca.vertcat(p.q_position, p.q_position, p.q_heading)
         for k in range(N):
             xn = F(x, U[:, k], P, TW[:, k * self.nt : (k + 1) * self.nt])
             g.append(X[:, k] - xn)
-            e = X[:3, k] - REF[:, k]
-            w = 0.5 * (LOW[:, k] + UP[:, k])
-            # The env's margin, min(e + e_low, e_up - e) / w, kept at or above δ.
-            g.append((e + LOW[:, k]) / w - p.tighten + S[:, k])
-            g.append((UP[:, k] - e) / w - p.tighten + S[:, k])
+            g.append(self.band(X[:, k], S[:, k], REF[:, k], LOW[:, k], UP[:, k]))
             wk = p.q_terminal if k == N - 1 else 1.0
-            dpsi = X[2, k] - CHI[0, k]
-            course = 0.5 * (1.0 - ca.cos(2.0 * dpsi)) if p.reverse else 1.0 - ca.cos(dpsi)
-            J += wk * (ca.sum1(q * (e / w) ** 2) + p.q_course * course)
-            J += p.r_effort * ca.sumsqr(U[:, k] / cap) + p.r_rate * ca.sumsqr((U[:, k] - u_last) / cap)
-            J += p.slack_l1 * ca.sum1(S[:, k]) + p.slack_l2 * ca.sumsqr(S[:, k])
+            J += self.stage_cost(X[:, k], U[:, k], u_last, S[:, k], REF[:, k], CHI[0, k], LOW[:, k], UP[:, k], cap,
+                                 wk, 1.0, 1.0)  # fmt: skip
             x, u_last = X[:, k], U[:, k]
         w_all = ca.vertcat(ca.vec(U), ca.vec(X), ca.vec(S))
         par = ca.vertcat(x0, P, ca.vec(REF), ca.vec(CHI), ca.vec(LOW), ca.vec(UP), ca.vec(TW), u_prev, cap)

@@ -59,6 +59,7 @@ import ctypes
 import math
 import os
 import sys
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,6 +70,7 @@ import scipy.sparse as sps
 from threadpoolctl import ThreadpoolController
 
 from baselines.mpc.codegen import compiled
+from baselines.mpc.ocp_qp import Direction, StageQP
 
 __all__ = ["RTISolver", "RTIResult", "rti_solver", "rti_solve"]
 
@@ -88,18 +90,6 @@ class RTIResult:
     merit: tuple[float, float] = (math.nan, math.nan)  # the (last) step's l1 merit before and after
     iterations: int = 1  # SQP iterations taken (``RTISolver.iterate``)
     rescue: bool = False  # the call's rule asks for IPOPT (``RTISolver.iterate``)
-
-
-@dataclass
-class _Direction:
-    """The Gauss-Newton QP's step ``d`` at ``w`` and what the line search needs of it."""
-
-    d: np.ndarray  # full-space step (U, X, S), the inputs already inside their bounds at w + d
-    f: float  # f(w)
-    viol: float  # l1 constraint violation of w: |g_eq|_1 + the band rows' shortfall
-    gtd: float  # ∇f(w)' d
-    dhd: float  # d' H d, H the QP's (Gauss-Newton, damped) Hessian
-    step: float  # max |d| in the scaled QP variables
 
 
 _NULL_FD: int | None = None
@@ -233,9 +223,21 @@ class RTISolver:
     Near the solution the full step is accepted and the plain real-time iteration is left.
     """
 
-    def __init__(self, prob, damping: float = 0.1, max_qp_iter: int | None = None, codegen: bool = False) -> None:
+    def __init__(
+        self, prob, damping: float = 0.1, max_qp_iter: int | None = None, codegen: bool = False, qp: str = "condensed"
+    ) -> None:
         self.prob = prob
         self.damping = float(damping)
+        if qp not in ("condensed", "hpipm"):
+            raise ValueError(f"RTISolver: qp must be 'condensed' or 'hpipm', got {qp!r}")
+        self.stage: StageQP | None = None
+        if qp == "hpipm":
+            try:
+                self.stage = StageQP(prob, damping, codegen=codegen)
+            except OSError as exc:
+                warnings.warn(f"RTI: the structured QP is unavailable ({exc}); the condensed QP (qpOASES) is used",
+                              RuntimeWarning, stacklevel=2)  # fmt: skip
+        self.qp = "hpipm" if self.stage is not None else "condensed"
         nlp = prob.nlp
         w, par, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
         # Where the states sit in w: split applied to the positions themselves.
@@ -270,7 +272,8 @@ class RTISolver:
         ex = ca.diag(ca.jacobian(g[eq.tolist()], w[X_i.tolist()]))
         self.can_roll = all(ex[k].is_one() for k in range(ex.shape[0]))
         lin = ca.Function("rti_lin", [w, par], [g, J, ca.gradient(f, w), H, f])
-        self._lin = _Buffered(compiled(lin) if codegen else lin)
+        # The condensed QP's linearisation is compiled only where it is the one used (about a minute).
+        self._lin = _Buffered(compiled(lin) if codegen and self.stage is None else lin)
         self._fg = _Buffered(ca.Function("rti_fg", [w, par], [f, g]))
         self._g = _Buffered(ca.Function("rti_g", [w, par], [g[eq.tolist()]]))
         self.nz, self.nc = Z_i.size, ineq.size
@@ -307,6 +310,8 @@ class RTISolver:
 
     def evaluate(self, w: np.ndarray, par: np.ndarray) -> tuple[float, float, float]:
         """``(f(w), l1 violation, largest shooting gap)`` for the parameters ``par``."""
+        if self.stage is not None:
+            return self.stage.evaluate(w, par)
         fg = self._fg
         fg.args[0][:] = w
         fg.args[1][:] = par
@@ -326,12 +331,14 @@ class RTISolver:
         f, viol, _ = self.evaluate(w, par)
         return f + nu * viol
 
-    def direction(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> _Direction | str:
+    def direction(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> Direction | str:
         """The Gauss-Newton QP's step at ``w``, or why there is none (a message)."""
         with np.errstate(all="ignore"), _one_blas_thread():
             return self._direction(w, par, lbx, ubx)
 
-    def _direction(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> _Direction | str:
+    def _direction(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> Direction | str:
+        if self.stage is not None:  # the inputs' bounds are the cap in par, the slacks' >= 0 (as lbx, ubx)
+            return self.stage.direction(w, par)
         lin = self._lin
         lin.args[0][:] = w
         lin.args[1][:] = par
@@ -402,7 +409,7 @@ class RTISolver:
         step[Zi] = np.clip(w[Zi] + dZ, lbz, ubz) - w[Zi]
         dX = step[Xi]
         dhd = float(dX @ (Hxx @ dX) + 2.0 * dX @ (Hxz @ dZ) + dZ @ (Hzz @ dZ) + self.damping * (dz @ dz))
-        return _Direction(step, float(fv[0]), self._violation(gv), float(grad @ step), dhd,
+        return Direction(step, float(fv[0]), self._violation(gv), float(grad @ step), dhd,
                           float(np.abs(dz).max()))  # fmt: skip
 
     def step(
@@ -453,7 +460,7 @@ class RTISolver:
             return RTIResult(wn, True, status, dirn.step, alpha, gap, (phi0, phi))
 
     @staticmethod
-    def _penalty(dirn: _Direction, nu: float) -> float:
+    def _penalty(dirn: Direction, nu: float) -> float:
         """``nu``, raised where needed so that ``d`` decreases the merit at the rate (18.36) asks:
         ``Dφ ≤ -ρ ν ‖c‖₁`` (with the model's curvature ``d'Hd/2`` counted against it)."""
         if dirn.viol > 0.0:
@@ -507,13 +514,15 @@ def rti_solver(mpc, prob) -> RTISolver:
     rt = mpc.rti_solvers.get(key)
     if rt is None:
         p = mpc.params
-        rt = mpc.rti_solvers[key] = RTISolver(prob, damping=p.rti_damping, codegen=p.rti_codegen)
+        rt = mpc.rti_solvers[key] = RTISolver(prob, damping=p.rti_damping, codegen=p.rti_codegen, qp=p.rti_qp)
     return rt
 
 
-def rti_solve(mpc, prob, par, lbx, ubx, guess) -> RTIResult:
+def rti_solve(mpc, prob, par, lbx, ubx, guess, *, cold: bool = False) -> RTIResult:
     """One real-time call for :class:`baselines.mpc.NMPC` (its ``solver="rti"``), with the
-    iteration budget and gap tolerances of its ``NMPCParams``."""
+    iteration budget and gap tolerances of its ``NMPCParams`` (``cold``: the first call of an
+    episode, from a rollout, with ``rti_cold_iter`` steps)."""
     p = mpc.params
-    return rti_solver(mpc, prob).iterate(np.asarray(guess, dtype=float), par, lbx, ubx, max_iter=p.rti_max_iter,
+    return rti_solver(mpc, prob).iterate(np.asarray(guess, dtype=float), par, lbx, ubx,
+                                         max_iter=p.rti_cold_iter if cold else p.rti_max_iter,
                                          gap_tol=p.rti_gap_tol, rescue_gap=p.rti_rescue_gap)  # fmt: skip

@@ -63,12 +63,14 @@ def test_params_are_validated():
         NMPCParams(solver="sqp")
     with pytest.raises(ValueError, match="rti_damping"):
         NMPCParams(solver="rti", rti_damping=-1.0)
-    for bad in ({"rti_max_iter": 0}, {"rti_gap_tol": 0.0}, {"rti_rescue_gap": math.nan}, {"rti_codegen": 1}):
+    for bad in ({"rti_max_iter": 0}, {"rti_cold_iter": 0}, {"rti_gap_tol": 0.0}, {"rti_rescue_gap": math.nan},
+                {"rti_codegen": 1}, {"rti_qp": "osqp"}):  # fmt: skip
         with pytest.raises(ValueError, match=next(iter(bad))):
             NMPCParams(solver="rti", **bad)
 
 
-def test_iterated_step_reaches_ipopts_optimum():
+@pytest.mark.parametrize("qp", ["condensed", "hpipm"])
+def test_iterated_step_reaches_ipopts_optimum(qp):
     """The real-time step solves IPOPT's problem.  On one fixed NLP (the MPC's after 1 s on the
     paper's scenario), repeated from the warm start IPOPT got, it ends at a feasible point that
     IPOPT started there keeps (same cost to 1e-5: an optimum of the same problem), at IPOPT's own
@@ -86,7 +88,7 @@ def test_iterated_step_reaches_ipopts_optimum():
         return np.asarray(tight(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg)["x"]).ravel()
 
     w_ipopt = ipopt(nlp_args["x0"])
-    rt = RTISolver(prob)
+    rt = RTISolver(prob, qp=qp)
     f_ipopt = rt.cost(w_ipopt, p)
     res = rt.solve(nlp_args["x0"], p, lbx, ubx, max_iter=100, tol=1e-10)
     assert res.ok
@@ -107,8 +109,8 @@ def test_iterated_step_reaches_ipopts_optimum():
 
 def test_step_from_a_bound_gives_finite_inputs_within_limits():
     """From a state on the bound (e_2, e_3 at 0.999 of their upper bounds, the lab ship's small
-    actuator) the real-time steps after the first (IPOPT) solve return finite inputs inside the
-    actuator's limits, without falling back."""
+    actuator) the real-time steps, the cold start of the first call included (no IPOPT), return
+    finite inputs inside the actuator's limits, without falling back."""
     sc = get_scenario("cybership-lab")
     up = np.asarray(sc.bounds.up0)
     env = _env("cybership-lab", eta0=(0.0, 0.999 * up[1], 0.999 * up[2]))
@@ -122,7 +124,7 @@ def test_step_from_a_bound_gives_finite_inputs_within_limits():
         assert np.all(np.abs(tau) <= cap + 1e-9)
         assert not mpc.diagnostics["fallback"][0]
         obs, *_ = env.step(action)
-    assert mpc.status_log[0] == "Solve_Succeeded" and set(mpc.status_log[1:]) <= {"RTI step", "RTI step (rolled out)"}
+    assert set(mpc.status_log) <= {"RTI step", "RTI step (rolled out)"} and mpc.n_rescues == 0
     assert len(mpc.status_log) == 4
 
 
@@ -135,9 +137,9 @@ def test_failed_qp_falls_back_to_the_shifted_plan():
     mpc = NMPC(env, NMPCParams(solver="rti", horizon=10, max_cpu_time=60.0, rti_codegen=False,
                                rti_rescue_gap=math.inf))  # fmt: skip
     hold = int(round(mpc.params.period / get_scenario("paper").dt))
-    for _ in range(2 * hold):  # an IPOPT solve, then a real-time step
+    for _ in range(2 * hold):  # the cold start, then a real-time step
         obs, *_ = env.step(mpc.predict(obs)[0])
-    assert mpc.status_log == ["Solve_Succeeded", "RTI step"]
+    assert mpc.status_log[1:] == ["RTI step"] and not mpc.diagnostics["fallback"][0]
     plan = mpc.plan[0].copy()
     prob = next(iter(mpc._problems.values()))
     mpc.rti_solvers[id(prob)] = RTISolver(prob, max_qp_iter=1)
@@ -172,13 +174,14 @@ def test_vecenv_gives_the_single_envs_actions():
             singles[j][2] = env.step(act)[0]
         obs_v, _, _, _ = venv.step(act_v)
         start[:] = False
-    assert mpc_v.n_solves == 6 and mpc_v.status_log.count("RTI step") == 4
+    assert mpc_v.n_solves == 6
+    assert sorted(mpc_v.status_log) == sorted(singles[0][1].status_log + singles[1][1].status_log)
 
 
 def test_bench_report_compares_the_modes(tmp_path):
-    """The bench's summary: a scenario where the two modes' episode cost and steps outside agree
-    within 5 % reads "yes"; one where the real-time mode leaves the band more reads so, and one
-    where it leaves the band less reads "better" (no shortfall, though not within 5 %)."""
+    """``benchmarks.mpc_modes``' report from closed-loop cells: each real-time mode against IPOPT;
+    one within 5 % reads "yes"; one that leaves the band more reads so, and one that leaves the
+    band less reads "better" (no shortfall, though not within 5 %)."""
     from benchmarks import mpc_modes as nb
 
     def cell(scen, seed, mode, outside):
@@ -186,19 +189,42 @@ def test_bench_report_compares_the_modes(tmp_path):
                 "steps_outside": outside, "violated": outside > 0, "min_margin": 0.1, "fallbacks": 0}  # fmt: skip
 
     (tmp_path / "cells").mkdir()
-    cells = [cell("paper", 1, "ipopt", 100), cell("paper", 1, "rti", 103), cell("paper-4x", 1, "ipopt", 0),
-             cell("paper-4x", 1, "rti", 7), cell("paper-noisy", 1, "ipopt", 80),
-             cell("paper-noisy", 1, "rti", 40)]  # fmt: skip
+    cells = [cell("paper", 1, "ipopt", 100), cell("paper", 1, "rti", 103), cell("paper", 1, "rti-condensed", 100),
+             cell("paper-4x", 1, "ipopt", 0), cell("paper-4x", 1, "rti", 7), cell("paper-4x", 1, "rti-condensed", 0),
+             cell("paper-noisy", 1, "ipopt", 80), cell("paper-noisy", 1, "rti", 40),
+             cell("paper-noisy", 1, "rti-condensed", 90)]  # fmt: skip
     for i, c in enumerate(cells):
         (tmp_path / "cells" / f"{i}.json").write_text(json.dumps(c))
     nb.write_report(tmp_path, {"machine": "test"})
     md = (tmp_path / "nmpc_rt.md").read_text()
     rows = {line.split(" | ")[0].strip("| "): line for line in md.splitlines() if line.startswith("| paper")}
-    assert rows["paper"].startswith("| paper | 1 | 100 | 103 | 100 | 103 |") and rows["paper"].endswith("| yes |")
-    assert rows["paper-4x"].endswith("| no (real-time more steps outside) |")
-    assert rows["paper-noisy"].endswith("| no: better (real-time fewer steps outside) |")
+    assert rows["paper"].startswith("| paper | 1 | 100 | 103 | 100 | 100 | 103 | 100 |")
+    assert rows["paper"].endswith("| yes | yes |")
+    assert rows["paper-4x"].endswith("| no (real-time more steps outside) | yes |")
+    assert rows["paper-noisy"].endswith(
+        "| no: better (real-time fewer steps outside) | no (real-time more steps outside) |"
+    )
     summary = json.loads((tmp_path / "nmpc_rt.json").read_text())["summary"]
-    assert [summary[s]["no_worse"] for s in ("paper", "paper-4x", "paper-noisy")] == [True, False, True]
+    assert [summary[s]["rti_no_worse"] for s in ("paper", "paper-4x", "paper-noisy")] == [True, False, True]
+    assert [summary[s]["rti-condensed_no_worse"] for s in ("paper", "paper-4x", "paper-noisy")] == [True, True, False]
+
+
+def test_structured_qp_unavailable_falls_back_to_the_condensed(monkeypatch):
+    """Where the HPIPM QP cannot be built (no compiler, no headers: an OSError), the solver says
+    so in one warning and takes the condensed QP, whose steps it then gives."""
+    from baselines.mpc import rti
+
+    prob, p, lbx, ubx, w = _small_case()
+
+    def broken(*a, **k):
+        raise OSError("no C compiler found")
+
+    monkeypatch.setattr(rti, "StageQP", broken)
+    with pytest.warns(RuntimeWarning, match="no C compiler found.*condensed"):
+        rt = RTISolver(prob, qp="hpipm")
+    assert rt.qp == "condensed" and rt.stage is None
+    ref = RTISolver(prob, qp="condensed")
+    np.testing.assert_allclose(rt.step(w, p, lbx, ubx).w, ref.step(w, p, lbx, ubx).w, rtol=1e-9, atol=1e-9)
 
 
 def test_failed_qp_is_rescued_by_ipopt():
@@ -213,9 +239,10 @@ def test_failed_qp_is_rescued_by_ipopt():
     prob = next(iter(mpc._problems.values()))
     good = mpc.rti_solvers[id(prob)]
     mpc.rti_solvers[id(prob)] = RTISolver(prob, max_qp_iter=1)
+    rescues = mpc.n_rescues
     for _ in range(hold):
         obs, *_ = env.step(mpc.predict(obs)[0])
-    assert mpc.status_log[-1] == "rescued: Solve_Succeeded" and mpc.n_rescues == 1
+    assert mpc.status_log[-1] == "rescued: Solve_Succeeded" and mpc.n_rescues == rescues + 1
     assert not mpc.diagnostics["fallback"][0] and mpc.n_fallbacks == 0
     np.testing.assert_allclose(mpc.diagnostics["tau"][0], mpc.plan[0][0])  # the new plan's first input
     mpc.rti_solvers[id(prob)] = good
@@ -233,14 +260,17 @@ def _small_case(horizon: int = 6, periods: int = 10):
     return prob, seen["p"], seen["lbx"], seen["ubx"], np.asarray(seen["x0"], dtype=float)
 
 
-def test_qp_step_is_one_gauss_newton_step():
-    """The condensed, scaled QP's step equals the Gauss-Newton step computed independently: the
+@pytest.mark.parametrize("qp", ["condensed", "hpipm"])
+def test_qp_step_is_one_gauss_newton_step(qp):
+    """Both QPs' step (condensed and scaled by qpOASES; in stages, the slacks HPIPM's own, by
+    HPIPM) equals the Gauss-Newton step computed independently: the
     full-space QP (all of U, X, S) with the NLP's cost Hessian (the cost is quadratic in w: its
     own Hessian is the Gauss-Newton one), the constraints' Jacobian, the damping as μ/D² on the
     inputs and slacks, solved by CasADi's own active-set QP solver; on a shifted guess, whose
     shooting gaps are not zero (the step must close them to first order)."""
     prob, p, lbx, ubx, w = _small_case()
-    rt = RTISolver(prob, damping=0.1)
+    rt = RTISolver(prob, damping=0.1, qp=qp)
+    assert rt.qp == qp
     nlp = prob.nlp
     x, par = nlp["x"], nlp["p"]
     fun = ca.Function("fun", [x, par], [nlp["g"], ca.jacobian(nlp["g"], x), ca.gradient(nlp["f"], x),
@@ -263,20 +293,29 @@ def test_qp_step_is_one_gauss_newton_step():
     dirn = rt.direction(w, p, lbx, ubx)
     assert not isinstance(dirn, str), dirn
     scale = np.maximum(np.abs(d_ref).max(), 1.0)
-    np.testing.assert_allclose(dirn.d, d_ref, rtol=0, atol=1e-7 * scale)
+    # (an interior-point method stops a tolerance inside the active bounds, an active-set one on them)
+    tol, rel = (1e-7, 1e-6) if qp == "condensed" else (1e-6, 1e-5)
+    np.testing.assert_allclose(dirn.d, d_ref, rtol=0, atol=tol * scale)
     # Its model terms: ∇f'd and d'(H + μ/D²)d.
-    assert dirn.gtd == pytest.approx(grad @ d_ref, rel=1e-6, abs=1e-9)
-    assert dirn.dhd == pytest.approx(d_ref @ Hd @ d_ref, rel=1e-6, abs=1e-9)
+    assert dirn.gtd == pytest.approx(grad @ d_ref, rel=rel, abs=1e-9)
+    assert dirn.dhd == pytest.approx(d_ref @ Hd @ d_ref, rel=rel, abs=1e-9)
+    # And the merit's pieces at w: the NLP's cost, its l1 violation, its largest shooting gap.
+    f, viol, gap = rt.evaluate(w, p)
+    assert f == pytest.approx(float(ca.Function("f", [x, par], [nlp["f"]])(w, p)), rel=1e-12)
+    short = np.maximum(prob.lbg - g, 0.0) + np.maximum(g - prob.ubg, 0.0)
+    assert viol == pytest.approx(float(np.abs(g[eq]).sum() + short[~eq].sum()), rel=1e-12)
+    assert gap == pytest.approx(float(np.abs(g[eq]).max()), rel=1e-12)
 
 
-def test_line_search_decreases_the_merit():
+@pytest.mark.parametrize("qp", ["condensed", "hpipm"])
+def test_line_search_decreases_the_merit(qp):
     """From guesses far from the solution (a real call's with the predicted headings moved by up
     to ±3 rad: large gaps where the kinematics' rotation is far from linear), the full step does
     not always decrease the l1 merit; the line search shortens it until Armijo's condition holds, so every
     accepted step decreases the merit (at the penalty the step reports), and a step taken whole
     is the full QP step."""
     prob, p, lbx, ubx, w = _small_case()
-    rt = RTISolver(prob, damping=0.1)
+    rt = RTISolver(prob, damping=0.1, qp=qp)
     rng = np.random.default_rng(0)
     N = prob.N
     shortened = 0
@@ -304,12 +343,13 @@ def test_line_search_decreases_the_merit():
     assert shortened > 0  # the backtracking was exercised
 
 
-def test_gap_rule_iterates_and_asks_for_rescue():
+@pytest.mark.parametrize("qp", ["condensed", "hpipm"])
+def test_gap_rule_iterates_and_asks_for_rescue(qp):
     """``iterate``: one full step with an infinite gap tolerance; more steps (up to the budget)
     while the gaps stay above a tolerance below what any step reaches; the rescue asked for
     exactly when the gaps after the last step exceed ``rescue_gap``; each step from the last."""
     prob, p, lbx, ubx, w = _small_case()
-    rt = RTISolver(prob, damping=0.1)
+    rt = RTISolver(prob, damping=0.1, qp=qp)
     one = rt.iterate(w, p, lbx, ubx, max_iter=3)
     assert one.iterations == 1 and not one.rescue
     # (qpOASES hot-starts from the last QP: the same step to its tolerance)
