@@ -6,12 +6,14 @@
 :mod:`baselines.mpc.problem`       the parameters (:class:`NMPCParams`) and the NLP over the horizon
 :mod:`baselines.mpc.policy`        the reference policy :class:`NMPC` (honest and privileged)
 :mod:`baselines.mpc.rti`           the real-time iteration (one SQP step per call)
+:mod:`baselines.mpc.ocp_qp`        its QP in stages, solved by HPIPM
+:mod:`baselines.mpc.filter`        the predictive safety filter around any policy (:class:`SafetyFilter`)
 :mod:`baselines.mpc.codegen`       generated C for CasADi functions, compiled once and cached
 :mod:`baselines.mpc.feasibility`   per-scenario feasibility evidence and a verdict
 =================================  ==============================================================
 
-All but :mod:`baselines.mpc.observer` need the ``mpc`` extra (CasADi); ``NMPC`` and
-``NMPCParams`` are imported from here on first use, so importing the package costs nothing.
+All but :mod:`baselines.mpc.observer` need the ``mpc`` extra (CasADi); ``NMPC``, ``NMPCParams``
+and ``SafetyFilter`` are imported from here on first use, so importing the package costs nothing.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from typing import Any
 
 from usv_gym.cli import MissingExtra
 
-__all__ = ["NMPC", "NMPCParams"]  # imported from baselines.mpc.policy on first use
+__all__ = ["NMPC", "NMPCParams", "SafetyFilter"]  # imported from their modules on first use
+_HOME = {"NMPC": "baselines.mpc.policy", "NMPCParams": "baselines.mpc.policy", "SafetyFilter": "baselines.mpc.filter"}
 
 
 def _require_casadi(what: str) -> None:
@@ -34,7 +37,7 @@ def _require_casadi(what: str) -> None:
 def __getattr__(name: str) -> Any:
     if name in __all__:
         _require_casadi(f"baselines.mpc.{name}")
-        return getattr(importlib.import_module("baselines.mpc.policy"), name)
+        return getattr(importlib.import_module(_HOME[name]), name)
     raise AttributeError(f"module 'baselines.mpc' has no attribute {name!r}")
 
 

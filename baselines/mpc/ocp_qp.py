@@ -117,12 +117,12 @@ class StageQP:
         z, xin, pn = ca.SX.sym("z", _NZ), ca.SX.sym("xi_next", 6), ca.SX.sym("p_next", 2)
         P, tw = ca.SX.sym("P", 19), ca.SX.sym("tw", 3, nt)
         ref, chi, low, up = ca.SX.sym("ref", 3), ca.SX.sym("chi"), ca.SX.sym("low", 3), ca.SX.sym("up", 3)
-        cap, wts, mu = ca.SX.sym("cap", 2), ca.SX.sym("weights", 3), ca.SX.sym("mu")
+        cap, wts, mu = ca.SX.sym("cap", 2), ca.SX.sym("weights", 5), ca.SX.sym("mu")
         xi, pp, ut, s = z[_XI], z[_P], z[_U], z[_S]
         u, u_last = cap * ut, cap * pp
-        cost = prob.stage_cost(xi, u, u_last, s, ref, chi, low, up, cap, wts[0], wts[1], wts[2])
+        cost = prob.stage_cost(xi, u, u_last, s, ref, chi, low, up, cap, wts[0], wts[1], wts[2], wts[3])
         gap = ca.vertcat(prob.F(xi, u, P, tw) - xin, ut - pn)
-        band = prob.band(xi, s, ref, low, up)
+        band = prob.band(xi, s, ref, low, up, wts[4])  # the node's margin δ_k rides with its weights
         grad = ca.gradient(cost, z)
         hess = ca.densify(ca.hessian(cost, z)[0])
         jgap = ca.densify(ca.jacobian(gap, z))
@@ -135,7 +135,7 @@ class StageQP:
         # The NLP's single slack per axis is HPIPM's pair (at most one of them positive: the band
         # is never empty, δ < 1), each costing the NLP's ρ₁ s + ρ₂ s²; the damping μ/2 (s - s̄)²
         # is centred on the side that s̄ covers.
-        ws = wts[2]
+        ws = wts[3]
         s_low = ca.if_else(rl <= ru, s, 0.0)
         Zd = 2.0 * p.slack_l2 * ws + mu
         ins = [z, xin, pn, P, tw, ref, chi, low, up, cap, wts, mu]
@@ -168,7 +168,7 @@ class StageQP:
         self.LOW = np.ones((S, 3))
         self.UP = np.ones((S, 3))
         self.CAP = np.ones(2)
-        self.W = np.zeros((S, 3))
+        self.W = np.zeros((S, 5))
         self.MU = np.array([self.damping])
         args = [self.Z, self.XIN, self.PN, self.Pv, self.TW, self.REF, self.CHI, self.LOW, self.UP, self.CAP, self.W,
                 self.MU]  # fmt: skip
@@ -176,12 +176,15 @@ class StageQP:
         self._lin = _Buffers(lin_map, flat)
         self._ev = _Buffers(ev_map, flat)
         self.out = dict(zip(self._out_names, self._lin.res))
-        # Stage weights: tracking (0 at the measured node, q_terminal at the last), input (none
-        # after the last node), slack (none at the measured node).
+        # Stage weights: tracking (0 at the measured node, q_terminal at the last), the input's
+        # effort and rate (none after the last node; the problem's own for the first: the safety
+        # filter's proposal term), slack (none at the measured node).
         self.W[1:, 0] = 1.0
         self.W[N, 0] = p.q_terminal
-        self.W[:N, 1] = 1.0
-        self.W[1:, 2] = 1.0
+        self.W[:N, 1:3] = prob.input_weights
+        self.W[1:, 3] = 1.0
+        self.W[1:, 4] = prob.margins
+        self.W[0, 4] = prob.margins[0]
         # HPIPM's stages: the measured node has no state unknown (its change is 0), the last no input.
         nx = np.array([0] + [8] * N, dtype=np.intc)
         nu = np.array([2] * N + [0], dtype=np.intc)

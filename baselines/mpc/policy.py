@@ -231,11 +231,19 @@ class NMPC:
         self._problems.clear()
         self.rti_solvers.clear()
 
+    #: The first interval's cost: ``None`` (effort and rate, the tracking NMPC) or the weight of its
+    #: distance to a proposed input (:class:`baselines.mpc.filter.SafetyFilter`).
+    _proposal_weight: float | None = None
+
+    def _u_last(self, i: int) -> np.ndarray:
+        """The input the first interval's rate term is measured from: the one applied last."""
+        return self.tau[i]
+
     def _problem(self, s: Scenario) -> Problem:
         h = float(round(self.params.period / s.dt) * s.dt)
         key = (h, self.params.substeps)
         if key not in self._problems:
-            self._problems[key] = Problem(h, self.params)
+            self._problems[key] = Problem(h, self.params, self._proposal_weight)
             if self.params.solver == "rti":  # built with the problem, not inside the first real-time call
                 # Imported here: the real-time iteration adds about 0.5 s of imports (scipy.sparse,
                 # threadpoolctl, qpOASES' interface) that IPOPT's path never needs (measured: import
@@ -278,14 +286,15 @@ class NMPC:
         h = float(round(self.params.period / s.dt) * s.dt)
         model = s.vessel if self.oracle else s.controller_model
         ref, chi, low, up, tw = self._horizon_data(i, t0, s, prob, h)
-        par = prob.pack(x0, model.packed(), ref, chi, low, up, tw, self.tau[i], self.cap[i])
+        u_last = self._u_last(i)
+        par = prob.pack(x0, model.packed(), ref, chi, low, up, tw, u_last, self.cap[i])
         N = prob.N
         lbx, ubx = prob.lbx.copy(), prob.ubx.copy()
         lbx[: 2 * N] = -np.tile(self.cap[i], N)
         ubx[: 2 * N] = np.tile(self.cap[i], N)
         warm = self.warm[i]
         if warm is None:  # cold start: the rollout of the current input held, so the guess obeys the model
-            U0 = np.tile(self.tau[i], (N, 1))
+            U0 = np.tile(self.tau[i], (N, 1))  # the input applied last (a filter's proposal may lead far off)
             X0, x = np.empty((N, 6)), x0
             nt = prob.nt
             for k in range(N):
@@ -293,7 +302,7 @@ class NMPC:
                 X0[k] = x
             e = X0[:, :3] - ref
             w_half = 0.5 * (low + up)
-            S0 = np.maximum(0.0, self.params.tighten - np.minimum(e + low, up - e) / w_half)
+            S0 = np.maximum(0.0, prob.margins[:, None] - np.minimum(e + low, up - e) / w_half)
             args = {"x0": np.concatenate([U0.ravel(), X0.ravel(), S0.ravel()])}
         else:
             args = warm

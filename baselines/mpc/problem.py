@@ -47,6 +47,11 @@ class NMPCParams:
     slack_l1: float = 1e3  # exact penalty on the band slack
     slack_l2: float = 1e2
     tighten: float = 0.05  # δ: the predicted margin (as the env reports it) is kept at or above δ
+    # δ_N, the margin kept at the horizon's last node (None: δ), with δ ramping linearly to it
+    # over the horizon.  A wider margin at the end makes each plan finish where there is room to
+    # go on: the safety filter, which has no tracking term to keep the ship inside, uses it so
+    # that its backup plans do not ride the band's edge into states no later plan can hold.
+    terminal_tighten: float | None = None
     observer_time_constant: float = 0.5  # s, T_obs (honest variant)
     max_iter: int = 300  # IPOPT iterations; a cold start from a hard state may need a few hundred
     max_cpu_time: float = 5.0  # s of CPU time; IPOPT stops there and the solve counts as failed
@@ -110,45 +115,69 @@ class NMPCParams:
             and vb[0] >= 1 and isinstance(vb[1], (int, float)) and vb[1] > 0
         ):  # fmt: skip
             raise ValueError(f"{o}.violated_budget must be (iterations >= 1, CPU seconds > 0) or None, got {vb!r}")
-        t = _v.finite(o, "tighten", self.tighten)
-        if not 0.0 <= t < 1.0:
-            raise ValueError(f"{o}.tighten must be in [0, 1), got {self.tighten!r}")
+        for n in ("tighten", "terminal_tighten"):
+            v = getattr(self, n)
+            if v is None and n == "terminal_tighten":
+                continue
+            t = _v.finite(o, n, v)
+            if not 0.0 <= t < 1.0:
+                raise ValueError(f"{o}.{n} must be in [0, 1), got {v!r}")
+
+    def margins(self) -> np.ndarray:
+        """δ_k, k = 1 … N: the margin each node of the horizon keeps (``tighten`` ramping to
+        ``terminal_tighten``)."""
+        end = self.tighten if self.terminal_tighten is None else self.terminal_tighten
+        return np.linspace(self.tighten, end, self.horizon) if self.horizon > 1 else np.array([end])
 
 
 def _stage_functions(p: NMPCParams) -> tuple[ca.Function, ca.Function]:
     """The cost and band constraint of one node, the pieces both the NLP (:class:`Problem`) and the
     structured real-time QP (:mod:`baselines.mpc.ocp_qp`) are assembled from.
 
-    ``stage_cost(x, u, u_last, s, ref, chi, low, up, cap, w_track, w_input, w_slack)``: the node's
-    tracking terms (weight ``w_track``: 1, ``q_terminal`` on the last node), the effort and rate of
-    the input ``u`` that follows ``u_last`` (weight ``w_input``) and the exact penalty of the
-    node's band slack ``s`` (weight ``w_slack``); ``band(x, s, ref, low, up)``: the six rows
-    (lower, then upper bound) that must stay ``>= 0``, the env's margin kept at or above δ.
+    ``stage_cost(x, u, u_last, s, ref, chi, low, up, cap, w_track, w_input, w_rate, w_slack)``: the
+    node's tracking terms (weight ``w_track``: 1, ``q_terminal`` on the last node), the effort of
+    the input ``u`` (weight ``w_input``), its change from ``u_last`` (weight ``w_rate``: ``r_rate``;
+    in the safety filter's first interval, ``u_last`` is the proposal and ``w_rate`` the
+    proposal's weight) and the exact penalty of the node's band slack ``s`` (weight ``w_slack``);
+    ``band(x, s, ref, low, up, delta)``: the six rows (lower, then upper bound) that must stay
+    ``>= 0``, the env's margin kept at or above ``delta`` (the node's δ_k, :meth:`NMPCParams.margins`).
     """
     x, u, u_last, s = ca.SX.sym("x", 6), ca.SX.sym("u", 2), ca.SX.sym("u_last", 2), ca.SX.sym("s", 3)
     ref, chi, low, up = ca.SX.sym("ref", 3), ca.SX.sym("chi"), ca.SX.sym("low", 3), ca.SX.sym("up", 3)
     cap = ca.SX.sym("cap", 2)
-    wt, wu, ws = ca.SX.sym("w_track"), ca.SX.sym("w_input"), ca.SX.sym("w_slack")
+    wt, wu, wr, ws = ca.SX.sym("w_track"), ca.SX.sym("w_input"), ca.SX.sym("w_rate"), ca.SX.sym("w_slack")
     q = ca.vertcat(p.q_position, p.q_position, p.q_heading)
     e = x[:3] - ref
     w = 0.5 * (low + up)
     dpsi = x[2] - chi
     course = 0.5 * (1.0 - ca.cos(2.0 * dpsi)) if p.reverse else 1.0 - ca.cos(dpsi)
     cost = wt * (ca.sum1(q * (e / w) ** 2) + p.q_course * course)
-    cost += wu * (p.r_effort * ca.sumsqr(u / cap) + p.r_rate * ca.sumsqr((u - u_last) / cap))
+    cost += wu * p.r_effort * ca.sumsqr(u / cap) + wr * ca.sumsqr((u - u_last) / cap)
     cost += ws * (p.slack_l1 * ca.sum1(s) + p.slack_l2 * ca.sumsqr(s))
     # The env's margin, min(e + e_low, e_up - e) / w, kept at or above δ.
-    rows = ca.vertcat((e + low) / w - p.tighten + s, (up - e) / w - p.tighten + s)
-    stage_cost = ca.Function("stage_cost", [x, u, u_last, s, ref, chi, low, up, cap, wt, wu, ws], [cost])
-    return stage_cost, ca.Function("band", [x, s, ref, low, up], [rows])
+    delta = ca.SX.sym("delta")
+    rows = ca.vertcat((e + low) / w - delta + s, (up - e) / w - delta + s)
+    stage_cost = ca.Function("stage_cost", [x, u, u_last, s, ref, chi, low, up, cap, wt, wu, wr, ws], [cost])
+    return stage_cost, ca.Function("band", [x, s, ref, low, up, delta], [rows])
 
 
 class Problem:
-    """The multiple-shooting NLP for one (interval, substeps, horizon) and its solver."""
+    """The multiple-shooting NLP for one (interval, substeps, horizon) and its solver.
 
-    def __init__(self, h: float, p: NMPCParams) -> None:
+    ``proposal_weight``: the safety filter's problem (:class:`baselines.mpc.filter.SafetyFilter`):
+    the parameter ``u_prev`` is the proposed input, and the first interval's input costs its
+    distance to it, ``proposal_weight ‖(τ_0 - τ_prop) / τ_cap‖²``, instead of its effort and rate.
+    """
+
+    def __init__(self, h: float, p: NMPCParams, proposal_weight: float | None = None) -> None:
         N, ns = p.horizon, p.substeps
         self.params = p
+        self.margins = p.margins()
+        self.proposal_weight = proposal_weight
+        #: Per interval k: the weights (effort, rate) of its input in the stage cost.
+        self.input_weights = np.tile([1.0, p.r_rate], (N, 1))
+        if proposal_weight is not None:
+            self.input_weights[0] = (0.0, float(proposal_weight))
         self.N, self.ns, self.nt = N, ns, 2 * ns + 1
         self.F = F = cp.period_function(h, ns, sampled=True)
         self.stage_cost, self.band = _stage_functions(p)
@@ -170,10 +199,11 @@ class Problem:
         for k in range(N):
             xn = F(x, U[:, k], P, TW[:, k * self.nt : (k + 1) * self.nt])
             g.append(X[:, k] - xn)
-            g.append(self.band(X[:, k], S[:, k], REF[:, k], LOW[:, k], UP[:, k]))
+            g.append(self.band(X[:, k], S[:, k], REF[:, k], LOW[:, k], UP[:, k], self.margins[k]))
             wk = p.q_terminal if k == N - 1 else 1.0
+            wu, wr = self.input_weights[k]
             J += self.stage_cost(X[:, k], U[:, k], u_last, S[:, k], REF[:, k], CHI[0, k], LOW[:, k], UP[:, k], cap,
-                                 wk, 1.0, 1.0)  # fmt: skip
+                                 wk, wu, wr, 1.0)  # fmt: skip
             x, u_last = X[:, k], U[:, k]
         w_all = ca.vertcat(ca.vec(U), ca.vec(X), ca.vec(S))
         par = ca.vertcat(x0, P, ca.vec(REF), ca.vec(CHI), ca.vec(LOW), ca.vec(UP), ca.vec(TW), u_prev, cap)

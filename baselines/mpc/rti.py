@@ -285,7 +285,10 @@ class RTISolver:
 
     def _new_qp(self) -> None:
         # CasADi's qpOASES hot-starts every call from the last working set; after a failed QP
-        # that start is unusable, so a failure gets a fresh instance.
+        # that start is unusable, so a failure gets a fresh instance.  The structured QP keeps no
+        # state between calls, and needs no qpOASES at all.
+        if self.stage is not None:
+            return
         nz, nc = self.nz, self.nc
         sp = {"h": ca.Sparsity.dense(nz, nz), "a": ca.Sparsity.dense(nc, nz)}
         with _stdout_silenced():  # qpOASES prints its licence banner on construction

@@ -1,0 +1,123 @@
+"""The predictive safety filter (``baselines.mpc.SafetyFilter``): a safe proposal passes, an unsafe
+one is corrected so the band holds where the NMPC holds it, the actuator's limits always hold, and
+one filter on a vector env acts as one per env."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import usv_gym  # noqa: F401
+from baselines import MBC
+from baselines.mpc import NMPC, NMPCParams, SafetyFilter
+
+
+def _env(scenario: str, steps: int):
+    return gym.make("UnderactuatedUSV-v0", scenario=scenario, terminate_on_violation=False, max_episode_steps=steps)
+
+
+class _Constant:
+    """A policy that always proposes the same normalised action (or a random one, per step)."""
+
+    name = "constant"
+
+    def __init__(self, action=(0.0, 0.0), rng: np.random.Generator | None = None, spread: float = 3.0) -> None:
+        self.action, self.rng, self.spread = np.asarray(action, np.float32), rng, spread
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        n = 1 if np.asarray(obs).ndim == 1 else np.asarray(obs).shape[0]
+        a = np.tile(self.action, (n, 1)) if self.rng is None else self.rng.uniform(-self.spread, self.spread, (n, 2))
+        return (a[0] if np.asarray(obs).ndim == 1 else a).astype(np.float32), state
+
+
+def _run(env, policy, steps: int, seed: int = 1_000_000_000):
+    obs, _ = env.reset(seed=seed)
+    outside, taus = 0, []
+    for _ in range(steps):
+        a, _ = policy.predict(obs)
+        obs, _, _, _, info = env.step(a)
+        outside += bool(info["violation"])
+        taus.append(info["tau"])
+    return outside, np.asarray(taus)
+
+
+def test_arguments_are_checked():
+    env = _env("paper", 10)
+    with pytest.raises(ValueError, match="predict"):
+        SafetyFilter(object(), env)
+    for bad in ({"proposal_weight": 0.0}, {"tolerance": -1.0}, {"terminal_lookahead": -1.0}, {"params": "rti"}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            SafetyFilter(MBC(env), env, **bad)
+
+
+def test_a_safe_proposal_passes_through():
+    """The honest NMPC's own inputs (it holds cybership-lab with margin) proposed to a filter of the
+    same margin: almost every period's input passes unchanged (to the real-time iteration's
+    tolerance: it is one SQP step behind), and none is changed by more than 5 % of the cap."""
+    env = _env("cybership-lab", 300)
+    f = SafetyFilter(NMPC(env, NMPCParams(solver="rti")), env)
+    obs, _ = env.reset(seed=1_000_000_000)
+    worst = []
+    for _ in range(300):
+        a, _ = f.predict(obs)
+        obs, *_ = env.step(a)
+        worst.append(np.abs(f.diagnostics["delta_tau"]).max())
+    assert f.n_periods == 60
+    assert f.intervention_rate() <= 0.05, f.intervention_rate()
+    assert max(worst) <= 0.05 and np.median(worst) <= 1e-3
+    assert f.diagnostics["feasible"].all()
+
+
+def test_an_unsafe_proposal_is_corrected_and_the_band_holds():
+    """A zero proposal leaves cybership-lab's band for most of 30 s; filtered (the backup plan's
+    last node held to the final band) not one step is outside, as for the honest NMPC."""
+    raw, _ = _run(_env("cybership-lab", 1500), _Constant(), 1500)
+    assert raw > 500
+    env = _env("cybership-lab", 1500)
+    f = SafetyFilter(_Constant(), env, terminal_lookahead=math.inf)
+    filtered, _ = _run(env, f, 1500)
+    assert filtered == 0
+    assert f.intervention_rate() > 0.5  # it is the filter that holds the band
+
+
+def test_the_actuator_limits_always_hold():
+    """Proposals far beyond the box (uniform in ±3 of the normalised range) are clipped to the
+    actuator before they are filtered, and what the filter adds keeps them inside it."""
+    env = _env("paper", 200)
+    f = SafetyFilter(_Constant(rng=np.random.default_rng(0)), env)
+    _, taus = _run(env, f, 200)
+    cap = np.asarray(env.unwrapped.scenario.actuator.cap)
+    assert np.isfinite(taus).all() and (np.abs(taus) <= cap + 1e-9).all()
+
+
+def test_vector_env_acts_as_one_filter_per_env():
+    """One filter on an SB3 VecEnv of two envs (two seeds) applies what two single-env filters
+    apply, step for step (each vehicle its own backup plan, warm start and correction)."""
+    seeds = (3, 4)
+    singles = []
+    for seed in seeds:
+        env = _env("paper", 40)
+        obs, _ = env.reset(seed=seed)
+        singles.append([env, SafetyFilter(MBC(env), env), obs])
+    venv = DummyVecEnv([lambda: _env("paper", 40) for _ in seeds])
+    venv.seed(seeds[0])
+    obs_v = venv.reset()
+    f_v = SafetyFilter(MBC(venv), venv)
+    start = np.ones(2, dtype=bool)
+    for _ in range(30):
+        act_v, _ = f_v.predict(obs_v, episode_start=start)
+        for j, (env, f, obs) in enumerate(singles):
+            np.testing.assert_allclose(obs_v[j], obs, rtol=0, atol=1e-9)
+            act, _ = f.predict(obs)
+            np.testing.assert_allclose(act_v[j], act, rtol=0, atol=1e-6)
+            singles[j][2] = env.step(act)[0]
+        obs_v, _, _, _ = venv.step(act_v)
+        start[:] = False
+    assert f_v.n_periods == sum(s[1].n_periods for s in singles) == 12
