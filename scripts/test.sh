@@ -1,10 +1,25 @@
 #!/usr/bin/env bash
-# Set up (idempotent) and run the whole test suite: lint, format, the import layers, then pytest
-# with doctests.
+# Set up (idempotent) and run the whole test suite: lint, format, the types, the import layers,
+# then pytest with doctests.  `scripts/test.sh --quick`: the environment's, the controllers' and
+# the agent files' contracts only (about 600 tests, under a minute of CPU with the kernels
+# compiled: 44-80 s of CPU measured here), no linters; extra arguments go to pytest either way.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 . .venv/bin/activate
+if [[ "${1:-}" == "--quick" ]]; then
+  shift
+  QUICK=(
+    tests/usv_gym/test_bad_input.py tests/usv_gym/test_bounds.py tests/usv_gym/test_env.py
+    tests/usv_gym/test_info.py tests/usv_gym/test_model.py tests/usv_gym/test_references.py
+    tests/usv_gym/test_scenarios.py tests/usv_gym/test_seeds.py tests/usv_gym/test_safety.py
+    tests/usv_gym/test_fuzz_entry_points.py
+    tests/baselines/test_params.py tests/baselines/test_common.py tests/baselines/test_paper_guarantees.py
+    tests/baselines/test_fuzz_controllers.py
+    tests/agents/test_config.py tests/agents/test_stats.py
+  )
+  exec python -m pytest -p no:xdist "${QUICK[@]}" "$@"
+fi
 ruff check usv_gym baselines agents tests benchmarks
 ruff format --check usv_gym baselines agents tests benchmarks
 mypy  # usv_gym and baselines ([tool.mypy] in pyproject.toml)
