@@ -239,12 +239,19 @@ def memory_check(steps: int, policy_entry: str | None = MBC_ENTRY) -> dict[str, 
     obs, _ = env.reset(seed=0)
     zero = np.zeros(2, dtype=np.float32)
 
+    counts = {"episodes": 0, "faults": 0, "non_finite": 0}
+
     def run(n: int) -> None:
         nonlocal obs
         for _ in range(n):
             a = policy.predict(obs)[0] if policy is not None else zero
-            obs, _, term, trunc, _ = env.step(a)
+            obs, reward, term, trunc, info = env.step(a)
+            if not (np.isfinite(obs).all() and np.isfinite(reward)):
+                counts["non_finite"] += 1
+            if info["fault"] is not None:
+                counts["faults"] += 1
             if term or trunc:
+                counts["episodes"] += 1
                 obs, _ = env.reset()
 
     run(10_000)  # warm up
@@ -256,7 +263,7 @@ def memory_check(steps: int, policy_entry: str | None = MBC_ENTRY) -> dict[str, 
     tracemalloc.stop()
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return {"steps": steps, "heap_growth_bytes": now - base, "heap_peak_bytes": peak - base,
-            "max_rss_growth_kib": rss1 - rss0}  # fmt: skip
+            "max_rss_growth_kib": rss1 - rss0, **counts}  # fmt: skip
 
 
 RESIDUAL_ENTRY = "agents.envs.residual:ResidualVecEnv"
@@ -429,7 +436,8 @@ def main(argv: list[str] | None = None) -> int:
         memory = memory_check(args.memory)
         print(
             f"\nmemory over {args.memory} steps with MBC: Python heap growth {memory['heap_growth_bytes']} B, "
-            f"peak {memory['heap_peak_bytes']} B, max RSS growth {memory['max_rss_growth_kib']} KiB"
+            f"peak {memory['heap_peak_bytes']} B, max RSS growth {memory['max_rss_growth_kib']} KiB; "
+            f"{memory['episodes']} episodes, {memory['faults']} faults, {memory['non_finite']} non-finite steps"
         )
     share = None
     if args.ppo_share:
