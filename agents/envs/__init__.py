@@ -4,10 +4,21 @@ observer, the reference preview), the training mixes and shaping (:mod:`agents.e
 :mod:`agents.envs.build`), scenario files (:mod:`agents.envs.custom`) and the seed ranges
 (:mod:`agents.envs.seeds`).
 
-Importing it registers every augmentation kind (one module each, imported here).
+The names below come from :mod:`agents.envs.build` on first use, and the augmentation kinds
+register where one is first looked up (:func:`agents.envs.augmentations.kinds`): both wrap
+Stable-Baselines3 envs, and importing the package (for its seeds or mixes, as every command
+line's ``--help`` does) must not import Stable-Baselines3 and torch.
 """
 
-from agents.envs import held, observer, preview  # noqa: F401  (each registers its augmentation)
-from agents.envs.build import EpisodeCost, ScenarioMix, VecShaping, draw_degraded, make_base_env, make_vec
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __all__ = ["EpisodeCost", "ScenarioMix", "VecShaping", "draw_degraded", "make_base_env", "make_vec"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in __all__:
+        return getattr(importlib.import_module("agents.envs.build"), name)
+    raise AttributeError(f"module 'agents.envs' has no attribute {name!r}")

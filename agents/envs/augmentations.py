@@ -19,12 +19,14 @@ ValueError: augmentations[0] (hold): field 'periods' must be an integer >= 1 (en
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
-from stable_baselines3.common.vec_env import VecEnv
+if TYPE_CHECKING:  # annotations only: this module imports without Stable-Baselines3 (a CLI's --help)
+    from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["Augmentation", "REGISTRY", "register", "parse", "records", "wrap_env", "wrap_policy"]
+__all__ = ["Augmentation", "REGISTRY", "BUILTIN", "kinds", "register", "parse", "records", "wrap_env", "wrap_policy"]
 
 
 class Augmentation:
@@ -50,8 +52,18 @@ class Augmentation:
         return policy
 
 
-#: Augmentation classes by ``kind``.
+#: Augmentation classes by ``kind`` (the built-in ones once :func:`kinds` has run).
 REGISTRY: dict[str, type[Augmentation]] = {}
+#: The modules of the built-in kinds, each registering its class when imported (they wrap SB3
+#: envs, so they are imported where an augmentation is first looked up, not with the package).
+BUILTIN = ("agents.envs.held", "agents.envs.observer", "agents.envs.preview")
+
+
+def kinds() -> dict[str, type[Augmentation]]:
+    """:data:`REGISTRY`, the built-in kinds imported first."""
+    for name in BUILTIN:
+        importlib.import_module(name)
+    return REGISTRY
 
 
 def register(cls: type[Augmentation]) -> type[Augmentation]:
@@ -66,12 +78,13 @@ def parse(items: Sequence[dict[str, Any]], fields: Sequence[str] | None = None) 
     """The records ``items`` as augmentations, each checked by its kind; ``fields`` names where
     each record stands (for messages; default ``augmentations[i]``)."""
     out = []
+    known = kinds()
     for i, item in enumerate(items):
         where = fields[i] if fields is not None else f"augmentations[{i}]"
         kind = item.get("kind") if isinstance(item, dict) else None
-        if kind not in REGISTRY:
-            raise ValueError(f"{where}: unknown augmentation kind {kind!r}; known: {sorted(REGISTRY)}")
-        cls = REGISTRY[kind]
+        if kind not in known:
+            raise ValueError(f"{where}: unknown augmentation kind {kind!r}; known: {sorted(known)}")
+        cls = known[kind]
         unknown = sorted(set(item) - {"kind", *cls.FIELDS})
         missing = sorted(set(cls.FIELDS) - set(item))
         if unknown or missing:

@@ -46,6 +46,7 @@ import numpy as np
 from agents.envs import seeds as seeding
 from agents.envs.custom import load_scenario
 from agents.envs.digest import agent_digest, scenario_digest
+from agents.evaluation.arguments import FEASIBILITY_FILE, SUITES, benchmark_parser
 from agents.evaluation.evaluate import (
     METRICS,
     SOLVE_METRICS,
@@ -55,7 +56,6 @@ from agents.evaluation.evaluate import (
     evaluate,
     trained_policy,
 )
-from agents.evaluation.suites import RESULTS
 from agents.format import BASE_DIR, TRAINED_DIR, AgentFileError, atomic_write, read_meta
 from agents.policies import verify_agent
 from usv_gym.cli import run_cli
@@ -63,29 +63,10 @@ from usv_gym.scenarios import Scenario, get_scenario
 
 __all__ = ["SUITES", "DEGRADED", "TRAINED_DIR", "find_agents", "run", "summarise", "target_check", "main"]
 
-SUITES: dict[str, tuple[str, ...]] = {
-    "default": (
-        "paper",
-        "paper-limited",
-        "paper-saturated",
-        "paper-noisy",
-        "paper-mismatch",
-        "paper-2x",
-        "paper-4x",
-        "cybership-lab",
-        "station-keeping",
-        "station-keeping-lab",
-    ),  # fmt: skip
-    "tiny": ("paper", "paper-noisy"),
-}
 #: The degraded scenarios on which the residual target is checked.
 DEGRADED = ("paper-limited", "paper-saturated", "paper-noisy", "paper-mismatch", "paper-2x", "paper-4x")
-#: Reference controllers in the benchmark by default (keys of ``baselines.CONTROLLERS``).
-DEFAULT_BASELINES = ("mbc", "annc", "nmpc", "nmpc-oracle")
 #: Policies with privileged information (never a fair competitor; a ceiling).
 PRIVILEGED = ("NMPC-oracle",)
-#: Where the benchmark looks for the feasibility verdicts of its scenarios.
-FEASIBILITY_FILE = RESULTS / "feasibility" / "feasibility.json"
 #: Cost reduction a residual agent must reach on a degraded scenario (fraction of its base's cost).
 TARGET_REDUCTION = 0.20
 SUMMARY_METRICS = (
@@ -563,34 +544,7 @@ def plot_learning_curves(agent_dirs: Sequence[Path], path: Path) -> Path | None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m agents.evaluation.benchmark", description="Benchmark MBC, ANNC and trained agents."
-    )
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--episodes", type=int, default=5, help="episodes (evaluation seeds) per policy and scenario")
-    p.add_argument("--suite", choices=sorted(SUITES), default="default")
-    p.add_argument("--agents", type=Path, nargs="*", default=None,
-                   help="trained agent directories (default: every one in agents/trained/)")  # fmt: skip
-    p.add_argument("--baselines", nargs="*", default=list(DEFAULT_BASELINES), metavar="KEY",
-                   help=f"reference controllers (default: {' '.join(DEFAULT_BASELINES)}; the MPCs take about a "
-                   "minute per episode)")  # fmt: skip
-    p.add_argument("--no-baselines", action="store_true", help="no reference controllers at all")
-    p.add_argument("--feasibility", type=Path, default=FEASIBILITY_FILE,
-                   help="feasibility.json whose verdicts label the scenarios")  # fmt: skip
-    p.add_argument("--policy", action="append", default=[], metavar="PKG.MODULE:FACTORY",
-                   help="your own policy: factory(venv) returns an object with SB3's predict (repeatable)")  # fmt: skip
-    p.add_argument("--scenario", action="append", default=[], metavar="NAME|PKG.MODULE:FACTORY|FILE.yml",
-                   help="run these scenarios instead of --suite: a name, a factory returning a usv_gym.Scenario, "
-                   "or a scenario YAML file (repeatable)")  # fmt: skip
-    p.add_argument("--max-steps", "--horizon", dest="max_steps", type=int, default=None,
-                   help="cap on the steps per episode (default: each scenario's horizon)")  # fmt: skip
-    p.add_argument("--t-steady", type=float, default=30.0, help="steady state starts here (s)")
-    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
-                   help="run the cells as Ray tasks (local ray.init(), or at ADDRESS)")  # fmt: skip
-    p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out: the cells in its cells.jsonl are kept")  # fmt: skip
-    p.add_argument("--no-progress", action="store_true")
-    return p
+    return benchmark_parser()
 
 
 def _base_name(spec: PolicySpec) -> str:

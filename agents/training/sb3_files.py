@@ -11,7 +11,6 @@ command line checks or converts agent directories::
 
 from __future__ import annotations
 
-import argparse
 import pickle
 import shutil
 import sys
@@ -158,14 +157,9 @@ def convert_sb3_agent(src: str | Path, out: str | Path | None = None, *, trust: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="usv-agent", description="Check or convert agent directories.")
-    sub = p.add_subparsers(dest="cmd", required=True)
-    v = sub.add_parser("verify", help="check an agent directory (manifest, hashes, weights, statistics)")
-    v.add_argument("dirs", type=Path, nargs="+")
-    c = sub.add_parser("convert", help="rewrite a Stable-Baselines3 agent (model.zip, vecnormalize.pkl) safely")
-    c.add_argument("src", type=Path)
-    c.add_argument("--out", type=Path, default=None, help="output directory (default: in place)")
-    c.add_argument("--trust", action="store_true", help="I made these files: reading them runs their code")
+    from agents.training.arguments import agent_parser
+
+    p = agent_parser()
     args = p.parse_args(argv)
     if args.cmd == "verify":
         for d in args.dirs:

@@ -35,7 +35,7 @@ from agents.envs import VecShaping, make_vec
 from agents.envs import seeds as seeding
 from agents.format import ALGO_CLASSES, META_FILE, atomic_write, save_agent, versions
 from agents.policies.registry import make_residual_vec_env
-from agents.training.config import ALGOS, ENV_IDS, ON_POLICY, AgentConfig, load_config
+from agents.training.config import ON_POLICY, AgentConfig, load_config
 from usv_gym.cli import run_cli
 
 __all__ = ["build_env", "build_model", "train", "main", "latest_checkpoint", "intact_checkpoint"]
@@ -312,22 +312,9 @@ def train(
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m agents.training.train", description=__doc__.split("\n\n")[0])
-    p.add_argument("--algo", choices=ALGOS, help="algorithm (rl_zoo3's names: SB3's and sb3-contrib's)")
-    p.add_argument("--env", choices=ENV_IDS, help="env id (the key of the hyperparameter entry)")
-    p.add_argument("--timesteps", type=int, help="total timesteps (default: the entry's n_timesteps)")
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=0,
-        help=f"training seed in [{seeding.TRAIN_SEEDS.start}, {seeding.TRAIN_SEEDS.stop})",
-    )
-    p.add_argument("--out", type=Path, help="output directory")
-    p.add_argument("--config", type=Path, help="hyperparameter YAML (default agents/training/hyperparams/<algo>.yml)")
-    p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its last checkpoint")
-    p.add_argument("--name", help="agent name recorded in meta.json (default: the output directory's name)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p
+    from agents.training.arguments import train_parser
+
+    return train_parser()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -155,3 +155,18 @@ def test_an_undecodable_or_malformed_feasibility_file_is_one_line(tmp_path, caps
     assert run_cli(benchmark.main, argv, prog="tool") == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err and f"--feasibility {feas}: not a feasibility.json" in err
+
+
+@pytest.mark.parametrize("entry", ["train", "benchmark", "sweep", "agent"])
+def test_help_imports_neither_torch_nor_stable_baselines3(entry):
+    """``usv-<entry> --help`` prints the command's help and exits 0 having imported neither torch,
+    Stable-Baselines3 nor Ray (their import was 6-8 s of every ``--help``)."""
+    code = (
+        "import sys; sys.argv = ['x', '--help']\n"
+        f"import agents.cli\ntry:\n    agents.cli.{entry}()\nexcept SystemExit as e:\n    code = e.code\n"
+        "heavy = sorted(m for m in ('torch', 'stable_baselines3', 'ray') if m in sys.modules)\n"
+        "print('HEAVY', heavy, 'EXIT', code)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "usage:" in out.stdout and out.stdout.strip().endswith("HEAVY [] EXIT 0"), out.stdout[-500:]

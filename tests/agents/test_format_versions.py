@@ -111,6 +111,6 @@ def test_a_bad_record_is_refused_naming_its_place(record, problem, tmp_path):
 def test_every_kind_round_trips_through_its_record():
     """``records`` and ``parse`` are inverse for every registered kind."""
     samples = {"hold": {"periods": 5}, "observer": {"time_constant": 0.5}, "preview": {"horizons": [0.5, 1.0]}}
-    assert set(samples) == set(aug.REGISTRY)
+    assert set(samples) == set(aug.kinds())
     items = [{"kind": k, **v} for k, v in samples.items()]
     assert aug.records(aug.parse(items)) == items

@@ -1,0 +1,63 @@
+"""The command line of ``usv-benchmark``: its parser and the names it offers, importing neither
+Stable-Baselines3 nor torch, so that ``--help`` answers at once (:mod:`agents.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from agents.evaluation.suites import RESULTS
+
+__all__ = ["SUITES", "DEFAULT_BASELINES", "FEASIBILITY_FILE", "benchmark_parser"]
+
+SUITES: dict[str, tuple[str, ...]] = {
+    "default": (
+        "paper",
+        "paper-limited",
+        "paper-saturated",
+        "paper-noisy",
+        "paper-mismatch",
+        "paper-2x",
+        "paper-4x",
+        "cybership-lab",
+        "station-keeping",
+        "station-keeping-lab",
+    ),  # fmt: skip
+    "tiny": ("paper", "paper-noisy"),
+}
+#: Reference controllers in the benchmark by default (keys of ``baselines.CONTROLLERS``).
+DEFAULT_BASELINES = ("mbc", "annc", "nmpc", "nmpc-oracle")
+#: Where the benchmark looks for the feasibility verdicts of its scenarios.
+FEASIBILITY_FILE = RESULTS / "feasibility" / "feasibility.json"
+
+
+def benchmark_parser() -> argparse.ArgumentParser:
+    """``python -m agents.evaluation.benchmark`` / ``usv-benchmark``."""
+    p = argparse.ArgumentParser(
+        prog="python -m agents.evaluation.benchmark", description="Benchmark MBC, ANNC and trained agents."
+    )
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--episodes", type=int, default=5, help="episodes (evaluation seeds) per policy and scenario")
+    p.add_argument("--suite", choices=sorted(SUITES), default="default")
+    p.add_argument("--agents", type=Path, nargs="*", default=None,
+                   help="trained agent directories (default: every one in agents/trained/)")  # fmt: skip
+    p.add_argument("--baselines", nargs="*", default=list(DEFAULT_BASELINES), metavar="KEY",
+                   help=f"reference controllers (default: {' '.join(DEFAULT_BASELINES)}; the MPCs take about a "
+                   "minute per episode)")  # fmt: skip
+    p.add_argument("--no-baselines", action="store_true", help="no reference controllers at all")
+    p.add_argument("--feasibility", type=Path, default=FEASIBILITY_FILE,
+                   help="feasibility.json whose verdicts label the scenarios")  # fmt: skip
+    p.add_argument("--policy", action="append", default=[], metavar="PKG.MODULE:FACTORY",
+                   help="your own policy: factory(venv) returns an object with SB3's predict (repeatable)")  # fmt: skip
+    p.add_argument("--scenario", action="append", default=[], metavar="NAME|PKG.MODULE:FACTORY|FILE.yml",
+                   help="run these scenarios instead of --suite: a name, a factory returning a usv_gym.Scenario, "
+                   "or a scenario YAML file (repeatable)")  # fmt: skip
+    p.add_argument("--max-steps", "--horizon", dest="max_steps", type=int, default=None,
+                   help="cap on the steps per episode (default: each scenario's horizon)")  # fmt: skip
+    p.add_argument("--t-steady", type=float, default=30.0, help="steady state starts here (s)")
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run the cells as Ray tasks (local ray.init(), or at ADDRESS)")  # fmt: skip
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out: the cells in its cells.jsonl are kept")  # fmt: skip
+    p.add_argument("--no-progress", action="store_true")
+    return p
