@@ -90,18 +90,25 @@ class StageQP:
 
     Parameters
     ----------
-    prob : the ``baselines.mpc.problem.Problem`` (its ``F``, ``stage_cost``, ``band``, ``N``, ``nt``).
-    damping : the Levenberg-Marquardt term ``μ`` on the inputs over their cap and on the slacks.
-    codegen : the mapped stage functions compiled to C (a few seconds, cached), else interpreted
-        by CasADi (the same numbers; the call into HPIPM is compiled either way).
-    mode, iter_max, tol, mu0 : HPIPM's mode (0 ``speed_abs``, 1 ``speed``, 2 ``balance``, 3
-        ``robust``), iteration cap, tolerances and initial barrier parameter.  Measured on the
-        paper's QPs: ``speed`` from ``mu0 = 100`` converges in about 11 iterations to 5e-7 of the
-        exact step; ``speed_abs`` takes as many and stops 1e-4 away, ``robust`` costs more per
-        iteration, a smaller ``mu0`` doubles the iterations.
+    prob : Problem
+        The ``baselines.mpc.problem.Problem`` (its ``F``, ``stage_cost``, ``band``, ``N``, ``nt``).
+    damping : float
+        The Levenberg-Marquardt term ``μ`` on the inputs over their cap and on the slacks.
+    codegen : bool
+        The mapped stage functions compiled to C (a few seconds, cached), else interpreted by
+        CasADi (the same numbers; the call into HPIPM is compiled either way).
+    mode, iter_max, tol, mu0 : int, int, float, float
+        HPIPM's mode (0 ``speed_abs``, 1 ``speed``, 2 ``balance``, 3 ``robust``), iteration cap,
+        tolerances and initial barrier parameter.  Measured on the paper's QPs: ``speed`` from
+        ``mu0 = 100`` converges in about 11 iterations to 5e-7 of the exact step; ``speed_abs``
+        takes as many and stops 1e-4 away, ``robust`` costs more per iteration, a smaller ``mu0``
+        doubles the iterations.
 
-    Raises ``OSError`` where the stage functions or the HPIPM call cannot be compiled (no C
-    compiler, CasADi's HPIPM headers missing): the caller falls back to the condensed QP.
+    Raises
+    ------
+    OSError
+        Where the stage functions or the call into HPIPM cannot be compiled (no C compiler,
+        CasADi's HPIPM headers missing): the caller falls back to the condensed QP.
     """
 
     def __init__(

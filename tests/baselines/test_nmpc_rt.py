@@ -69,7 +69,7 @@ def test_params_are_validated():
             NMPCParams(solver="rti", **bad)
 
 
-@pytest.mark.parametrize("qp", ["condensed", "hpipm"])
+@pytest.mark.parametrize("qp", ["hpipm"])  # the condensed QP's step equals it: the Gauss-Newton test below
 def test_iterated_step_reaches_ipopts_optimum(qp):
     """The real-time step solves IPOPT's problem.  On one fixed NLP (the MPC's after 1 s on the
     paper's scenario), repeated from the warm start IPOPT got, it ends at a feasible point that
