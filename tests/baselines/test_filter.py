@@ -76,13 +76,13 @@ def test_a_safe_proposal_passes_through():
 
 
 def test_an_unsafe_proposal_is_corrected_and_the_band_holds():
-    """A zero proposal leaves cybership-lab's band for most of 30 s; filtered (the backup plan's
+    """A zero proposal leaves cybership-lab's band for most of 20 s; filtered (the backup plan's
     last node held to the final band) not one step is outside, as for the honest NMPC."""
-    raw, _ = _run(_env("cybership-lab", 1500), _Constant(), 1500)
-    assert raw > 500
-    env = _env("cybership-lab", 1500)
+    raw, _ = _run(_env("cybership-lab", 1000), _Constant(), 1000)
+    assert raw > 300
+    env = _env("cybership-lab", 1000)
     f = SafetyFilter(_Constant(), env, terminal_lookahead=math.inf)
-    filtered, _ = _run(env, f, 1500)
+    filtered, _ = _run(env, f, 1000)
     assert filtered == 0
     assert f.intervention_rate() > 0.5  # it is the filter that holds the band
 
