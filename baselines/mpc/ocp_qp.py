@@ -66,15 +66,19 @@ class Direction:
     step: float  # max |d| in the scaled QP variables
 
 
-class _Buffers:
-    """A CasADi Function evaluated on preallocated numpy arrays (no copies across the boundary)."""
+class Buffered:
+    """A CasADi Function evaluated on preallocated numpy arrays, one-dimensional and
+    column-major (``args``: given, e.g. views of arrays the caller fills; else zeros), through
+    :meth:`casadi.Function.buffer`: no copies, no per-element conversion across the boundary."""
 
     def __init__(self, f: ca.Function, args: list[np.ndarray] | None = None) -> None:
         self.f = f
         self.buf, self._eval = f.buffer()
         self.args = args if args is not None else [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        # See baselines.mpc.rti._Buffered on the type ignores (stubs narrower than the API).
+        # casadi's stub asks for a size argument its wrapper does not need (its docstring: "Pass a
+        # memoryview of a numpy array: set_arg(0, memoryview(a))"), and numpy's stub makes ndarray a
+        # Buffer only on Python >= 3.12, though it has the buffer protocol on every version.
         for i, a in enumerate(self.args):
             self.buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for i, r in enumerate(self.res):
@@ -180,8 +184,8 @@ class StageQP:
         args = [self.Z, self.XIN, self.PN, self.Pv, self.TW, self.REF, self.CHI, self.LOW, self.UP, self.CAP, self.W,
                 self.MU]  # fmt: skip
         flat = [a.reshape(-1) for a in args]
-        self._lin = _Buffers(lin_map, flat)
-        self._ev = _Buffers(ev_map, flat)
+        self._lin = Buffered(lin_map, flat)
+        self._ev = Buffered(ev_map, flat)
         self.out = dict(zip(self._out_names, self._lin.res))
         # Stage weights: tracking (0 at the measured node, q_terminal at the last), the input's
         # effort and rate (none after the last node; the problem's own for the first: the safety

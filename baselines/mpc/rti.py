@@ -70,6 +70,7 @@ import scipy.sparse as sps
 from threadpoolctl import ThreadpoolController
 
 from baselines.mpc.codegen import compiled
+from baselines.mpc.ocp_qp import Buffered as _Buffered
 from baselines.mpc.ocp_qp import Direction, StageQP
 
 __all__ = ["RTISolver", "RTIResult", "rti_solver", "rti_solve"]
@@ -125,27 +126,6 @@ def _one_blas_thread():
     if _BLAS is None:
         _BLAS = ThreadpoolController()
     return _BLAS.limit(limits=1, user_api="blas")
-
-
-class _Buffered:
-    """A CasADi Function evaluated on preallocated numpy arrays (one-dimensional, column-major)."""
-
-    def __init__(self, f: ca.Function) -> None:
-        self.f = f
-        self.buf, self._eval = f.buffer()
-        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-        self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        # casadi's stub asks for a size argument its wrapper does not need (its docstring: "Pass a
-        # memoryview of a numpy array: set_arg(0, memoryview(a))"), and numpy's stub makes ndarray a
-        # Buffer only on Python >= 3.12, though it has the buffer protocol on every version.
-        for i, a in enumerate(self.args):
-            self.buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        for i, r in enumerate(self.res):
-            self.buf.set_res(i, memoryview(r))  # type: ignore[call-arg, arg-type]
-
-    def __call__(self) -> int:
-        self._eval()
-        return int(self.buf.ret())
 
 
 class _Block:
