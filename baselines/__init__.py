@@ -1,5 +1,6 @@
-"""Reference policies: the controllers of Dai, He and Lin (2019), MBC (§3) and ANNC (§4), and a
-nonlinear MPC under the same constraints (:mod:`baselines.mpc`, needs the ``mpc`` extra)."""
+"""Reference policies: the controllers of Dai, He and Lin (2019), MBC (§3) and ANNC (§4), a
+nonlinear MPC under the same constraints (:mod:`baselines.mpc`, needs the ``mpc`` extra), and the
+cheap baselines of :mod:`baselines.trivial` (no force; MBC's action scaled by 0.8)."""
 
 from __future__ import annotations
 
@@ -9,21 +10,28 @@ from typing import Any
 from baselines.annc import ANNC, ANNCParams
 from baselines.mbc import MBC, MBCParams
 from baselines.policy import ReferenceController, read_env
+from baselines.trivial import MBCScaled, ScaledController, ZeroAction
 from usv_gym.cli import MissingExtra
 
 
 class _Deferred:
     """A controller class imported on first use (the MPC needs CasADi, an optional extra)."""
 
-    def __init__(self, module: str, attr: str, name: str, **kwargs: Any) -> None:
+    def __init__(self, module: str, attr: str, name: str, params: dict[str, Any] | None = None,
+                 **kwargs: Any) -> None:  # fmt: skip
         self.module, self.attr, self.name, self.kwargs = module, attr, name, kwargs
+        self.params = params  # fields of the module's NMPCParams, built at first use
 
     def __call__(self, env: Any, *args: Any, **kwargs: Any) -> Any:
         try:
-            cls = getattr(importlib.import_module(self.module), self.attr)
+            mod = importlib.import_module(self.module)
         except ImportError as exc:
             raise MissingExtra(f"{self.name} needs the mpc extra: pip install 'usv-gym[mpc]' ({exc})") from None
-        return cls(env, *args, **{**self.kwargs, **kwargs})
+        if self.params is not None and not args and "params" not in kwargs:
+            kwargs["params"] = mod.NMPCParams(**self.params)
+        ctrl = getattr(mod, self.attr)(env, *args, **{**self.kwargs, **kwargs})
+        ctrl.name = self.name
+        return ctrl
 
 
 #: Reference controllers by key: ``CONTROLLERS[key](env)`` builds one for ``env``.
@@ -32,6 +40,11 @@ CONTROLLERS: dict[str, Any] = {
     "annc": ANNC,
     "nmpc": _Deferred("baselines.mpc", "NMPC", "NMPC"),
     "nmpc-oracle": _Deferred("baselines.mpc", "NMPC", "NMPC-oracle", oracle=True),
+    # The real-time iteration (one structured QP per call, a few ms) instead of IPOPT's full solve.
+    "nmpc-rt": _Deferred("baselines.mpc", "NMPC", "NMPC-RT", params={"solver": "rti"}),
+    "nmpc-rt-oracle": _Deferred("baselines.mpc", "NMPC", "NMPC-RT-oracle", params={"solver": "rti"}, oracle=True),
+    "zero": ZeroAction,
+    "mbc-scaled": MBCScaled,
 }
 
 
@@ -42,4 +55,4 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = ["MBC", "MBCParams", "ANNC", "ANNCParams", "NMPC", "NMPCParams", "ReferenceController", "read_env",
-           "CONTROLLERS"]  # fmt: skip
+           "ZeroAction", "ScaledController", "MBCScaled", "CONTROLLERS"]  # fmt: skip

@@ -46,6 +46,8 @@ METRICS = (
     "steps", "duration_s", "episode_cost", "violated", "first_violation_s", "rms_e1", "rms_e2", "rms_e3",
     "effort", "min_margin", "min_margin_1", "min_margin_2", "min_margin_3", "env_return", "fault",
 )  # fmt: skip
+#: The baselines with a compiled closed loop (env step and controller step in one call).
+FUSED = ("mbc", "annc")
 #: Per-cell solve times of an optimisation-based policy (NaN for the others).
 SOLVE_METRICS = ("solve_median_s", "solve_p95_s", "solve_max_s", "real_time_factor")
 
@@ -287,7 +289,7 @@ def evaluate(
     if short:
         warnings.warn(f"the episodes of {short} end before the steady window t > {t_steady:g} s: the steady-state "
                       "columns (rms_e1..rms_e3) are NaN; lower t_steady or raise max_steps", stacklevel=2)  # fmt: skip
-    if fused and spec.kind == "baseline" and not spec.controller.startswith("nmpc"):  # the MPC has no compiled step
+    if fused and spec.kind == "baseline" and spec.controller in FUSED:
         return _evaluate_fused(spec, scens, seeds, max_steps=max_steps, t_steady=t_steady, progress=progress)
     base = make_eval_venv(scens, max_steps=max_steps)
     base.seed(seeds[0])  # env i: seeds[0] + i at its first reset
