@@ -15,7 +15,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = ["EpisodeCost", "ScenarioMix", "VecShaping", "draw_degraded", "make_base_env", "make_vec"]
+__all__ = ["EpisodeCost", "ScenarioMix", "VecShaping", "draw_degraded", "make_base_env", "make_eval_venv", "make_vec"]
 
 
 def __getattr__(name: str) -> Any:

@@ -28,7 +28,7 @@ always uses the env's own reward, cost and violation flag.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,7 +41,10 @@ import usv_gym
 from agents.envs.mixes import MIXES
 from usv_gym.scenarios import Actuator, Scenario, SensorNoise, get_scenario
 
-__all__ = ["MIX_KINDS", "draw_degraded", "ScenarioMix", "EpisodeCost", "VecShaping", "make_base_env", "make_vec"]
+__all__ = [
+    "MIX_KINDS", "draw_degraded", "ScenarioMix", "EpisodeCost", "VecShaping", "make_base_env", "make_vec",
+    "make_eval_venv",
+]  # fmt: skip
 
 #: (kind, weight) of the degraded training mix.
 MIX_KINDS: tuple[tuple[str, float], ...] = (
@@ -196,3 +199,38 @@ def make_vec(
         mf = None if monitor_dir is None else f"{monitor_dir}/{rank}"
         fns.append(_Factory(tuple({**kwargs, "monitor_file": mf, "monitor_append": monitor_append}.items())))
     return DummyVecEnv(fns)
+
+
+def make_eval_venv(
+    scenarios: Sequence[str | Scenario],
+    *,
+    max_steps: int | None = None,
+    render_mode: str | None = None,
+    wrap: Callable[[int, gym.Env], gym.Env] | None = None,
+) -> DummyVecEnv:
+    """One bare env per scenario, never terminating on a violation, for the scenario's horizon
+    (or ``max_steps``): the env every evaluation and :func:`agents.policies.load_agent` act in.
+
+    Parameters
+    ----------
+    scenarios
+        A scenario name or :class:`usv_gym.Scenario` per env.
+    max_steps
+        Cap on the steps per episode (the scenario's horizon if shorter).
+    render_mode
+        The bare env's ``render_mode`` (``"rgb_array"`` for a video).
+    wrap
+        ``wrap(i, env)`` returns env ``i`` wrapped (a recorder, a video): it sees the bare env's
+        own observations and actions, under every wrapper an agent adds.
+    """
+
+    def factory(i: int, scen: Scenario) -> Callable[[], gym.Env]:
+        steps = scen.horizon_steps if max_steps is None else min(int(max_steps), scen.horizon_steps)
+
+        def make() -> gym.Env:
+            env = usv_gym.make(scen, terminate_on_violation=False, max_episode_steps=steps, render_mode=render_mode)
+            return env if wrap is None else wrap(i, env)
+
+        return make
+
+    return DummyVecEnv([factory(i, get_scenario(s)) for i, s in enumerate(scenarios)])

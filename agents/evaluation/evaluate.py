@@ -18,9 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import VecEnv
 
 import usv_gym
+from agents.envs.build import make_eval_venv
 from agents.format import META_FILE, read_meta, resolve_agent_dir
 from agents.policies import load_agent, policy_factory
 from baselines import CONTROLLERS
@@ -108,17 +109,6 @@ def episode_metrics(rec: EpisodeRecord, *, dt: float, t_steady: float = 30.0) ->
         "env_return": float(np.sum(rec.reward)),
         "fault": rec.fault or "",
     }
-
-
-def make_eval_venv(scenarios: Sequence[str | Scenario], *, max_steps: int | None = None) -> DummyVecEnv:
-    """One bare env per scenario, never terminating on a violation, for the scenario's horizon
-    (or ``max_steps``)."""
-
-    def factory(scen: Scenario):
-        steps = scen.horizon_steps if max_steps is None else min(int(max_steps), scen.horizon_steps)
-        return lambda: usv_gym.make(scen, terminate_on_violation=False, max_episode_steps=steps)
-
-    return DummyVecEnv([factory(get_scenario(s)) for s in scenarios])
 
 
 @dataclass(frozen=True)

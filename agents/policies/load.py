@@ -15,6 +15,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from agents.envs import augmentations as aug
+from agents.envs.build import make_eval_venv
 from agents.envs.residual import ResidualVecEnv
 from agents.format import (
     BASE_DIR,
@@ -22,11 +23,14 @@ from agents.format import (
     AgentFileError,
     build_policy,
     read_manifest,
+    read_meta,
     read_normalization,
+    resolve_agent_dir,
 )
 from agents.policies.agent_controller import AgentController
+from usv_gym.scenarios import Scenario
 
-__all__ = ["load_agent", "verify_agent", "check_spaces", "wrap_env", "augmentations_of"]
+__all__ = ["load_agent", "verify_agent", "check_spaces", "wrap_env", "augmentations_of", "trained_scenario"]
 
 
 def augmentations_of(path: Path, m: dict[str, Any]) -> list[aug.Augmentation]:
@@ -104,29 +108,104 @@ def verify_agent(path: str | Path) -> dict[str, Any]:
     return m
 
 
-def load_agent(path: str | Path, venv: VecEnv, *, training: bool = False, trust: bool = False) -> tuple[Any, VecEnv]:
-    """The policy in ``path`` and the env it acts in: ``venv`` (bare ``UnderactuatedUSV-v0``
-    envs) wrapped as in training (residual composition, augmentations, then the saved
-    ``VecNormalize`` statistics, frozen unless ``training``).
+def trained_scenario(path: str | Path) -> str | None:
+    """The scenario the agent of ``path`` was trained on, as its training record says
+    (``meta.json``: ``config.env_kwargs.scenario``, the base of its training mix), or ``None``
+    when the record names none (an agent converted from your own SB3 files, say)."""
+    try:
+        path = resolve_agent_dir(path)
+    except ValueError:
+        path = Path(path)
+    meta = read_meta(path)
+    config = meta.get("config")
+    env_kwargs = config.get("env_kwargs") if isinstance(config, dict) else None
+    scenario = env_kwargs.get("scenario") if isinstance(env_kwargs, dict) else None
+    return scenario if isinstance(scenario, str) and scenario else None
 
-    Returns ``(policy, env)``; ``policy.predict(obs, deterministic=True)`` is SB3's.  Nothing
-    in the directory is executed (see :mod:`agents.format.manifest`); any problem raises
-    :class:`agents.format.AgentFileError` naming the file and field, a space mismatch a
-    ``ValueError`` naming both spaces.
 
+def load_agent(
+    path: str | Path,
+    venv: VecEnv | None = None,
+    *,
+    scenario: str | Scenario | None = None,
+    n_envs: int = 1,
+    max_steps: int | None = None,
+    training: bool = False,
+    trust: bool = False,
+) -> tuple[Any, VecEnv]:
+    """The policy in ``path`` and the env it acts in, wrapped as in training (residual
+    composition, augmentations, then the saved ``VecNormalize`` statistics, frozen unless
+    ``training``).
+
+    Parameters
+    ----------
+    path
+        An agent directory, or the name of a shipped agent (``"lagppo-residual-mbc-paper"``).
+    venv
+        An SB3 ``VecEnv`` of bare ``UnderactuatedUSV-v0`` envs to act in.  ``None`` (the default)
+        builds one: ``n_envs`` envs of ``scenario`` as the evaluation builds them
+        (:func:`agents.envs.build.make_eval_venv`: no termination on a violation, the scenario's
+        horizon or ``max_steps``).
+    scenario
+        A scenario name or :class:`usv_gym.Scenario`, when ``venv`` is ``None``; by default the
+        scenario the agent was trained on (:func:`trained_scenario`).
+    n_envs, max_steps
+        The number of envs and the cap on their episode steps, when ``venv`` is ``None``.
+    training
+        Keep updating the normalisation statistics (and normalise rewards) as in training.
+    trust
+        Refused here: see below.
+
+    Returns
+    -------
+    tuple
+        ``(policy, env)``; ``policy.predict(obs, deterministic=True)`` is SB3's.  Seed the env with
+        ``env.seed(s)`` before ``env.reset()`` (env ``i`` gets ``s + i``).
+
+    Raises
+    ------
+    agents.format.AgentFileError
+        Any problem with the directory, naming the file and field.
+    ValueError
+        A space mismatch (naming both spaces), an unknown scenario (naming it), no ``scenario``
+        when the agent's record names none, or both ``venv`` and ``scenario``.
+
+    Notes
+    -----
+    Nothing in the directory is executed (see :mod:`agents.format.manifest`).
     Stable-Baselines3's own ``model.zip`` and ``vecnormalize.pkl`` are pickles, which run any code
     they contain: they load only through :func:`agents.training.sb3_files.load_sb3_agent`, for
     files you made yourself (``trust=True`` here says where).
+
+    Examples
+    --------
+    >>> policy, env = load_agent("lagppo-residual-mbc-paper", scenario="paper", max_steps=10)  # doctest: +SKIP
+    >>> env.seed(10**9); obs = env.reset()  # doctest: +SKIP
+    >>> actions, _ = policy.predict(obs, deterministic=True)  # doctest: +SKIP
     """
     if trust:
         raise ValueError(
             "trusted Stable-Baselines3 files (pickles) load with agents.training.sb3_files."
             "load_sb3_agent(path, venv), only for files you made yourself"
         )
-    path = Path(path)
+    if venv is not None and scenario is not None:
+        raise ValueError("load_agent: give either venv or scenario=, not both (scenario= builds the venv)")
+    try:  # a shipped agent by name too
+        path = resolve_agent_dir(path)
+    except ValueError:
+        path = Path(path)  # read_manifest names what is missing
     m = read_manifest(path)
     augmentations = augmentations_of(path, m)
     policy = build_policy(path, m)
+    if venv is None:
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+            raise ValueError(f"load_agent: n_envs must be an integer >= 1, got {n_envs!r}")
+        if scenario is None:
+            scenario = trained_scenario(path)
+            if scenario is None:
+                raise ValueError(f"{path}: its training record names no scenario; pass scenario= (a scenario "
+                                 "name such as 'paper', or a usv_gym.Scenario)")  # fmt: skip
+        venv = make_eval_venv([scenario] * n_envs, max_steps=max_steps)
     env = wrap_env(path, m, venv, augmentations)
     try:
         check_spaces(f"{path / MANIFEST_FILE}: fields 'observation_space'/'action_space'", m["observation_space"],
