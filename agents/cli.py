@@ -3,8 +3,8 @@
 everything else handed to the command's own ``cli()`` with its one-line errors.
 
 ``usv-train`` (:mod:`agents.training.train`), ``usv-benchmark``
-(:mod:`agents.evaluation.benchmark`), ``usv-sweep`` (:mod:`agents.lab.sweep`) and ``usv-agent``
-(:mod:`agents.training.sb3_files`).
+(:mod:`agents.evaluation.benchmark`), ``usv-sweep`` (:mod:`agents.lab.sweep`), ``usv-agent``
+(:mod:`agents.training.sb3_files`) and ``usv-enjoy`` (:mod:`agents.evaluation.enjoy`).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import importlib
 import sys
 from collections.abc import Callable
 
-__all__ = ["train", "benchmark", "sweep", "agent"]
+__all__ = ["train", "benchmark", "sweep", "agent", "enjoy"]
 
 
 def _run(parser: Callable[[], object], module: str) -> int:
@@ -49,3 +49,10 @@ def agent() -> int:
     from agents.training.arguments import agent_parser
 
     return _run(agent_parser, "agents.training.sb3_files")
+
+
+def enjoy() -> int:
+    """``usv-enjoy``."""
+    from agents.evaluation.arguments import enjoy_parser
+
+    return _run(enjoy_parser, "agents.evaluation.enjoy")

@@ -1,14 +1,16 @@
-"""The command line of ``usv-benchmark``: its parser and the names it offers, importing neither
-Stable-Baselines3 nor torch, so that ``--help`` answers at once (:mod:`agents.cli`)."""
+"""The command lines of ``usv-benchmark`` and ``usv-enjoy``: their parsers and the
+names they offer, importing neither Stable-Baselines3 nor torch, so that ``--help`` answers at once
+(:mod:`agents.cli`)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
+from agents.envs.seeds import EVAL_SEEDS
 from agents.evaluation.suites import RESULTS
 
-__all__ = ["SUITES", "DEFAULT_BASELINES", "FEASIBILITY_FILE", "benchmark_parser"]
+__all__ = ["SUITES", "DEFAULT_BASELINES", "FEASIBILITY_FILE", "benchmark_parser", "enjoy_parser"]
 
 SUITES: dict[str, tuple[str, ...]] = {
     "default": (
@@ -60,4 +62,27 @@ def benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out: the cells in its cells.jsonl are kept")  # fmt: skip
     p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+_POLICY_HELP = "'mbc', 'annc', the name of a shipped agent (agents/trained/NAME) or an agent directory"
+_SCENARIO_HELP = ("a scenario name, 'package.module:factory' returning a usv_gym.Scenario, or a scenario YAML file "
+                  "(default: the scenario a trained agent was trained on; paper for a controller)")  # fmt: skip
+
+
+def enjoy_parser() -> argparse.ArgumentParser:
+    """``python -m agents.evaluation.enjoy`` / ``usv-enjoy``."""
+    p = argparse.ArgumentParser(
+        prog="usv-enjoy",
+        description="Run a shipped agent, an agent directory, MBC or ANNC on a scenario: each episode's cost, "
+        "violation and return, then a summary; optionally a video of the first episode.",
+    )
+    p.add_argument("policy", metavar="DIR_OR_NAME", help=_POLICY_HELP)
+    p.add_argument("--scenario", default=None, metavar="NAME|PKG.MODULE:FACTORY|FILE.yml", help=_SCENARIO_HELP)
+    p.add_argument("--episodes", type=int, default=3, help="episodes, one per seed (default: 3)")
+    p.add_argument("--seed", type=int, default=EVAL_SEEDS.start,
+                   help=f"seed of the first episode, seed + k of episode k (default: {EVAL_SEEDS.start})")  # fmt: skip
+    p.add_argument("--max-steps", type=int, default=None, help="cap on the steps per episode (default: the horizon)")
+    p.add_argument("--video", type=Path, default=None, metavar="OUT.mp4",
+                   help="record the first episode as an mp4 (needs moviepy: pip install 'usv-gym[video]')")  # fmt: skip
     return p

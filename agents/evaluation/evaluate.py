@@ -40,6 +40,8 @@ __all__ = [
     "trained_policy",
     "evaluate",
     "make_eval_venv",
+    "bind_policy",
+    "run_episodes",
 ]
 
 #: Per-episode metrics, in CSV column order.
@@ -177,8 +179,9 @@ def trained_policy(path: str | Path) -> PolicySpec:
     )
 
 
-def _bind(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
-    """The env the policy steps and its ``predict(obs, episode_start) -> actions``."""
+def bind_policy(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
+    """The env the policy of ``spec`` steps (``venv`` wrapped as the policy needs) and its
+    ``predict(obs, episode_start) -> actions``, deterministic."""
     if spec.kind == "baseline":
         ctrl = CONTROLLERS[spec.controller](venv)
 
@@ -231,6 +234,68 @@ def _episode_s(s: Scenario, max_steps: int | None) -> float:
     return steps * s.dt
 
 
+def run_episodes(
+    policy: Any,
+    scenarios: Sequence[str | Scenario],
+    seeds: Sequence[int],
+    *,
+    max_steps: int | None = None,
+    render_mode: str | None = None,
+    wrap: Callable[[int, Any], Any] | None = None,
+    on_step: Callable[[int, dict], None] | None = None,
+    progress: Any = None,
+) -> tuple[float, Callable]:
+    """One episode of ``policy`` per seed on a ``DummyVecEnv`` of bare envs, env ``i`` on
+    ``scenarios[i]`` reset with ``seeds[0] + i``: the loop of :func:`evaluate`.
+
+    Parameters
+    ----------
+    policy
+        Anything :func:`as_policy_spec` takes.
+    scenarios, seeds
+        One scenario (a name or a ``Scenario``) and one seed per env; the seeds consecutive.
+    max_steps, render_mode, wrap
+        As :func:`agents.envs.build.make_eval_venv`: ``wrap(i, env)`` sees bare env ``i``'s own
+        observations and actions (a recorder, a video).
+    on_step
+        ``on_step(i, info)`` after each step of env ``i`` until its episode ends.
+    progress
+        Anything with ``update(1)``, called once per batch step.
+
+    Returns
+    -------
+    tuple
+        The wall time of the loop (s) and the bound ``predict`` (an MPC's solve times are on
+        its ``controller`` attribute).
+    """
+    spec = as_policy_spec(policy)
+    seeds = [int(s) for s in seeds]
+    if not seeds or len(scenarios) != len(seeds) or seeds != list(range(seeds[0], seeds[0] + len(seeds))):
+        raise ValueError(f"need one scenario per seed and consecutive seeds, got {len(scenarios)} scenario(s) and "
+                         f"seeds {seeds}")  # fmt: skip
+    base = make_eval_venv(scenarios, max_steps=max_steps, render_mode=render_mode, wrap=wrap)
+    base.seed(seeds[0])  # env i: seeds[0] + i at its first reset
+    venv, predict = bind_policy(spec, base)
+    n = len(seeds)
+    finished = np.zeros(n, dtype=bool)
+    start = np.ones(n, dtype=bool)
+    obs = venv.reset()
+    t0 = time.perf_counter()
+    while not finished.all():
+        actions = predict(obs, start)
+        obs, _, dones, infos = venv.step(actions)
+        if on_step is not None:
+            for i in np.flatnonzero(~finished):
+                on_step(int(i), infos[i])
+        finished |= dones
+        start = dones
+        if progress is not None:
+            progress.update(1)
+    wall = time.perf_counter() - t0
+    venv.close()
+    return wall, predict
+
+
 def evaluate(
     policy: Any,
     scenario: str | Scenario | Sequence[str | Scenario],
@@ -279,26 +344,10 @@ def evaluate(
                       "columns (rms_e1..rms_e3) are NaN; lower t_steady or raise max_steps", stacklevel=2)  # fmt: skip
     if fused and spec.kind == "baseline" and not spec.controller.startswith("nmpc"):  # the MPC has no compiled step
         return _evaluate_fused(spec, scens, seeds, max_steps=max_steps, t_steady=t_steady, progress=progress)
-    base = make_eval_venv(scens, max_steps=max_steps)
-    base.seed(seeds[0])  # env i: seeds[0] + i at its first reset
-    venv, predict = _bind(spec, base)
     n = len(seeds)
     recs = [EpisodeRecord.empty() for _ in range(n)]
-    finished = np.zeros(n, dtype=bool)
-    start = np.ones(n, dtype=bool)
-    obs = venv.reset()
-    t0 = time.perf_counter()
-    while not finished.all():
-        actions = predict(obs, start)
-        obs, _, dones, infos = venv.step(actions)
-        for i in np.flatnonzero(~finished):
-            recs[i].add(infos[i])
-        finished |= dones
-        start = dones
-        if progress is not None:
-            progress.update(1)
-    wall = time.perf_counter() - t0
-    venv.close()
+    wall, predict = run_episodes(spec, scens, seeds, max_steps=max_steps, on_step=lambda i, info: recs[i].add(info),
+                                 progress=progress)  # fmt: skip
     rows = []
     for i, rec in enumerate(recs):
         row = {"policy": spec.name, "scenario": scens[i].name, "seed": seeds[i]}
