@@ -4,7 +4,8 @@ everything else handed to the command's own ``cli()`` with its one-line errors.
 
 ``usv-train`` (:mod:`agents.training.train`), ``usv-benchmark``
 (:mod:`agents.evaluation.benchmark`), ``usv-sweep`` (:mod:`agents.lab.sweep`), ``usv-agent``
-(:mod:`agents.training.sb3_files`) and ``usv-enjoy`` (:mod:`agents.evaluation.enjoy`).
+(:mod:`agents.training.sb3_files`), ``usv-enjoy`` (:mod:`agents.evaluation.enjoy`) and
+``usv-dataset`` (:mod:`agents.evaluation.dataset`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import importlib
 import sys
 from collections.abc import Callable
 
-__all__ = ["train", "benchmark", "sweep", "agent", "enjoy"]
+__all__ = ["train", "benchmark", "sweep", "agent", "enjoy", "dataset"]
 
 
 def _run(parser: Callable[[], object], module: str) -> int:
@@ -56,3 +57,10 @@ def enjoy() -> int:
     from agents.evaluation.arguments import enjoy_parser
 
     return _run(enjoy_parser, "agents.evaluation.enjoy")
+
+
+def dataset() -> int:
+    """``usv-dataset``."""
+    from agents.evaluation.arguments import dataset_parser
+
+    return _run(dataset_parser, "agents.evaluation.dataset")

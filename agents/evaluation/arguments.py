@@ -1,4 +1,4 @@
-"""The command lines of ``usv-benchmark`` and ``usv-enjoy``: their parsers and the
+"""The command lines of ``usv-benchmark``, ``usv-enjoy`` and ``usv-dataset``: their parsers and the
 names they offer, importing neither Stable-Baselines3 nor torch, so that ``--help`` answers at once
 (:mod:`agents.cli`)."""
 
@@ -10,7 +10,7 @@ from pathlib import Path
 from agents.envs.seeds import EVAL_SEEDS
 from agents.evaluation.suites import RESULTS
 
-__all__ = ["SUITES", "DEFAULT_BASELINES", "FEASIBILITY_FILE", "benchmark_parser", "enjoy_parser"]
+__all__ = ["SUITES", "DEFAULT_BASELINES", "FEASIBILITY_FILE", "benchmark_parser", "enjoy_parser", "dataset_parser"]
 
 SUITES: dict[str, tuple[str, ...]] = {
     "default": (
@@ -85,4 +85,27 @@ def enjoy_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="cap on the steps per episode (default: the horizon)")
     p.add_argument("--video", type=Path, default=None, metavar="OUT.mp4",
                    help="record the first episode as an mp4 (needs moviepy: pip install 'usv-gym[video]')")  # fmt: skip
+    return p
+
+
+def dataset_parser() -> argparse.ArgumentParser:
+    """``python -m agents.evaluation.dataset`` / ``usv-dataset``."""
+    p = argparse.ArgumentParser(
+        prog="usv-dataset",
+        description="Write a Minari dataset of a policy's episodes on the bare UnderactuatedUSV-v0 env: observations, "
+        "actions, rewards, the constraint info of every step, the env spec and the seeds (pip install "
+        "'usv-gym[data]').",
+    )
+    p.add_argument("--policy", required=True, metavar="DIR_OR_NAME",
+                   help=_POLICY_HELP.replace("'annc',", "'annc', 'nmpc' (needs casadi),"))  # fmt: skip
+    p.add_argument("--scenario", default=None, metavar="NAME|PKG.MODULE:FACTORY|FILE.yml", help=_SCENARIO_HELP)
+    p.add_argument("--episodes", type=int, default=10, help="episodes, one per seed (default: 10)")
+    p.add_argument("--seed", type=int, default=EVAL_SEEDS.start,
+                   help=f"seed of the first episode, seed + k of episode k (default: {EVAL_SEEDS.start})")  # fmt: skip
+    p.add_argument("--max-steps", type=int, default=None, help="cap on the steps per episode (default: the horizon)")
+    p.add_argument("--out", required=True, metavar="ID|DIR",
+                   help="a Minari dataset id such as usv/paper/mbc-v0 (written under MINARI_DATASETS_PATH, default "
+                   "~/.minari/datasets), or a directory path ./DIR/NAME-v0 (written there: NAME-v0 is the id, DIR "
+                   "the datasets path)")  # fmt: skip
+    p.add_argument("--author", default=None, help="the dataset's author (Minari metadata)")
     return p

@@ -157,7 +157,7 @@ def test_an_undecodable_or_malformed_feasibility_file_is_one_line(tmp_path, caps
     assert err.count("\n") == 1 and "Traceback" not in err and f"--feasibility {feas}: not a feasibility.json" in err
 
 
-@pytest.mark.parametrize("entry", ["train", "benchmark", "sweep", "agent", "enjoy"])
+@pytest.mark.parametrize("entry", ["train", "benchmark", "sweep", "agent", "enjoy", "dataset"])
 def test_help_imports_neither_torch_nor_stable_baselines3(entry):
     """``usv-<entry> --help`` prints the command's help and exits 0 having imported neither torch,
     Stable-Baselines3 nor Ray (their import was 6-8 s of every ``--help``)."""
