@@ -54,6 +54,10 @@ def benchmark_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", action="append", default=[], metavar="NAME|PKG.MODULE:FACTORY|FILE.yml",
                    help="run these scenarios instead of --suite: a name, a factory returning a usv_gym.Scenario, "
                    "or a scenario YAML file (repeatable)")  # fmt: skip
+    p.add_argument("--filter", choices=("also", "only"), default=None,
+                   help="pass the policies' actions through the honest predictive safety filter: 'also' adds a "
+                   "filtered twin ('NAME + filter') of every policy, 'only' runs the filtered ones alone (needs "
+                   "casadi: pip install 'usv-gym[mpc]')")  # fmt: skip
     p.add_argument("--max-steps", "--horizon", dest="max_steps", type=int, default=None,
                    help="cap on the steps per episode (default: each scenario's horizon)")  # fmt: skip
     p.add_argument("--t-steady", type=float, default=30.0, help="steady state starts here (s)")

@@ -48,14 +48,17 @@ from agents.envs.custom import load_scenario
 from agents.envs.digest import agent_digest, scenario_digest
 from agents.evaluation.arguments import FEASIBILITY_FILE, SUITES, benchmark_parser
 from agents.evaluation.evaluate import (
+    FILTER_METRICS,
     METRICS,
     SOLVE_METRICS,
     PolicySpec,
     baseline_policy,
     custom_policy,
     evaluate,
+    filtered_policy,
     trained_policy,
 )
+from agents.evaluation.suites import CASES, get_case
 from agents.format import BASE_DIR, TRAINED_DIR, AgentFileError, atomic_write, read_meta
 from agents.policies import verify_agent
 from usv_gym.cli import run_cli
@@ -221,7 +224,8 @@ def digests(specs: Sequence[PolicySpec], scenarios: Sequence[str | Scenario]) ->
     """What each cell ran, by content: policy name -> digest (a trained agent's manifest SHA-256,
     else its kind and controller or factory) and scenario name -> the SHA-256 of its definition."""
     pol = {
-        s.name: agent_digest(s.path) if s.kind == "trained" and s.path else f"{s.kind}:{s.controller or s.factory!s}"
+        s.name: (agent_digest(s.path) if s.kind == "trained" and s.path else f"{s.kind}:{s.controller or s.factory!s}")
+        + ("+filter" if s.filtered else "")
         for s in specs
     }
     scen = {(x if isinstance(x, str) else x.name): scenario_digest(x) for x in scenarios}
@@ -306,6 +310,8 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             s[m] = _stats([r[m] for r in rs])
         for m in SOLVE_METRICS:  # the same for every episode of a cell
             s[m] = float(rs[0].get(m, math.nan))
+        for m in FILTER_METRICS[1:]:  # a filtered policy's intervention rate and correction
+            s[m] = _stats([r.get(m, math.nan) for r in rs])
         out.append(s)
     return out
 
@@ -400,6 +406,19 @@ def markdown(summary: list[dict[str, Any]], targets: list[dict[str, Any]], *, se
             f"{_ms(s.get('solve_p95_s', math.nan))} | {'—' if math.isnan(rtf) else f'{rtf:.2g}'} |"
         )
     lines += ["", "RMS, effort and return columns show the mean only (the spread is in summary.json).", ""]
+    filtered = [s for s in summary if s.get("intervention_rate", {}).get("n", 0)]
+    if filtered:
+        lines += ["## Safety filter", "",
+                  "Policies through the honest predictive safety filter (`NAME + filter`): the share of MPC periods "
+                  "whose input the filter changed beyond its tolerance and the mean correction max |Δτ| / τ_cap over "
+                  "the periods, per episode (mean ± std [min, max]); its solve times are in the table above.", "",
+                  "| scenario | policy | violation rate | episode cost | periods changed | mean \\|Δτ\\| / cap |",
+                  "|---|---|---|---|---|---|"]  # fmt: skip
+        for s in filtered:
+            lines.append(f"| {s['scenario']} | {s['policy']} | {s['violation_rate']:.2f} | "
+                         f"{_fmt(s['episode_cost'], 4)} | {_fmt(s['intervention_rate'], 3)} | "
+                         f"{_fmt(s['mean_abs_dtau'], 3)} |")  # fmt: skip
+        lines.append("")
     infeasible = [n for n, v in verdicts.items() if v == "infeasible" and any(s["scenario"] == n for s in summary)]
     if infeasible:
         lines += [f"Infeasible scenarios ({', '.join(infeasible)}) are scored by time outside (episode cost) and "
@@ -555,6 +574,20 @@ def _base_name(spec: PolicySpec) -> str:
     return {"mbc": "MBC", "annc": "ANNC"}[spec.controller]
 
 
+def _load_scenario(spec: str) -> Scenario:
+    """A benchmark scenario, a case of the generalisation suite (``lab-fast``), a factory or a
+    YAML file."""
+    case = get_case(spec, missing_ok=True)
+    if case is not None:
+        return case
+    try:
+        return load_scenario(spec)
+    except ValueError as exc:
+        if "unknown scenario" not in str(exc):
+            raise
+        raise ValueError(f"{exc}, or a case of the generalisation suite: {sorted(CASES)}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.episodes < 1:
@@ -580,10 +613,17 @@ def main(argv: list[str] | None = None) -> int:
     specs = [] if args.no_baselines else [baseline_policy(k) for k in args.baselines]
     specs += trained
     specs += [custom_policy(p) for p in args.policy]
+    if args.filter is not None:
+        try:
+            import casadi  # noqa: F401
+        except ImportError:
+            raise SystemExit("--filter needs CasADi, which is not installed: pip install 'usv-gym[mpc]'") from None
+        filtered = [filtered_policy(s) for s in specs]
+        specs = filtered if args.filter == "only" else [*specs, *filtered]
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise SystemExit(f"policy names must be unique, got {names}")
-    scenarios = tuple(load_scenario(s) for s in args.scenario) if args.scenario else SUITES[args.suite]
+    scenarios = tuple(_load_scenario(s) for s in args.scenario) if args.scenario else SUITES[args.suite]
     args.out.mkdir(parents=True, exist_ok=True)
     settings = {"seeds": seeds, "max_steps": args.max_steps, "t_steady": args.t_steady}
     cells_path = args.out / CELLS_FILE
@@ -603,7 +643,7 @@ def main(argv: list[str] | None = None) -> int:
     if not rows:
         raise SystemExit("no cell could be run (see the lines above)")
     wall = time.perf_counter() - t0
-    cols = ["policy", "scenario", "seed", *METRICS, "wall_time_s", *SOLVE_METRICS]
+    cols = ["policy", "scenario", "seed", *METRICS, "wall_time_s", *SOLVE_METRICS, *FILTER_METRICS]
     with open(args.out / "episodes.csv", "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()

@@ -9,6 +9,7 @@ reward terms.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -22,6 +23,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 import usv_gym
 from agents.envs.build import make_eval_venv
+from agents.envs.filtered import FILTER_METRICS, FilteredVecEnv
 from agents.format import META_FILE, read_meta, resolve_agent_dir
 from agents.policies import load_agent, policy_factory
 from baselines import CONTROLLERS
@@ -31,6 +33,7 @@ from usv_gym.scenarios import Scenario, get_scenario
 __all__ = [
     "METRICS",
     "SOLVE_METRICS",
+    "FILTER_METRICS",
     "EpisodeRecord",
     "episode_metrics",
     "PolicySpec",
@@ -38,6 +41,7 @@ __all__ = [
     "custom_policy",
     "baseline_policy",
     "trained_policy",
+    "filtered_policy",
     "evaluate",
     "make_eval_venv",
     "bind_policy",
@@ -120,13 +124,15 @@ class PolicySpec:
     """A named policy: ``kind`` ``"baseline"`` (``controller``: ``"mbc"`` or ``"annc"``),
     ``"trained"`` (``path``: an agent directory of ``agents.training.train``) or ``"custom"`` (``factory``:
     ``"package.module:factory"``, a factory ``venv -> policy``, or a policy object; see
-    :mod:`agents.envs.custom`).  An import string keeps the spec picklable for Ray."""
+    :mod:`agents.envs.custom`).  An import string keeps the spec picklable for Ray.  ``filtered``:
+    its actions pass through the honest predictive safety filter (:func:`filtered_policy`)."""
 
     name: str
     kind: str
     controller: str | None = None
     path: str | None = None
     factory: Any = None
+    filtered: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -181,6 +187,15 @@ def trained_policy(path: str | Path) -> PolicySpec:
     )
 
 
+def filtered_policy(policy: Any) -> PolicySpec:
+    """``policy`` (anything :func:`as_policy_spec` takes) with its actions passed through the honest
+    predictive safety filter (:class:`agents.envs.filtered.FilteredVecEnv`), named ``"<name> + filter"``."""
+    spec = as_policy_spec(policy)
+    if spec.filtered:
+        return spec
+    return dataclasses.replace(spec, name=f"{spec.name} + filter", filtered=True)
+
+
 def bind_policy(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
     """The env the policy of ``spec`` steps (``venv`` wrapped as the policy needs) and its
     ``predict(obs, episode_start) -> actions``, deterministic."""
@@ -217,6 +232,9 @@ def bind_policy(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
         return np.stack(out)
 
     return env, predict
+
+
+_NO_FILTER = {k: math.nan for k in FILTER_METRICS}
 
 
 def _solve_times(ctrl: Any) -> dict[str, float]:
@@ -267,8 +285,9 @@ def run_episodes(
     Returns
     -------
     tuple
-        The wall time of the loop (s) and the bound ``predict`` (an MPC's solve times are on
-        its ``controller`` attribute).
+        The wall time of the loop (s) and the bound ``predict`` (an MPC's or the filter's solve
+        times are on its ``controller`` attribute; a filtered policy's per-episode filter metrics
+        on ``filtered_env.episodes``).
     """
     spec = as_policy_spec(policy)
     seeds = [int(s) for s in seeds]
@@ -277,7 +296,12 @@ def run_episodes(
                          f"seeds {seeds}")  # fmt: skip
     base = make_eval_venv(scenarios, max_steps=max_steps, render_mode=render_mode, wrap=wrap)
     base.seed(seeds[0])  # env i: seeds[0] + i at its first reset
+    if spec.filtered:  # below everything the policy adds, so the filter sees the bare env's actions
+        base = FilteredVecEnv(base)
     venv, predict = bind_policy(spec, base)
+    if spec.filtered:
+        predict.controller = base.filter  # the solve times are the filter's
+        predict.filtered_env = base
     n = len(seeds)
     finished = np.zeros(n, dtype=bool)
     start = np.ones(n, dtype=bool)
@@ -344,7 +368,7 @@ def evaluate(
     if short:
         warnings.warn(f"the episodes of {short} end before the steady window t > {t_steady:g} s: the steady-state "
                       "columns (rms_e1..rms_e3) are NaN; lower t_steady or raise max_steps", stacklevel=2)  # fmt: skip
-    if fused and spec.kind == "baseline" and spec.controller in FUSED:
+    if fused and spec.kind == "baseline" and spec.controller in FUSED and not spec.filtered:
         return _evaluate_fused(spec, scens, seeds, max_steps=max_steps, t_steady=t_steady, progress=progress)
     n = len(seeds)
     recs = [EpisodeRecord.empty() for _ in range(n)]
@@ -356,6 +380,8 @@ def evaluate(
         row.update(episode_metrics(rec, dt=scens[i].dt, t_steady=t_steady))
         row["wall_time_s"] = wall / n
         row.update(_solve_times(getattr(predict, "controller", None)))
+        fenv = getattr(predict, "filtered_env", None)
+        row.update(fenv.episodes[i][0] if fenv is not None and fenv.episodes[i] else _NO_FILTER)
         rows.append(row)
     return rows
 
@@ -411,5 +437,6 @@ def _evaluate_fused(
         row.update(episode_metrics(rec, dt=scens[i].dt, t_steady=t_steady))
         row["wall_time_s"] = wall / n
         row.update(_solve_times(None))
+        row.update(_NO_FILTER)
         rows.append(row)
     return rows

@@ -135,6 +135,7 @@ class SafetyFilter(NMPC):
             self.proposal = np.zeros((self._n, 2))
             self.correction = np.zeros((self._n, 2))
             self.intervened = np.zeros(self._n, dtype=bool)
+            self.solved = np.zeros(self._n, dtype=bool)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         super().reset(mask)
@@ -184,6 +185,7 @@ class SafetyFilter(NMPC):
             self.n_periods += int(solved.sum())
             self.n_interventions += int(self.intervened[solved].sum())
             self.filter_times.extend(self.solve_times[times:])
+        self.solved[:] = solved  # which vehicles started a period (were filtered) at this call
         tau = np.clip(self.proposal + self.correction, -self.cap, self.cap)
         self.tau[:] = tau  # what is applied (the observer's and the next rate term's input)
         action = np.clip(tau / self.scale, -1.0, 1.0).astype(np.float32)
@@ -196,12 +198,14 @@ class SafetyFilter(NMPC):
         """Of the last period's filtering: ``intervened`` (N,), ``delta_tau`` (N, 2) the correction
         over the actuator's cap, ``feasible`` (N,) whether the backup plan keeps the tightened band
         (else the least-violation plan is applied), ``fallback``, ``solve_time`` (s), ``status``,
-        ``proposal`` (N, 2) the last proposed force (N, N·m), and the NMPC's ``tau``, ``d_hat``."""
+        ``proposal`` (N, 2) the last proposed force (N, N·m), ``solved`` (N,) which vehicles started
+        a period (were filtered) at the last call, and the NMPC's ``tau``, ``d_hat``."""
         if self._n == 0:
             return {}
         d = super().diagnostics
         d.update(intervened=self.intervened.copy(), delta_tau=self.correction / self.cap,
-                 feasible=self.slack <= SLACK_TOL, proposal=self.proposal.copy())  # fmt: skip
+                 feasible=self.slack <= SLACK_TOL, proposal=self.proposal.copy(),
+                 solved=self.solved.copy())  # fmt: skip
         return d
 
     def intervention_rate(self) -> float:
