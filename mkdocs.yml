@@ -31,6 +31,7 @@ nav:
   - The paper's equations: paper-notes.md
   - The MPC and feasibility: mpc.md
   - Agents and training: agents.md
+  - Leaderboards: leaderboard.md
   - Performance: performance.md
   - Reliability and security: reliability.md
   - Architecture: ARCHITECTURE.md

@@ -2,6 +2,7 @@
 # both ship scales, 5 training seeds each, on the budgets of the main sweep (300 000 steps a run,
 # four envs, the same time limit, normalisation and shaping: ppo-*.yml and sac-*.yml differ only in
 # the learner).  Each family is evaluated only at the scale it was trained for.
+# Paper-scale families are evaluated on the paper leaderboard's tasks, lab ones on the lab suite.
 #   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --workers 1
 #   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --collect results/sweep-baselines
 # A run takes about 17-20 min of one core of the reference machine; the families are trained in
@@ -15,9 +16,7 @@ families:
     env: UnderactuatedUSV-ResidualMBC-v0
     config: sac-paper.yml
     timesteps: 300000
-    scenarios: &paper [paper, paper-limited, paper-saturated, paper-noisy, paper-mismatch, paper-2x, paper-4x,
-                       paper-figure-eight, paper-fast, paper-strong-current, paper-strong-waves, paper-6x,
-                       paper-high-noise, paper-damping-low, paper-damping-high, paper-initial-edge]
+    scenarios: &paper [paper, paper-noisy, paper-mismatch, paper-2x, paper-4x, paper-limited, paper-saturated]
   - name: sac-residual-mbc-lab
     kind: sb3
     algo: sac
