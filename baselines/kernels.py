@@ -465,30 +465,18 @@ def mbc_advance_pair(x, y, Tx, Ty, Mx, My, q, taux, tauy, hx, hy, substeps):
 # -- ANNC, §4 ---------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
-def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
-    """Control laws (55)-(57) with observers (51), (53); ``x = [β, ξ_3, ξ_4, Ŵ_1, Ŵ_2, Ŵ_3]``.
-
-    ``out`` (13,): ``τ_u, τ_r, β̇, z_22, z_23, d̂_wu, d̂_wv, d̂_wr, ∂h_1/∂β, ∂h_2/∂β, Ŵ_1ᵀS_1,
-    Ŵ_2ᵀS_2, Ŵ_3ᵀS_3``; ``tr`` and ``Qi`` are scratch.
-    """
-    z22, z23 = _z3(x[0], T, M, q[18], q[19], tr)
-    d_u = x[1] + q[12] * T[T_Z21]
-    d_v = x[2] + q[13] * z22
-    d_r = x[3] + q[14] * z23
-    nn1 = 0.0
-    for j in range(n1):
-        nn1 += x[4 + j] * T[N_TERMS + j]
-    nn2 = 0.0
-    nn3 = 0.0
-    for j in range(n2):
-        s2 = T[N_TERMS + n1 + j]
-        nn2 += x[4 + n1 + j] * s2
-        nn3 += x[4 + n1 + n2 + j] * s2
+@numba.njit(cache=True, inline="always")
+def _annc_core(x0, x1, x2, x3, nn1, nn2, nn3, T, M, q, out, tr, Qi):
+    """Control laws (55)-(57) with observers (51), (53) from ``β, ξ`` and the networks' outputs
+    ``Ŵ_iᵀS_i`` (``nn1, nn2, nn3``), into ``out`` as :func:`annc_laws`."""
+    z22, z23 = _z3(x0, T, M, q[18], q[19], tr)
+    d_u = x1 + q[12] * T[T_Z21]
+    d_v = x2 + q[13] * z22
+    d_r = x3 + q[14] * z23
     tau_u = M[M_M11] * (-q[3] * T[T_Z21] - T[T_PHI] + nn1 - q[15] * d_u + T[T_DALPHA] + T[T_CROSS])
     zb22 = -q[4] * z22 - T[T_PHI + 1] + nn2 + T[T_DALPHA + 1] - q[16] * d_v + T[T_CROSS + 1]
     zb31 = -q[5] * z23 - T[T_PHI + 2] + nn3 + T[T_DALPHA + 2] - q[17] * d_r + T[T_CROSS + 2]
-    _finish(out, tau_u, zb22, zb31, z22, z23, x[0], M, q[18], q[19], tr, Qi)
+    _finish(out, tau_u, zb22, zb31, z22, z23, x0, M, q[18], q[19], tr, Qi)
     out[5] = d_u
     out[6] = d_v
     out[7] = d_r
@@ -498,8 +486,31 @@ def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
 
 
 @numba.njit(cache=True)
+def annc_laws(x, T, M, q, n1, n2, out, tr, Qi):
+    """Control laws (55)-(57) with observers (51), (53); ``x = [β, ξ_u, ξ_v, ξ_r, Ŵ_1, Ŵ_2, Ŵ_3]``.
+
+    ``out`` (13,): ``τ_u, τ_r, β̇, z_22, z_23, d̂_wu, d̂_wv, d̂_wr, ∂h_1/∂β, ∂h_2/∂β, Ŵ_1ᵀS_1,
+    Ŵ_2ᵀS_2, Ŵ_3ᵀS_3``; ``tr`` and ``Qi`` are scratch.
+    """
+    nn1 = 0.0
+    for j in range(n1):
+        nn1 += x[4 + j] * T[N_TERMS + j]
+    nn2 = 0.0
+    nn3 = 0.0
+    for j in range(n2):
+        s2 = T[N_TERMS + n1 + j]
+        nn2 += x[4 + n1 + j] * s2
+        nn3 += x[4 + n1 + n2 + j] * s2
+    _annc_core(x[0], x[1], x[2], x[3], nn1, nn2, nn3, T, M, q, out, tr, Qi)
+
+
+@numba.njit(cache=True)
 def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw, tr, Qi):
-    """``ẋ`` of the ANNC state with the applied ``τ`` held: (57), (51), (53), (58)."""
+    """``ẋ`` of the ANNC state with the applied ``τ`` held: (57), (51), (53), (58).
+
+    The full form, node by node; the sampled-data step integrates the same dynamics through the
+    reduced state of :func:`annc_deriv_reduced` (the equality is tested).
+    """
     m11 = M[M_M11]
     annc_laws(x, T, M, q, n1, n2, lw, tr, Qi)
     beta_dot = lw[2]
@@ -522,6 +533,95 @@ def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw, tr, Qi):
         dx[4 + n1 + n2 + j] = -g3 * (sj * z23 + s3 * x[4 + n1 + n2 + j])
 
 
+#: The reduced ANNC state over a period: ``β, ξ_u, ξ_v, ξ_r``, then ``A_i, B_i`` of each network.
+ANNC_REDUCED = 10
+
+
+@numba.njit(cache=True)
+def annc_deriv_reduced(y, T, M, q, P, Q, tau_u, tau_r, dy, lw, tr, Qi):
+    """``ẏ`` of the reduced ANNC state over one period, with the sample terms frozen.
+
+    Over a period the features ``S_i`` are frozen, so the adaptation law (58),
+    ``Ŵ̇_i = -γ_i (S_i z_i + σ_i Ŵ_i)``, is linear in ``Ŵ_i`` with scalar coefficients common to
+    every node: from ``Ŵ_i(t_0) = w_i``, ``Ŵ_i(t) = A_i(t) w_i + B_i(t) S_i`` with
+    ``Ȧ_i = -γ_i σ_i A_i``, ``Ḃ_i = -γ_i (z_i + σ_i B_i)``, ``A_i(t_0) = 1``, ``B_i(t_0) = 0``, and
+    the laws read ``Ŵ_iᵀS_i = A_i P_i + B_i Q_i`` (``P_i = w_iᵀS_i``, ``Q_i = S_iᵀS_i``).  RK4 is
+    linear, so RK4 on ``y = [β, ξ_u, ξ_v, ξ_r, A_1, B_1, A_2, B_2, A_3, B_3]`` gives the numbers of
+    RK4 on the full state (:func:`annc_deriv`) to rounding, at a cost independent of the number of
+    nodes.  ``P`` and ``Q`` are (3,).
+    """
+    m11 = M[M_M11]
+    nn1 = y[4] * P[0] + y[5] * Q[0]
+    nn2 = y[6] * P[1] + y[7] * Q[1]
+    nn3 = y[8] * P[2] + y[9] * Q[2]
+    _annc_core(y[0], y[1], y[2], y[3], nn1, nn2, nn3, T, M, q, lw, tr, Qi)
+    z21 = T[T_Z21]
+    z22 = lw[3]
+    z23 = lw[4]
+    q_v, q_r = _q_times(M, lw, tau_r)
+    kd3, kd41, kd42, kwu, kwv, kwr = q[12], q[13], q[14], q[15], q[16], q[17]
+    dy[0] = lw[2]
+    dy[1] = kwu * z21 - kd3 * (T[T_PHI] - nn1 + tau_u / m11 - T[T_DALPHA]) - kd3 * kwu * lw[5]
+    dy[2] = kwv * z22 - kd41 * (T[T_PHI + 1] - T[T_DALPHA + 1] + kwv * lw[6]) - kd41 * (-nn2 + q_v)
+    dy[3] = kwr * z23 - kd42 * (T[T_PHI + 2] - T[T_DALPHA + 2] + kwr * lw[7]) - kd42 * (-nn3 + q_r)
+    g1, g2, g3, s1, s2, s3 = q[6], q[7], q[8], q[9], q[10], q[11]
+    dy[4] = -g1 * s1 * y[4]
+    dy[5] = -g1 * (z21 + s1 * y[5])
+    dy[6] = -g2 * s2 * y[6]
+    dy[7] = -g2 * (z22 + s2 * y[7])
+    dy[8] = -g3 * s3 * y[8]
+    dy[9] = -g3 * (z23 + s3 * y[9])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def annc_advance(x, T, M, q, n1, n2, tau_u, tau_r, h, substeps, y, k1, k2, k3, k4, ys, P, Q, lw, tr, Qi):
+    """The ANNC state ``x`` advanced in place over a period ``h`` (``substeps`` RK4 steps, the
+    sample terms ``T`` and the applied ``τ`` held), through the reduced state of
+    :func:`annc_deriv_reduced`; the rest are scratch (``y``, ``k1``-``k4``, ``ys``:
+    ``ANNC_REDUCED`` each; ``P``, ``Q``: 3; ``lw``, ``tr``, ``Qi`` as for :func:`annc_laws`)."""
+    p1 = 0.0
+    q1 = 0.0
+    for j in range(n1):
+        sj = T[N_TERMS + j]
+        p1 += x[4 + j] * sj
+        q1 += sj * sj
+    p2 = 0.0
+    p3 = 0.0
+    q2 = 0.0
+    for j in range(n2):
+        sj = T[N_TERMS + n1 + j]
+        p2 += x[4 + n1 + j] * sj
+        p3 += x[4 + n1 + n2 + j] * sj
+        q2 += sj * sj
+    P[0], P[1], P[2] = p1, p2, p3
+    Q[0], Q[1], Q[2] = q1, q2, q2  # S_2 = S_3 on Z_2 = [v, r]
+    for j in range(4):
+        y[j] = x[j]
+    y[4], y[5], y[6], y[7], y[8], y[9] = 1.0, 0.0, 1.0, 0.0, 1.0, 0.0
+    dt = h / substeps
+    for _ in range(substeps):
+        annc_deriv_reduced(y, T, M, q, P, Q, tau_u, tau_r, k1, lw, tr, Qi)
+        for j in range(ANNC_REDUCED):
+            ys[j] = y[j] + 0.5 * dt * k1[j]
+        annc_deriv_reduced(ys, T, M, q, P, Q, tau_u, tau_r, k2, lw, tr, Qi)
+        for j in range(ANNC_REDUCED):
+            ys[j] = y[j] + 0.5 * dt * k2[j]
+        annc_deriv_reduced(ys, T, M, q, P, Q, tau_u, tau_r, k3, lw, tr, Qi)
+        for j in range(ANNC_REDUCED):
+            ys[j] = y[j] + dt * k3[j]
+        annc_deriv_reduced(ys, T, M, q, P, Q, tau_u, tau_r, k4, lw, tr, Qi)
+        for j in range(ANNC_REDUCED):
+            y[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    for j in range(4):
+        x[j] = y[j]
+    for j in range(n1):
+        x[4 + j] = y[4] * x[4 + j] + y[5] * T[N_TERMS + j]
+    for j in range(n2):
+        sj = T[N_TERMS + n1 + j]
+        x[4 + n1 + j] = y[6] * x[4 + n1 + j] + y[7] * sj
+        x[4 + n1 + n2 + j] = y[8] * x[4 + n1 + n2 + j] + y[9] * sj
+
+
 @numba.njit(cache=True, inline="always")
 def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
     for j in range(n1):
@@ -534,14 +634,6 @@ def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
 
 
 # -- the sampled-data step, both controllers ------------------------------------------------------
-
-
-@numba.njit(cache=True)
-def _deriv(kind, x, T, M, q, n1, n2, tu, tr, dx, lw, sc, Qi):
-    if kind == 0:
-        mbc_deriv(x, T, M, q, tu, tr, dx, lw, sc, Qi)
-    else:
-        annc_deriv(x, T, M, q, n1, n2, tu, tr, dx, lw, sc, Qi)
 
 
 # error_model="numpy", as for the MBC advance: every divisor of the sample is positive for
@@ -566,7 +658,8 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
 
     For each vehicle: re-initialise the state on a start; otherwise advance it from the last
     sample to ``t`` with the frozen sample terms and the applied force held (``substeps`` RK4
-    steps); restart it if it is no longer finite (``O_STATE_NON_FINITE``); form the new sample
+    steps; ANNC's through the reduced state of :func:`annc_deriv_reduced`); restart it if it is
+    no longer finite (``O_STATE_NON_FINITE``); form the new sample
     terms from the measurement; compute ``τ`` (set to 0 and flagged ``O_TAU_NON_FINITE`` if not
     finite) and the normalised action ``clip(τ / scale, -1, 1)`` as float32 (``O_CLIPPED``: it was
     clipped).
@@ -583,19 +676,24 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
     for i in range(n):
         restart[i] = start[i] or t[i] <= 0.0
     # Every scratch array carved from one allocation (the single env pays for each one per step).
-    buf = np.empty(5 * nx + 13 + 7 + 4 + 9 + 18 + 16)
-    k1 = buf[0:nx]
-    k2 = buf[nx : 2 * nx]
-    k3 = buf[2 * nx : 3 * nx]
-    k4 = buf[3 * nx : 4 * nx]
-    xs = buf[4 * nx : 5 * nx]
-    o = 5 * nx
+    buf = np.empty(13 + 7 + 4 + 9 + 18 + 16 + 6 * ANNC_REDUCED + 6)
+    o = 0
     lw = buf[o : o + 13]
     sc = buf[o + 13 : o + 20]
     Qi = buf[o + 20 : o + 24].reshape((2, 2))
     ref = buf[o + 24 : o + 33]
     bv = buf[o + 33 : o + 51].reshape((6, 3))
     vcs = buf[o + 51 : o + 67]
+    a = o + 67  # ANNC's reduced period state and its RK4 stages
+    R = ANNC_REDUCED
+    y = buf[a : a + R]
+    ak1 = buf[a + R : a + 2 * R]
+    ak2 = buf[a + 2 * R : a + 3 * R]
+    ak3 = buf[a + 3 * R : a + 4 * R]
+    ak4 = buf[a + 4 * R : a + 5 * R]
+    ays = buf[a + 5 * R : a + 6 * R]
+    P = buf[a + 6 * R : a + 6 * R + 3]
+    Q = buf[a + 6 * R + 3 : a + 6 * R + 6]
     if kind == 0:
         # MBC: first every state over its last period (vehicles in pairs, so two independent
         # chains overlap; each state only reads its own frozen sample, which the pass below
@@ -647,22 +745,8 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
         elif kind == 0:
             pass  # advanced above
         elif h > 0.0:
-            dt = h / substeps
-            tu = tau[i, 0]
-            tr = tau[i, 1]
-            for _ in range(substeps):
-                _deriv(kind, x, Ti, Mi, q, n1, n2, tu, tr, k1, lw, sc, Qi)
-                for j in range(nx):
-                    xs[j] = x[j] + 0.5 * dt * k1[j]
-                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k2, lw, sc, Qi)
-                for j in range(nx):
-                    xs[j] = x[j] + 0.5 * dt * k2[j]
-                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k3, lw, sc, Qi)
-                for j in range(nx):
-                    xs[j] = x[j] + dt * k3[j]
-                _deriv(kind, xs, Ti, Mi, q, n1, n2, tu, tr, k4, lw, sc, Qi)
-                for j in range(nx):
-                    x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            annc_advance(x, Ti, Mi, q, n1, n2, tau[i, 0], tau[i, 1], h, substeps, y, ak1, ak2, ak3, ak4, ays, P, Q,
+                         lw, sc, Qi)  # fmt: skip
         bad = False
         for j in range(nx):
             if not math.isfinite(x[j]):
