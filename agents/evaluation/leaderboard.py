@@ -214,9 +214,14 @@ def _controller_families(results: Path) -> dict[str, Family]:
             continue
         for line in path.read_text().splitlines():
             cell = json.loads(line)
-            if "policy" not in cell or cell["policy"] not in CONTROLLER_ROWS:
+            if "policy" not in cell:
                 continue
-            label, priv = CONTROLLER_ROWS[cell["policy"]]
+            if cell["policy"] in CONTROLLER_ROWS:
+                label, priv = CONTROLLER_ROWS[cell["policy"]]
+            elif cell["policy"].endswith(" + filter"):  # a shipped agent through the filter: one seed, a row of its own
+                label, priv = f"{cell['policy'].removesuffix(' + filter')} (shipped) + safety filter", False
+            else:
+                continue
             fam = fams.setdefault(cell["policy"], Family(cell["policy"], label, None, privileged=priv))
             fam.episodes[cell["scenario"]] = [_episode(r, 0) for r in cell["rows"]]
     return fams
@@ -338,7 +343,8 @@ def build(board: Board, families: Mapping[str, Family]) -> list[Row]:
             candidates,
         )
 
-    for name in CONTROLLER_ROWS:
+    shipped = sorted(n for n, f in families.items() if f.scale is None and n not in CONTROLLER_ROWS)
+    for name in [*CONTROLLER_ROWS, *shipped]:
         fam = families.get(name)
         if fam is not None and any(t in fam.episodes for t in board.tasks):
             out.append(row(fam, [name]))
@@ -382,24 +388,48 @@ def _headline(board: Board, rows: Sequence[Row], verdict: Mapping[str, str]) -> 
             f"{len(held)} of the {len(feasible)} feasible tasks ({', '.join(held) or 'none'})."
         )
     if scaled is not None and learned:
-        wins = []
+        wins, tried = [], 0
         for t in board.tasks:
             if t not in scaled.cells or verdict.get(t) == "infeasible":  # no policy can hold those
                 continue
+            tried += 1
             ref = scaled.cells[t]["iqm_cost"]
-            better = [r.label for r in learned if t in r.cells and r.cells[t]["ci_cost"][1] < ref]
+            better = [r for r in learned if t in r.cells and r.cells[t]["ci_cost"][1] < ref]
             if better:
-                wins.append(f"{t} ({', '.join(better)})")
+                best = min(better, key=lambda r: r.cells[t]["iqm_cost"])
+                wins.append(f"{t} ({best.label} {best.cells[t]['iqm_cost']:.0f} against {ref:.0f})")
         if wins:
             lines.append(
-                "Learned classes that beat the scaled controller (their whole 95 % interval below its cost) on a "
-                "task not certified infeasible: " + "; ".join(wins) + "."
+                f"A learned class beats the scaled controller (its whole 95 % interval below the scaled "
+                f"controller's cost) on {len(wins)} of the {tried} tasks not certified infeasible: "
+                + "; ".join(wins)
+                + " (the best such class named)."
             )
         else:
             lines.append(
                 "No learned class beats the scaled controller (MBC x 0.8) with confidence on a task not "
                 "certified infeasible."
             )
+    mpc_held = [t for t in board.tasks if mpc is not None and t in mpc.cells and mpc.cells[t]["violation_rate"] == 0]
+    for r in rows:
+        if not r.family.endswith(" + filter"):
+            continue
+        tasks = [t for t in mpc_held if t in r.cells]
+        if not tasks:
+            continue
+        held = [t for t in tasks if r.cells[t]["violation_rate"] <= 0.05]
+        share = [r.cells[t]["intervention_rate"] for t in tasks if not math.isnan(r.cells[t]["intervention_rate"])]
+        lines.append(
+            f"Through the safety filter, {r.family.removesuffix(' + filter')} keeps the violation rate at or below "
+            f"0.05 on {len(held)} of the {len(tasks)} tasks evaluated where the honest MPC holds every episode"
+            + (f" ({', '.join(held)})" if held else "")
+            + (
+                f", changing {100 * min(share):.1f}-{100 * max(share):.1f} % of the MPC periods' inputs"
+                if share
+                else ""
+            )
+            + "."
+        )
     if learned:
         safe = [
             f"{t} ({', '.join(r.label for r in learned if t in r.cells and r.cells[t]['violation_rate'] <= 0.05)})"

@@ -109,6 +109,34 @@ def test_a_family_without_a_complete_selection_grid_is_not_ranked(tmp_path, monk
     assert lb.build(BOARD, fams) == []
 
 
+def test_filtered_rows_sit_beside_their_unfiltered_ones(tmp_path, monkeypatch):
+    """Benchmark cells of MBC, MBC through the filter and a shipped agent through the filter: the
+    filtered rows carry the intervention rate (the mean over episodes), the agent gets a row of its
+    own, and the headline says on how many of the tasks the honest MPC holds the filter holds."""
+    run = tmp_path / "lb-run"
+    run.mkdir()
+
+    def rows(cost, share=None):
+        return [{"seed": 10**9 + j, "episode_cost": cost, "violated": cost > 0, "steps": 4000, "wall_time_s": 8.0,
+                 **({} if share is None else {"intervention_rate": share[j]})} for j in range(4)]  # fmt: skip
+
+    cells = [("MBC", rows(300.0)), ("MBC + filter", rows(0.0, [0.01, 0.02, 0.03, 0.02])),
+             ("NMPC-RT", rows(0.0)), ("student + filter", rows(12.0, [0.1] * 4))]  # fmt: skip
+    (run / "cells.jsonl").write_text(
+        "\n".join(json.dumps({"policy": p, "scenario": "task-a", "rows": r}) for p, r in cells) + "\n"
+    )
+    monkeypatch.setattr(lb, "CONTROLLER_RUNS", ("lb-run",))
+    monkeypatch.setattr(lb, "SWEEPS", ())
+    built = lb.build(BOARD, lb.load_episodes(tmp_path))
+    assert [r.label for r in built] == ["MBC", "MBC + safety filter", "NMPC, real-time (honest)",
+                                        "student (shipped) + safety filter"]  # fmt: skip
+    assert built[1].cells["task-a"]["intervention_rate"] == pytest.approx(0.02)
+    assert np.isnan(built[0].cells["task-a"]["intervention_rate"])
+    text = " ".join(lb._headline(BOARD, built, {"task-a": "feasible"}))
+    assert "Through the safety filter, MBC keeps the violation rate at or below 0.05 on 1 of the 1 tasks" in text
+    assert "student keeps the violation rate at or below 0.05 on 0 of the 1 tasks" in text
+
+
 def test_headline_says_when_no_learned_class_beats_the_scaled_controller():
     scaled = lb.Row(
         "MBC x 0.8",
@@ -133,7 +161,10 @@ def test_headline_says_when_no_learned_class_beats_the_scaled_controller():
     text = " ".join(lb._headline(BOARD, [scaled, learned], {"task-a": "feasible"}))
     assert "No learned class beats the scaled controller" in text  # its interval reaches above 10
     learned.cells["task-a"]["ci_cost"] = [2.0, 8.0]
-    assert "task-a (SAC from scratch)" in " ".join(lb._headline(BOARD, [scaled, learned], {"task-a": "feasible"}))
+    text = " ".join(lb._headline(BOARD, [scaled, learned], {"task-a": "feasible"}))
+    assert "on 1 of the 1 tasks" in text and "task-a (SAC from scratch 5 against 10)" in text
+    # a task certified infeasible is not a win, whatever the cells say
+    assert "No learned class beats" in " ".join(lb._headline(BOARD, [scaled, learned], {"task-a": "infeasible"}))
 
 
 def test_committed_pages_match_the_committed_results():
