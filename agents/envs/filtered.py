@@ -94,8 +94,8 @@ class FilteredVecEnv(VecEnvWrapper):
             p = int(self._periods[i])
             self.episodes[i].append({
                 "filter_periods": p,
-                "intervention_rate": self._interventions[i] / p if p else float("nan"),
-                "mean_abs_dtau": self._dtau[i] / p if p else float("nan"),
+                "intervention_rate": float(self._interventions[i] / p) if p else float("nan"),
+                "mean_abs_dtau": float(self._dtau[i] / p) if p else float("nan"),
             })  # fmt: skip
             self._periods[i] = self._interventions[i] = 0
             self._dtau[i] = 0.0
