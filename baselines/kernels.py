@@ -537,7 +537,7 @@ def annc_deriv(x, T, M, q, n1, n2, tau_u, tau_r, dx, lw, tr, Qi):
 ANNC_REDUCED = 10
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def annc_deriv_reduced(y, T, M, q, P, Q, tau_u, tau_r, dy, lw, tr, Qi):
     """``ẏ`` of the reduced ANNC state over one period, with the sample terms frozen.
 
@@ -548,7 +548,8 @@ def annc_deriv_reduced(y, T, M, q, P, Q, tau_u, tau_r, dy, lw, tr, Qi):
     the laws read ``Ŵ_iᵀS_i = A_i P_i + B_i Q_i`` (``P_i = w_iᵀS_i``, ``Q_i = S_iᵀS_i``).  RK4 is
     linear, so RK4 on ``y = [β, ξ_u, ξ_v, ξ_r, A_1, B_1, A_2, B_2, A_3, B_3]`` gives the numbers of
     RK4 on the full state (:func:`annc_deriv`) to rounding, at a cost independent of the number of
-    nodes.  ``P`` and ``Q`` are (3,).
+    nodes.  ``P`` and ``Q`` are (3,).  :func:`annc_advance` integrates the same rates in registers
+    (``_annc_stage``, tested equal to this form).
     """
     m11 = M[M_M11]
     nn1 = y[4] * P[0] + y[5] * Q[0]
@@ -573,12 +574,77 @@ def annc_deriv_reduced(y, T, M, q, P, Q, tau_u, tau_r, dy, lw, tr, Qi):
     dy[9] = -g3 * (z23 + s3 * y[9])
 
 
+@numba.njit(cache=True, inline="always")
+def _annc_period_factors(T, M, q, tau_u, tau_r):
+    """The factors of :func:`annc_deriv_reduced` that the frozen sample ``T`` and the held ``τ``
+    fix for the whole period (formed once instead of at every stage)."""
+    m11, m22, m23, mb33 = M[M_M11], M[M_M22], M[M_M23], M[M_MB33]
+    eps1, eps2 = q[18], q[19]
+    return (eps1 * eps2, m22, m23, eps1 / (2.0 * m22), eps1 / (2.0 * m23), T[T_V] - T[T_ALPHA + 1],
+            T[T_R] - T[T_ALPHA + 2], T[T_Z21], T[T_PHI] + tau_u / m11 - T[T_DALPHA],
+            -m23 / mb33 * tau_r, m22 / mb33 * tau_r,
+            T[T_PHI + 1], T[T_DALPHA + 1], T[T_CROSS + 1], T[T_PHI + 2], T[T_DALPHA + 2], T[T_CROSS + 2])  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _annc_stage(y, q, k, p1, p2, p3, q1, q2):
+    """:func:`annc_deriv_reduced` in registers: ``ẏ`` of the reduced state ``y`` (a 10-tuple),
+    with the period's factors ``k`` (:func:`_annc_period_factors`) and ``P_i``, ``Q_i``."""
+    e12, m22, m23, ch1, ch2, va, ra, z21, ku, tv, tr = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], \
+        k[10]  # fmt: skip
+    phv, dav, crv, phr, dar, crr = k[11], k[12], k[13], k[14], k[15], k[16]
+    beta = y[0]
+    # Transverse functions (30)-(31) at β, as transverse1.
+    h0 = q[19] * math.atan(beta)
+    sn = math.sin(h0)
+    cs = math.cos(h0)
+    bb = 1.0 + beta * beta
+    g = e12 / bb
+    z22 = va - ch1 * (h0 + sn * cs)
+    z23 = ra - ch2 * (h0 - sn * cs)
+    dh1 = g * cs * cs / m22
+    dh2 = g * sn * sn / m23
+    # The networks' outputs and the laws (55)-(57) with observers (51), (53), as _annc_core.
+    nn1 = y[4] * p1 + y[5] * q1
+    nn2 = y[6] * p2 + y[7] * q2
+    nn3 = y[8] * p3 + y[9] * q2
+    d_u = y[1] + q[12] * z21
+    d_v = y[2] + q[13] * z22
+    d_r = y[3] + q[14] * z23
+    zb22 = -q[4] * z22 - phv + nn2 + dav - q[16] * d_v + crv
+    zb31 = -q[5] * z23 - phr + nn3 + dar - q[17] * d_r + crr
+    gq = bb / e12  # the β̇ row of Q⁻¹ (32)
+    beta_dot = (-m22 * gq) * zb22 + (-m23 * gq) * zb31
+    q_v = tv - dh1 * beta_dot
+    q_r = tr - dh2 * beta_dot
+    kd3, kd41, kd42, kwu, kwv, kwr = q[12], q[13], q[14], q[15], q[16], q[17]
+    return (
+        beta_dot,
+        kwu * z21 - kd3 * (ku - nn1) - kd3 * kwu * d_u,
+        kwv * z22 - kd41 * (phv - dav + kwv * d_v) - kd41 * (-nn2 + q_v),
+        kwr * z23 - kd42 * (phr - dar + kwr * d_r) - kd42 * (-nn3 + q_r),
+        -q[6] * q[9] * y[4],
+        -q[6] * (z21 + q[9] * y[5]),
+        -q[7] * q[10] * y[6],
+        -q[7] * (z22 + q[10] * y[7]),
+        -q[8] * q[11] * y[8],
+        -q[8] * (z23 + q[11] * y[9]),
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _axpy10(x, a, d):
+    return (x[0] + a * d[0], x[1] + a * d[1], x[2] + a * d[2], x[3] + a * d[3], x[4] + a * d[4],
+            x[5] + a * d[5], x[6] + a * d[6], x[7] + a * d[7], x[8] + a * d[8], x[9] + a * d[9])  # fmt: skip
+
+
 @numba.njit(cache=True, error_model="numpy")
-def annc_advance(x, T, M, q, n1, n2, tau_u, tau_r, h, substeps, y, k1, k2, k3, k4, ys, P, Q, lw, tr, Qi):
-    """The ANNC state ``x`` advanced in place over a period ``h`` (``substeps`` RK4 steps, the
-    sample terms ``T`` and the applied ``τ`` held), through the reduced state of
-    :func:`annc_deriv_reduced`; the rest are scratch (``y``, ``k1``-``k4``, ``ys``:
-    ``ANNC_REDUCED`` each; ``P``, ``Q``: 3; ``lw``, ``tr``, ``Qi`` as for :func:`annc_laws`)."""
+def annc_advance(x, T, M, q, n1, n2, tau_u, tau_r, h, substeps):
+    """The ANNC state ``x`` advanced in place over a period ``h``: ``substeps`` RK4 steps with
+    the sample terms ``T`` and the applied ``τ`` held, on the reduced state of
+    :func:`annc_deriv_reduced` (in registers, the period's constant factors formed once), then
+    the weights ``Ŵ_i = A_i w_i + B_i S_i`` once.  ``error_model="numpy"`` as for
+    :func:`mbc_advance` (the divisors are ``1 + β²``, ``ε_1 ε_2``, the masses)."""
     p1 = 0.0
     q1 = 0.0
     for j in range(n1):
@@ -587,33 +653,31 @@ def annc_advance(x, T, M, q, n1, n2, tau_u, tau_r, h, substeps, y, k1, k2, k3, k
         q1 += sj * sj
     p2 = 0.0
     p3 = 0.0
-    q2 = 0.0
+    q2 = 0.0  # S_2 = S_3 on Z_2 = [v, r]
     for j in range(n2):
         sj = T[N_TERMS + n1 + j]
         p2 += x[4 + n1 + j] * sj
         p3 += x[4 + n1 + n2 + j] * sj
         q2 += sj * sj
-    P[0], P[1], P[2] = p1, p2, p3
-    Q[0], Q[1], Q[2] = q1, q2, q2  # S_2 = S_3 on Z_2 = [v, r]
-    for j in range(4):
-        y[j] = x[j]
-    y[4], y[5], y[6], y[7], y[8], y[9] = 1.0, 0.0, 1.0, 0.0, 1.0, 0.0
+    k = _annc_period_factors(T, M, q, tau_u, tau_r)
+    y = (x[0], x[1], x[2], x[3], 1.0, 0.0, 1.0, 0.0, 1.0, 0.0)
     dt = h / substeps
     for _ in range(substeps):
-        annc_deriv_reduced(y, T, M, q, P, Q, tau_u, tau_r, k1, lw, tr, Qi)
-        for j in range(ANNC_REDUCED):
-            ys[j] = y[j] + 0.5 * dt * k1[j]
-        annc_deriv_reduced(ys, T, M, q, P, Q, tau_u, tau_r, k2, lw, tr, Qi)
-        for j in range(ANNC_REDUCED):
-            ys[j] = y[j] + 0.5 * dt * k2[j]
-        annc_deriv_reduced(ys, T, M, q, P, Q, tau_u, tau_r, k3, lw, tr, Qi)
-        for j in range(ANNC_REDUCED):
-            ys[j] = y[j] + dt * k3[j]
-        annc_deriv_reduced(ys, T, M, q, P, Q, tau_u, tau_r, k4, lw, tr, Qi)
-        for j in range(ANNC_REDUCED):
-            y[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    for j in range(4):
-        x[j] = y[j]
+        a = _annc_stage(y, q, k, p1, p2, p3, q1, q2)
+        b = _annc_stage(_axpy10(y, 0.5 * dt, a), q, k, p1, p2, p3, q1, q2)
+        c = _annc_stage(_axpy10(y, 0.5 * dt, b), q, k, p1, p2, p3, q1, q2)
+        d = _annc_stage(_axpy10(y, dt, c), q, k, p1, p2, p3, q1, q2)
+        y = (y[0] + dt / 6.0 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]),
+             y[1] + dt / 6.0 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]),
+             y[2] + dt / 6.0 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]),
+             y[3] + dt / 6.0 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3]),
+             y[4] + dt / 6.0 * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4]),
+             y[5] + dt / 6.0 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5]),
+             y[6] + dt / 6.0 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6]),
+             y[7] + dt / 6.0 * (a[7] + 2.0 * b[7] + 2.0 * c[7] + d[7]),
+             y[8] + dt / 6.0 * (a[8] + 2.0 * b[8] + 2.0 * c[8] + d[8]),
+             y[9] + dt / 6.0 * (a[9] + 2.0 * b[9] + 2.0 * c[9] + d[9]))  # fmt: skip
+    x[0], x[1], x[2], x[3] = y[0], y[1], y[2], y[3]
     for j in range(n1):
         x[4 + j] = y[4] * x[4 + j] + y[5] * T[N_TERMS + j]
     for j in range(n2):
@@ -676,24 +740,13 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
     for i in range(n):
         restart[i] = start[i] or t[i] <= 0.0
     # Every scratch array carved from one allocation (the single env pays for each one per step).
-    buf = np.empty(13 + 7 + 4 + 9 + 18 + 16 + 6 * ANNC_REDUCED + 6)
-    o = 0
-    lw = buf[o : o + 13]
-    sc = buf[o + 13 : o + 20]
-    Qi = buf[o + 20 : o + 24].reshape((2, 2))
-    ref = buf[o + 24 : o + 33]
-    bv = buf[o + 33 : o + 51].reshape((6, 3))
-    vcs = buf[o + 51 : o + 67]
-    a = o + 67  # ANNC's reduced period state and its RK4 stages
-    R = ANNC_REDUCED
-    y = buf[a : a + R]
-    ak1 = buf[a + R : a + 2 * R]
-    ak2 = buf[a + 2 * R : a + 3 * R]
-    ak3 = buf[a + 3 * R : a + 4 * R]
-    ak4 = buf[a + 4 * R : a + 5 * R]
-    ays = buf[a + 5 * R : a + 6 * R]
-    P = buf[a + 6 * R : a + 6 * R + 3]
-    Q = buf[a + 6 * R + 3 : a + 6 * R + 6]
+    buf = np.empty(13 + 7 + 4 + 9 + 18 + 16)
+    lw = buf[0:13]
+    sc = buf[13:20]
+    Qi = buf[20:24].reshape((2, 2))
+    ref = buf[24:33]
+    bv = buf[33:51].reshape((6, 3))
+    vcs = buf[51:67]
     if kind == 0:
         # MBC: first every state over its last period (vehicles in pairs, so two independent
         # chains overlap; each state only reads its own frozen sample, which the pass below
@@ -745,8 +798,7 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
         elif kind == 0:
             pass  # advanced above
         elif h > 0.0:
-            annc_advance(x, Ti, Mi, q, n1, n2, tau[i, 0], tau[i, 1], h, substeps, y, ak1, ak2, ak3, ak4, ays, P, Q,
-                         lw, sc, Qi)  # fmt: skip
+            annc_advance(x, Ti, Mi, q, n1, n2, tau[i, 0], tau[i, 1], h, substeps)
         bad = False
         for j in range(nx):
             if not math.isfinite(x[j]):

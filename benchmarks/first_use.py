@@ -117,7 +117,7 @@ def report(rounds: dict[str, list[dict]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.first_use", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeats", type=int, default=1, help="rounds (each compiles everything, about 2 min of CPU)")
+    ap.add_argument("--repeats", type=int, default=1, help="rounds (each compiles everything twice: 2-3 min of CPU)")
     ap.add_argument("--compare", type=Path, default=None, help="another checkout to run side by side")
     ap.add_argument("--json", type=Path, default=None, help="write every figure here")
     args = ap.parse_args(argv)

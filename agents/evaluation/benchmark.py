@@ -650,7 +650,9 @@ def main(argv: list[str] | None = None) -> int:
         w.writerows(rows)
     (args.out / "episodes.json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
     summary = summarise(rows)
-    bases = {s.name: _base_name(s) for s in specs if s.kind == "trained" and s.controller}
+    # a filtered residual is held to its filtered base (where that ran too)
+    bases = {s.name: _base_name(s) + (" + filter" if s.filtered else "") for s in specs
+             if s.kind == "trained" and s.controller}  # fmt: skip
     targets = target_check(summary, bases)
     meta = {"horizon": "scenario's" if args.max_steps is None else f"{args.max_steps} steps", "t_steady": args.t_steady,
             "seeds": seeds, "suite": args.suite, "policies": names,

@@ -16,7 +16,8 @@ families:
     env: UnderactuatedUSV-ResidualMBC-v0
     config: sac-paper.yml
     timesteps: 300000
-    scenarios: &paper [paper, paper-noisy, paper-mismatch, paper-2x, paper-4x, paper-limited, paper-saturated]
+    scenarios: &paper [paper, paper-noisy, paper-mismatch, paper-2x, paper-4x, paper-limited, paper-saturated,
+                       station-keeping]
   - name: sac-residual-mbc-lab
     kind: sb3
     algo: sac

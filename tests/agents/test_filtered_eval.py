@@ -56,6 +56,8 @@ def test_filter_metrics_per_episode():
         assert r["filter_periods"] > 0 and 0.0 <= r["intervention_rate"] <= 1.0 and r["mean_abs_dtau"] >= 0.0
         assert r["solve_median_s"] > 0  # the filter's solve times
     assert all(math.isnan(plain[0][k]) for k in FILTER_METRICS)  # an unfiltered row says it was not filtered
+    hold = 5  # the MPC period over the env's (0.1 s / 0.02 s on paper): each episode filters every 5th step
+    assert [r["filter_periods"] for r in rows] == [math.ceil(STEPS / hold)] * 2
 
 
 def test_episode_counts_restart_at_each_episode():

@@ -52,9 +52,6 @@ def test_reduced_advance_is_the_full_rk4(scenario):
     ctrl, samples = _samples(scenario, 60)
     n1, n2 = ctrl.c1.shape[0], ctrl.c2.shape[0]
     rng = np.random.default_rng(3)
-    R = BK.ANNC_REDUCED
-    y, k1, k2, k3, k4, ys = (np.empty(R) for _ in range(6))
-    P, Q, lw, sc, Qi = np.empty(3), np.empty(3), np.empty(13), np.empty(7), np.empty((2, 2))
     scale = ctrl.C[0, BK.C_SCALE : BK.C_SCALE + 2]
     checked = 0
     for x, T, M in samples[5::6]:
@@ -68,7 +65,7 @@ def test_reduced_advance_is_the_full_rk4(scenario):
             h = 0.1
             want = _full_rk4(x, T, M, ctrl.q, n1, n2, tu, tr, h, substeps)
             got = x.copy()
-            BK.annc_advance(got, T, M, ctrl.q, n1, n2, tu, tr, h, substeps, y, k1, k2, k3, k4, ys, P, Q, lw, sc, Qi)
+            BK.annc_advance(got, T, M, ctrl.q, n1, n2, tu, tr, h, substeps)
             if not np.isfinite(want).all():  # the full form overflows (ANNC is unstable on the lab ship)
                 assert not np.isfinite(got).all()  # and so does the reduced one
                 continue
@@ -76,3 +73,34 @@ def test_reduced_advance_is_the_full_rk4(scenario):
             assert not np.allclose(got, x)  # it advanced
             checked += 1
     assert checked >= (20 if scenario == "paper" else 6)  # every paper sample; the lab ship overflows often
+
+
+def test_reduced_rates_are_the_full_rates_projected():
+    """``annc_deriv_reduced`` at ``A_i = 1, B_i = 0`` gives the full ``annc_deriv``'s ``ẋ`` for
+    ``β, ξ`` and ``Ŵ_iᵀS_i``'s rate as ``Ṗ_i`` (``Ḃ_i Q_i + Ȧ_i P_i``); the stage in registers
+    used by the advance gives the same rates at any ``y``."""
+    ctrl, samples = _samples("paper", 30)
+    n1, n2 = ctrl.c1.shape[0], ctrl.c2.shape[0]
+    rng = np.random.default_rng(5)
+    lw, sc, Qi = np.empty(13), np.empty(7), np.empty((2, 2))
+    for x, T, M in samples[4::5]:
+        x = x.copy()
+        x[4:] += rng.normal(0.0, 0.05, x.shape[0] - 4)
+        tu, tr = 40.0 * rng.uniform(-1.0, 1.0, 2)
+        S1, S2 = T[BK.N_TERMS : BK.N_TERMS + n1], T[BK.N_TERMS + n1 : BK.N_TERMS + n1 + n2]
+        w1, w2, w3 = x[4 : 4 + n1], x[4 + n1 : 4 + n1 + n2], x[4 + n1 + n2 :]
+        P = np.array([w1 @ S1, w2 @ S2, w3 @ S2])
+        Q = np.array([S1 @ S1, S2 @ S2, S2 @ S2])
+        dx = np.empty_like(x)
+        BK.annc_deriv(x, T, M, ctrl.q, n1, n2, tu, tr, dx, lw, sc, Qi)
+        y = np.r_[x[:4], 1.0, 0.0, 1.0, 0.0, 1.0, 0.0]
+        dy = np.empty(BK.ANNC_REDUCED)
+        BK.annc_deriv_reduced(y, T, M, ctrl.q, P, Q, tu, tr, dy, lw, sc, Qi)
+        np.testing.assert_allclose(dy[:4], dx[:4], rtol=1e-12, atol=1e-12)
+        dP = [dx[4 : 4 + n1] @ S1, dx[4 + n1 : 4 + n1 + n2] @ S2, dx[4 + n1 + n2 :] @ S2]
+        np.testing.assert_allclose(dy[[4, 6, 8]] * P + dy[[5, 7, 9]] * Q, dP, rtol=1e-10, atol=1e-12)
+        y = y + rng.normal(0.0, 0.1, y.shape)  # any reduced state: the register stage agrees
+        BK.annc_deriv_reduced(y, T, M, ctrl.q, P, Q, tu, tr, dy, lw, sc, Qi)
+        k = BK._annc_period_factors(T, M, ctrl.q, tu, tr)
+        got = BK._annc_stage(tuple(y), ctrl.q, k, P[0], P[1], P[2], Q[0], Q[1])
+        np.testing.assert_allclose(np.array(got), dy, rtol=1e-12, atol=1e-12 * (1.0 + np.abs(dy).max()))
