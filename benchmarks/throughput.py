@@ -333,6 +333,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="a smoke run: tiny step counts, one repeat, N <= 16")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
+    ap.add_argument("--only", nargs="+", default=None, metavar="TEXT",
+                    help="only the cases whose name contains one of these (with the references they are "
+                    "measured against), e.g. --only fused")  # fmt: skip
     ap.add_argument(
         "--memory",
         type=int,
@@ -399,6 +402,10 @@ def main(argv: list[str] | None = None) -> int:
     if not quick:
         cases["paper reproduction MBC"] = (reproduction_time(MBC_ENTRY), "s (80 s episode)")
         cases["paper reproduction ANNC"] = (reproduction_time(ANNC_ENTRY), "s (80 s episode)")
+    if args.only:
+        keep = [n for n in cases if any(t in n for t in args.only)]
+        refs = {"Pendulum-v1 gym.make", *(f"limit kernel N={_n_of(n)}" for n in keep)}
+        cases = {n: c for n, c in cases.items() if n in keep or n in refs}
     # Rounds interleave every case, so a busy spell of the shared machine hits all of them alike;
     # each ratio is taken within a round, then summarised over rounds.
     for fn, _ in cases.values():
