@@ -22,15 +22,16 @@ $PY -m agents.evaluation.benchmark --out results/leaderboard/mpc --agents --epis
 # tasks where the honest real-time MPC holds every episode (where a filter on its model can), the
 # lab ship's first (where the MPC itself leaves the bounds the filter's solves are slow: about one
 # step per second on paper-noisy).
-HELD=(cybership-lab lab-strong-waves lab-high-noise lab-damping-low lab-damping-high paper paper-2x paper-4x
-      station-keeping)
+# station-keeping is left out: with MBC's proposals there the filter ran at about two steps per
+# second (an episode of 4000 steps in half an hour).
+HELD=(cybership-lab lab-strong-waves lab-high-noise lab-damping-low lab-damping-high paper paper-2x paper-4x)
 # shellcheck disable=SC2046
 $PY -m agents.evaluation.benchmark --out results/leaderboard/filter --agents --episodes 5 --resume \
   --baselines mbc annc --filter only $(args "${HELD[@]}")
 # The shipped distilled students (and the residual around the lab one) through the filter, each at
 # its own scale: one training seed each, so a row of their own, not a class's.
 LAB_HELD=(cybership-lab lab-strong-waves lab-high-noise lab-damping-low lab-damping-high)
-PAPER_HELD=(paper paper-2x paper-4x station-keeping)
+PAPER_HELD=(paper paper-2x paper-4x)
 # shellcheck disable=SC2046
 $PY -m agents.evaluation.benchmark --out results/leaderboard/filter --episodes 5 --resume --no-baselines --filter only \
   --agents agents/trained/dagger-rti-held-tight-deep-lab agents/trained/lagppo-residual-student-lab \
