@@ -590,14 +590,35 @@ def _annc_period_factors(T, M, q, tau_u, tau_r):
 def _annc_stage(y, q, k, p1, p2, p3, q1, q2):
     """:func:`annc_deriv_reduced` in registers: ``ẏ`` of the reduced state ``y`` (a 10-tuple),
     with the period's factors ``k`` (:func:`_annc_period_factors`) and ``P_i``, ``Q_i``."""
+    h0 = q[19] * math.atan(y[0])
+    return _annc_stage_rest(h0, math.sin(h0), math.cos(h0), y, q, k, p1, p2, p3, q1, q2)
+
+
+@numba.njit(cache=True, inline="always")
+def _annc_stage_pair(x, y, q, kx, ky, px, py):
+    """:func:`_annc_stage` of two vehicles' reduced states, the library calls ordered
+    ``atan, atan, sin/cos, sin/cos`` as :func:`_mbc_stage_pair` (``px``, ``py``: each one's
+    ``(P_1, P_2, P_3, Q_1, Q_2)``); each state sees exactly the operations of :func:`_annc_stage`."""
+    hx = q[19] * math.atan(x[0])
+    hy = q[19] * math.atan(y[0])
+    sx = math.sin(hx)
+    cx = math.cos(hx)
+    sy = math.sin(hy)
+    cy = math.cos(hy)
+    return (
+        _annc_stage_rest(hx, sx, cx, x, q, kx, px[0], px[1], px[2], px[3], px[4]),
+        _annc_stage_rest(hy, sy, cy, y, q, ky, py[0], py[1], py[2], py[3], py[4]),
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _annc_stage_rest(h0, sn, cs, y, q, k, p1, p2, p3, q1, q2):
+    """The rates of :func:`_annc_stage` given ``h̄_0 = ε_2 atan β`` and its sine and cosine."""
     e12, m22, m23, ch1, ch2, va, ra, z21, ku, tv, tr = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9], \
         k[10]  # fmt: skip
     phv, dav, crv, phr, dar, crr = k[11], k[12], k[13], k[14], k[15], k[16]
     beta = y[0]
-    # Transverse functions (30)-(31) at β, as transverse1.
-    h0 = q[19] * math.atan(beta)
-    sn = math.sin(h0)
-    cs = math.cos(h0)
+    # Transverse functions (30)-(31) at β, as transverse1 (h̄_0 and its sine and cosine given).
     bb = 1.0 + beta * beta
     g = e12 / bb
     z22 = va - ch1 * (h0 + sn * cs)
@@ -638,13 +659,10 @@ def _axpy10(x, a, d):
             x[5] + a * d[5], x[6] + a * d[6], x[7] + a * d[7], x[8] + a * d[8], x[9] + a * d[9])  # fmt: skip
 
 
-@numba.njit(cache=True, error_model="numpy")
-def annc_advance(x, T, M, q, n1, n2, tau_u, tau_r, h, substeps):
-    """The ANNC state ``x`` advanced in place over a period ``h``: ``substeps`` RK4 steps with
-    the sample terms ``T`` and the applied ``τ`` held, on the reduced state of
-    :func:`annc_deriv_reduced` (in registers, the period's constant factors formed once), then
-    the weights ``Ŵ_i = A_i w_i + B_i S_i`` once.  ``error_model="numpy"`` as for
-    :func:`mbc_advance` (the divisors are ``1 + β²``, ``ε_1 ε_2``, the masses)."""
+@numba.njit(cache=True, inline="always")
+def _annc_pq(x, T, n1, n2):
+    """``(P_1, P_2, P_3, Q_1, Q_2)``: the networks' outputs ``w_iᵀS_i`` at the period's start and
+    the features' squared norms (``S_2 = S_3`` on ``Z_2 = [v, r]``, so ``Q_3 = Q_2``)."""
     p1 = 0.0
     q1 = 0.0
     for j in range(n1):
@@ -653,30 +671,33 @@ def annc_advance(x, T, M, q, n1, n2, tau_u, tau_r, h, substeps):
         q1 += sj * sj
     p2 = 0.0
     p3 = 0.0
-    q2 = 0.0  # S_2 = S_3 on Z_2 = [v, r]
+    q2 = 0.0
     for j in range(n2):
         sj = T[N_TERMS + n1 + j]
         p2 += x[4 + n1 + j] * sj
         p3 += x[4 + n1 + n2 + j] * sj
         q2 += sj * sj
-    k = _annc_period_factors(T, M, q, tau_u, tau_r)
-    y = (x[0], x[1], x[2], x[3], 1.0, 0.0, 1.0, 0.0, 1.0, 0.0)
-    dt = h / substeps
-    for _ in range(substeps):
-        a = _annc_stage(y, q, k, p1, p2, p3, q1, q2)
-        b = _annc_stage(_axpy10(y, 0.5 * dt, a), q, k, p1, p2, p3, q1, q2)
-        c = _annc_stage(_axpy10(y, 0.5 * dt, b), q, k, p1, p2, p3, q1, q2)
-        d = _annc_stage(_axpy10(y, dt, c), q, k, p1, p2, p3, q1, q2)
-        y = (y[0] + dt / 6.0 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]),
-             y[1] + dt / 6.0 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]),
-             y[2] + dt / 6.0 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]),
-             y[3] + dt / 6.0 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3]),
-             y[4] + dt / 6.0 * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4]),
-             y[5] + dt / 6.0 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5]),
-             y[6] + dt / 6.0 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6]),
-             y[7] + dt / 6.0 * (a[7] + 2.0 * b[7] + 2.0 * c[7] + d[7]),
-             y[8] + dt / 6.0 * (a[8] + 2.0 * b[8] + 2.0 * c[8] + d[8]),
-             y[9] + dt / 6.0 * (a[9] + 2.0 * b[9] + 2.0 * c[9] + d[9]))  # fmt: skip
+    return (p1, p2, p3, q1, q2)
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_sum10(y, dt, a, b, c, d):
+    """``y + dt/6 (a + 2b + 2c + d)`` for 10-tuples."""
+    return (y[0] + dt / 6.0 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]),
+            y[1] + dt / 6.0 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]),
+            y[2] + dt / 6.0 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]),
+            y[3] + dt / 6.0 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3]),
+            y[4] + dt / 6.0 * (a[4] + 2.0 * b[4] + 2.0 * c[4] + d[4]),
+            y[5] + dt / 6.0 * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5]),
+            y[6] + dt / 6.0 * (a[6] + 2.0 * b[6] + 2.0 * c[6] + d[6]),
+            y[7] + dt / 6.0 * (a[7] + 2.0 * b[7] + 2.0 * c[7] + d[7]),
+            y[8] + dt / 6.0 * (a[8] + 2.0 * b[8] + 2.0 * c[8] + d[8]),
+            y[9] + dt / 6.0 * (a[9] + 2.0 * b[9] + 2.0 * c[9] + d[9]))  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _annc_finish(x, T, n1, n2, y):
+    """The period's end: ``β, ξ`` from the reduced state, each weight ``A_i w_i + B_i S_i``."""
     x[0], x[1], x[2], x[3] = y[0], y[1], y[2], y[3]
     for j in range(n1):
         x[4 + j] = y[4] * x[4 + j] + y[5] * T[N_TERMS + j]
@@ -684,6 +705,50 @@ def annc_advance(x, T, M, q, n1, n2, tau_u, tau_r, h, substeps):
         sj = T[N_TERMS + n1 + j]
         x[4 + n1 + j] = y[6] * x[4 + n1 + j] + y[7] * sj
         x[4 + n1 + n2 + j] = y[8] * x[4 + n1 + n2 + j] + y[9] * sj
+
+
+@numba.njit(cache=True, error_model="numpy")
+def annc_advance(x, T, M, q, n1, n2, tau_u, tau_r, h, substeps):
+    """The ANNC state ``x`` advanced in place over a period ``h``: ``substeps`` RK4 steps with
+    the sample terms ``T`` and the applied ``τ`` held, on the reduced state of
+    :func:`annc_deriv_reduced` (in registers, the period's constant factors formed once), then
+    the weights ``Ŵ_i = A_i w_i + B_i S_i`` once.  ``error_model="numpy"`` as for
+    :func:`mbc_advance` (the divisors are ``1 + β²``, ``ε_1 ε_2``, the masses)."""
+    p = _annc_pq(x, T, n1, n2)
+    k = _annc_period_factors(T, M, q, tau_u, tau_r)
+    y = (x[0], x[1], x[2], x[3], 1.0, 0.0, 1.0, 0.0, 1.0, 0.0)
+    dt = h / substeps
+    for _ in range(substeps):
+        a = _annc_stage(y, q, k, p[0], p[1], p[2], p[3], p[4])
+        b = _annc_stage(_axpy10(y, 0.5 * dt, a), q, k, p[0], p[1], p[2], p[3], p[4])
+        c = _annc_stage(_axpy10(y, 0.5 * dt, b), q, k, p[0], p[1], p[2], p[3], p[4])
+        d = _annc_stage(_axpy10(y, dt, c), q, k, p[0], p[1], p[2], p[3], p[4])
+        y = _rk4_sum10(y, dt, a, b, c, d)
+    _annc_finish(x, T, n1, n2, y)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def annc_advance_pair(x, z, Tx, Tz, Mx, Mz, q, n1, n2, taux, tauz, hx, hz, substeps):
+    """:func:`annc_advance` of two vehicles' states ``x`` and ``z`` at once, stage by stage, as
+    :func:`mbc_advance_pair` (two independent chains the processor overlaps); each state sees
+    exactly the operations of :func:`annc_advance`."""
+    px = _annc_pq(x, Tx, n1, n2)
+    pz = _annc_pq(z, Tz, n1, n2)
+    kx = _annc_period_factors(Tx, Mx, q, taux[0], taux[1])
+    kz = _annc_period_factors(Tz, Mz, q, tauz[0], tauz[1])
+    yx = (x[0], x[1], x[2], x[3], 1.0, 0.0, 1.0, 0.0, 1.0, 0.0)
+    yz = (z[0], z[1], z[2], z[3], 1.0, 0.0, 1.0, 0.0, 1.0, 0.0)
+    dx = hx / substeps
+    dz = hz / substeps
+    for _ in range(substeps):
+        ax, az = _annc_stage_pair(yx, yz, q, kx, kz, px, pz)
+        bx, bz = _annc_stage_pair(_axpy10(yx, 0.5 * dx, ax), _axpy10(yz, 0.5 * dz, az), q, kx, kz, px, pz)
+        cx, cz = _annc_stage_pair(_axpy10(yx, 0.5 * dx, bx), _axpy10(yz, 0.5 * dz, bz), q, kx, kz, px, pz)
+        ex, ez = _annc_stage_pair(_axpy10(yx, dx, cx), _axpy10(yz, dz, cz), q, kx, kz, px, pz)
+        yx = _rk4_sum10(yx, dx, ax, bx, cx, ex)
+        yz = _rk4_sum10(yz, dz, az, bz, cz, ez)
+    _annc_finish(x, Tx, n1, n2, yx)
+    _annc_finish(z, Tz, n1, n2, yz)
 
 
 @numba.njit(cache=True, inline="always")
@@ -747,58 +812,41 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
     ref = buf[24:33]
     bv = buf[33:51].reshape((6, 3))
     vcs = buf[51:67]
-    if kind == 0:
-        # MBC: first every state over its last period (vehicles in pairs, so two independent
-        # chains overlap; each state only reads its own frozen sample, which the pass below
-        # replaces afterwards, so the order changes no number).
+    # First every state over its last period (vehicles in pairs, so two independent chains
+    # overlap; each state only reads its own frozen sample, which the pass below replaces
+    # afterwards, so the order changes no number).
+    waiting = -1
+    for i in range(n):
+        h = t[i] - Z[i, Z_T_PREV]
+        if restart[i] or not h > 0.0:
+            continue
+        if waiting < 0:
+            waiting = i
+            continue
+        w = waiting
+        xw, xi = Z[w, z_x:z_terms], Z[i, z_x:z_terms]
+        Tw, Ti = Z[w, z_terms:z_end], Z[i, z_terms:z_end]
+        hw = t[w] - Z[w, Z_T_PREV]
+        if kind == 0:
+            mbc_advance_pair(xw, xi, Tw, Ti, C[w, C_M:C_M_END], C[i, C_M:C_M_END], q, tau[w], tau[i], hw, h, substeps)
+        else:
+            annc_advance_pair(xw, xi, Tw, Ti, C[w, C_M:C_M_END], C[i, C_M:C_M_END], q, n1, n2, tau[w], tau[i], hw, h,
+                              substeps)  # fmt: skip
         waiting = -1
-        for i in range(n):
-            h = t[i] - Z[i, Z_T_PREV]
-            if restart[i] or not h > 0.0:
-                continue
-            if waiting < 0:
-                waiting = i
-                continue
-            w = waiting
-            mbc_advance_pair(
-                Z[w, z_x:z_terms],
-                Z[i, z_x:z_terms],
-                Z[w, z_terms:z_end],
-                Z[i, z_terms:z_end],
-                C[w, C_M:C_M_END],
-                C[i, C_M:C_M_END],
-                q,
-                tau[w],
-                tau[i],
-                t[w] - Z[w, Z_T_PREV],
-                h,
-                substeps,
-            )
-            waiting = -1
-        if waiting >= 0:
-            w = waiting
-            mbc_advance(
-                Z[w, z_x:z_terms],
-                Z[w, z_terms:z_end],
-                C[w, C_M:C_M_END],
-                q,
-                tau[w, 0],
-                tau[w, 1],
-                t[w] - Z[w, Z_T_PREV],
-                substeps,
-            )
+    if waiting >= 0:
+        w = waiting
+        xw, Tw, hw = Z[w, z_x:z_terms], Z[w, z_terms:z_end], t[w] - Z[w, Z_T_PREV]
+        if kind == 0:
+            mbc_advance(xw, Tw, C[w, C_M:C_M_END], q, tau[w, 0], tau[w, 1], hw, substeps)
+        else:
+            annc_advance(xw, Tw, C[w, C_M:C_M_END], q, n1, n2, tau[w, 0], tau[w, 1], hw, substeps)
     for i in range(n):
         x = Z[i, z_x:z_terms]
         Ti = Z[i, z_terms:z_end]
         Mi = C[i, C_M:C_M_END]
-        h = t[i] - Z[i, Z_T_PREV]
         if restart[i]:
             for j in range(nx):
                 x[j] = x0[j]
-        elif kind == 0:
-            pass  # advanced above
-        elif h > 0.0:
-            annc_advance(x, Ti, Mi, q, n1, n2, tau[i, 0], tau[i, 1], h, substeps)
         bad = False
         for j in range(nx):
             if not math.isfinite(x[j]):

@@ -104,3 +104,20 @@ def test_reduced_rates_are_the_full_rates_projected():
         k = BK._annc_period_factors(T, M, ctrl.q, tu, tr)
         got = BK._annc_stage(tuple(y), ctrl.q, k, P[0], P[1], P[2], Q[0], Q[1])
         np.testing.assert_allclose(np.array(got), dy, rtol=1e-12, atol=1e-12 * (1.0 + np.abs(dy).max()))
+
+
+def test_two_vehicles_advanced_together_are_each_advanced_alone():
+    """``annc_advance_pair`` gives each vehicle exactly the numbers of ``annc_advance`` (the
+    pairing only interleaves two independent chains of operations)."""
+    ctrl, samples = _samples("paper", 24)
+    n1, n2 = ctrl.c1.shape[0], ctrl.c2.shape[0]
+    rng = np.random.default_rng(11)
+    (x, Tx, Mx), (z, Tz, Mz) = samples[7], samples[19]
+    x, z = x + np.r_[0.0, 0.0, 0.0, 0.0, rng.normal(0.0, 0.05, x.shape[0] - 4)], z.copy()
+    taux, tauz = np.array([120.0, -8.0]), np.array([-40.0, 3.0])
+    want_x, want_z = x.copy(), z.copy()
+    BK.annc_advance(want_x, Tx, Mx, ctrl.q, n1, n2, taux[0], taux[1], 0.1, 4)
+    BK.annc_advance(want_z, Tz, Mz, ctrl.q, n1, n2, tauz[0], tauz[1], 0.08, 4)
+    BK.annc_advance_pair(x, z, Tx, Tz, Mx, Mz, ctrl.q, n1, n2, taux, tauz, 0.1, 0.08, 4)
+    np.testing.assert_array_equal(x, want_x)
+    np.testing.assert_array_equal(z, want_z)
