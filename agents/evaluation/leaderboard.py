@@ -411,6 +411,7 @@ def _headline(board: Board, rows: Sequence[Row], verdict: Mapping[str, str]) -> 
                 "certified infeasible."
             )
     mpc_held = [t for t in board.tasks if mpc is not None and t in mpc.cells and mpc.cells[t]["violation_rate"] == 0]
+    parts = []
     for r in rows:
         if not r.family.endswith(" + filter"):
             continue
@@ -419,16 +420,15 @@ def _headline(board: Board, rows: Sequence[Row], verdict: Mapping[str, str]) -> 
             continue
         held = [t for t in tasks if r.cells[t]["violation_rate"] <= 0.05]
         share = [r.cells[t]["intervention_rate"] for t in tasks if not math.isnan(r.cells[t]["intervention_rate"])]
-        lines.append(
-            f"Through the safety filter, {r.family.removesuffix(' + filter')} keeps the violation rate at or below "
-            f"0.05 on {len(held)} of the {len(tasks)} tasks evaluated where the honest MPC holds every episode"
+        parts.append(
+            f"{r.family.removesuffix(' + filter')} on {len(held)} of {len(tasks)}"
             + (f" ({', '.join(held)})" if held else "")
-            + (
-                f", changing {100 * min(share):.1f}-{100 * max(share):.1f} % of the MPC periods' inputs"
-                if share
-                else ""
-            )
-            + "."
+            + (f", changing {100 * min(share):.1f}-{100 * max(share):.1f} % of the periods' inputs" if share else "")
+        )
+    if parts:
+        lines.append(
+            "Through the safety filter, the violation rate stays at or below 0.05, of the tasks where the honest "
+            "MPC holds every episode: " + "; ".join(parts) + "."
         )
     if learned:
         safe = [

@@ -133,8 +133,8 @@ def test_filtered_rows_sit_beside_their_unfiltered_ones(tmp_path, monkeypatch):
     assert built[1].cells["task-a"]["intervention_rate"] == pytest.approx(0.02)
     assert np.isnan(built[0].cells["task-a"]["intervention_rate"])
     text = " ".join(lb._headline(BOARD, built, {"task-a": "feasible"}))
-    assert "Through the safety filter, MBC keeps the violation rate at or below 0.05 on 1 of the 1 tasks" in text
-    assert "student keeps the violation rate at or below 0.05 on 0 of the 1 tasks" in text
+    assert "Through the safety filter, the violation rate stays at or below 0.05" in text
+    assert "MBC on 1 of 1 (task-a), changing 2.0-2.0 %" in text and "student on 0 of 1, changing 10.0-10.0 %" in text
 
 
 def test_headline_says_when_no_learned_class_beats_the_scaled_controller():
