@@ -58,6 +58,10 @@ def benchmark_parser() -> argparse.ArgumentParser:
                    help="pass the policies' actions through the honest predictive safety filter: 'also' adds a "
                    "filtered twin ('NAME + filter') of every policy, 'only' runs the filtered ones alone (needs "
                    "casadi: pip install 'usv-gym[mpc]')")  # fmt: skip
+    p.add_argument("--filter-lookahead", type=float, default=None, metavar="SECONDS",
+                   help="the filter's terminal look-ahead: the backup plan's last node held to the band as it will "
+                   "be this long after the horizon ('inf': the final band, which the lab ship needs; default: "
+                   "none)")  # fmt: skip
     p.add_argument("--max-steps", "--horizon", dest="max_steps", type=int, default=None,
                    help="cap on the steps per episode (default: each scenario's horizon)")  # fmt: skip
     p.add_argument("--t-steady", type=float, default=30.0, help="steady state starts here (s)")

@@ -225,7 +225,7 @@ def digests(specs: Sequence[PolicySpec], scenarios: Sequence[str | Scenario]) ->
     else its kind and controller or factory) and scenario name -> the SHA-256 of its definition."""
     pol = {
         s.name: (agent_digest(s.path) if s.kind == "trained" and s.path else f"{s.kind}:{s.controller or s.factory!s}")
-        + ("+filter" if s.filtered else "")
+        + (f"+filter{dict(s.filter_kw) or ''}" if s.filtered else "")
         for s in specs
     }
     scen = {(x if isinstance(x, str) else x.name): scenario_digest(x) for x in scenarios}
@@ -618,7 +618,8 @@ def main(argv: list[str] | None = None) -> int:
             import casadi  # noqa: F401
         except ImportError:
             raise SystemExit("--filter needs CasADi, which is not installed: pip install 'usv-gym[mpc]'") from None
-        filtered = [filtered_policy(s) for s in specs]
+        kw = {} if args.filter_lookahead is None else {"terminal_lookahead": args.filter_lookahead}
+        filtered = [filtered_policy(s, **kw) for s in specs]
         specs = filtered if args.filter == "only" else [*specs, *filtered]
     names = [s.name for s in specs]
     if len(set(names)) != len(names):

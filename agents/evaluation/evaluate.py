@@ -133,6 +133,7 @@ class PolicySpec:
     path: str | None = None
     factory: Any = None
     filtered: bool = False
+    filter_kw: tuple = ()  # the filter's settings as sorted (name, value) pairs (hashable, picklable)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -187,13 +188,25 @@ def trained_policy(path: str | Path) -> PolicySpec:
     )
 
 
-def filtered_policy(policy: Any) -> PolicySpec:
+#: The settings of :class:`baselines.mpc.SafetyFilter` a filtered evaluation may choose.
+FILTER_SETTINGS = ("terminal_lookahead", "proposal_weight", "tolerance")
+
+
+def filtered_policy(policy: Any, **filter_kw: Any) -> PolicySpec:
     """``policy`` (anything :func:`as_policy_spec` takes) with its actions passed through the honest
-    predictive safety filter (:class:`agents.envs.filtered.FilteredVecEnv`), named ``"<name> + filter"``."""
+    predictive safety filter (:class:`agents.envs.filtered.FilteredVecEnv`), named ``"<name> + filter"``.
+
+    ``filter_kw``: any of :data:`FILTER_SETTINGS` (for example ``terminal_lookahead=math.inf``,
+    the backup plan's last node held to the final band, which the lab ship needs); checked when the
+    filter is built."""
+    unknown = sorted(set(filter_kw) - set(FILTER_SETTINGS))
+    if unknown:
+        raise ValueError(f"filtered_policy: unknown filter settings {unknown}; choose from {list(FILTER_SETTINGS)}")
     spec = as_policy_spec(policy)
     if spec.filtered:
         return spec
-    return dataclasses.replace(spec, name=f"{spec.name} + filter", filtered=True)
+    return dataclasses.replace(spec, name=f"{spec.name} + filter", filtered=True,
+                               filter_kw=tuple(sorted(filter_kw.items())))  # fmt: skip
 
 
 def bind_policy(spec: PolicySpec, venv: VecEnv) -> tuple[VecEnv, Callable]:
@@ -297,7 +310,7 @@ def run_episodes(
     base = make_eval_venv(scenarios, max_steps=max_steps, render_mode=render_mode, wrap=wrap)
     base.seed(seeds[0])  # env i: seeds[0] + i at its first reset
     if spec.filtered:  # below everything the policy adds, so the filter sees the bare env's actions
-        base = FilteredVecEnv(base)
+        base = FilteredVecEnv(base, **dict(spec.filter_kw))
     venv, predict = bind_policy(spec, base)
     if spec.filtered:
         predict.controller = base.filter  # the solve times are the filter's

@@ -28,6 +28,17 @@ def test_filtered_spec_is_named_and_idempotent():
     spec = filtered_policy("mbc")
     assert spec.filtered and spec.name == "MBC + filter" and spec.controller == "mbc"
     assert filtered_policy(spec) is spec  # never filtered twice
+    with pytest.raises(ValueError, match="unknown filter settings"):
+        filtered_policy("mbc", horizon=3)
+
+
+def test_filter_settings_reach_the_filter_and_the_digest():
+    spec = filtered_policy("mbc", terminal_lookahead=math.inf)
+    _, predict = run_episodes(spec, ["paper"], [SEED], max_steps=3)
+    assert predict.controller.terminal_lookahead == math.inf
+    plain = benchmark.digests([filtered_policy("mbc")], ["paper"])[0]["MBC + filter"]
+    looking = benchmark.digests([spec], ["paper"])[0]["MBC + filter"]
+    assert plain != looking  # a resumed benchmark never keeps a cell run with other filter settings
 
 
 def test_filtered_evaluation_is_the_filters_own_closed_loop():
