@@ -41,3 +41,4 @@ nav:
       - agents: api/agents.md
   - Notebook:
       - 2026-12-22, learned policies: notebook/2026-12-22-learned-policies.md
+      - 2026-12-22, the safety filter: notebook/2026-12-22-safety-filter.md
