@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The leaderboard's controller rows: the cheap baselines, the paper's controllers and the real-time
-# MPC (honest and privileged), then MBC and ANNC through the safety filter, on every task of both
-# leaderboards, 5 evaluation episodes each (the
-# seeds every learned family is evaluated on).  Resumable: a finished cell is kept.
+# MPC (honest and privileged), then MBC, ANNC and the shipped students through the safety filter,
+# on the tasks of both leaderboards, 5 evaluation episodes each (the seeds every learned family is
+# evaluated on).  Resumable: a finished cell is kept.
 #   bash experiments/leaderboard/controllers.sh          # then: python -m agents.evaluation.leaderboard
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -18,24 +18,19 @@ $PY -m agents.evaluation.benchmark --out results/leaderboard/controllers --agent
 # shellcheck disable=SC2046
 $PY -m agents.evaluation.benchmark --out results/leaderboard/mpc --agents --episodes 5 --resume \
   --baselines nmpc-rt nmpc-rt-oracle $(args "${PAPER[@]/paper-saturated}" "${LAB[@]}")
-# MBC and ANNC through the honest predictive safety filter, beside their unfiltered rows, on the
-# tasks where the honest real-time MPC holds every episode (where a filter on its model can), the
-# lab ship's first (where the MPC itself leaves the bounds the filter's solves are slow: about one
-# step per second on paper-noisy).
-# station-keeping is left out: with MBC's proposals there the filter ran at about two steps per
-# second (an episode of 4000 steps in half an hour).
-HELD=(cybership-lab lab-strong-waves lab-high-noise lab-damping-low lab-damping-high paper paper-2x paper-4x)
-# shellcheck disable=SC2046
-$PY -m agents.evaluation.benchmark --out results/leaderboard/filter --agents --episodes 5 --resume \
-  --baselines mbc annc --filter only $(args "${HELD[@]}")
-# The shipped distilled students (and the residual around the lab one) through the filter, each at
-# its own scale: one training seed each, so a row of their own, not a class's.
-LAB_HELD=(cybership-lab lab-strong-waves lab-high-noise lab-damping-low lab-damping-high)
+# Through the honest predictive safety filter, beside the unfiltered rows, on the tasks where the
+# honest real-time MPC holds every episode (where a filter on its model can).  station-keeping is
+# left out: with MBC's proposals the filter ran at about two steps per second there.  The shipped
+# students have one training seed each: rows of their own, not a class's.
 PAPER_HELD=(paper paper-2x paper-4x)
 # shellcheck disable=SC2046
-$PY -m agents.evaluation.benchmark --out results/leaderboard/filter --episodes 5 --resume --no-baselines --filter only \
+$PY -m agents.evaluation.benchmark --out results/leaderboard/filter --episodes 5 --resume --filter only \
+  --baselines mbc annc --agents agents/trained/dagger-rti-held-deep-paper $(args "${PAPER_HELD[@]}")
+# On the lab ship the backup plan's last node is held to the final band (--filter-lookahead inf):
+# without it the plans ride the shrinking band's edge into states no later plan can hold.
+LAB_HELD=(cybership-lab lab-strong-waves lab-high-noise lab-damping-low lab-damping-high)
+# shellcheck disable=SC2046
+$PY -m agents.evaluation.benchmark --out results/leaderboard/filter --episodes 5 --resume --filter only \
+  --filter-lookahead inf --baselines mbc annc \
   --agents agents/trained/dagger-rti-held-tight-deep-lab agents/trained/lagppo-residual-student-lab \
   $(args "${LAB_HELD[@]}")
-# shellcheck disable=SC2046
-$PY -m agents.evaluation.benchmark --out results/leaderboard/filter --episodes 5 --resume --no-baselines --filter only \
-  --agents agents/trained/dagger-rti-held-deep-paper $(args "${PAPER_HELD[@]}")
