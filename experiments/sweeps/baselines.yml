@@ -5,7 +5,7 @@
 # Paper-scale families are evaluated on the paper leaderboard's tasks, lab ones on the lab suite.
 #   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --workers 1
 #   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --collect results/sweep-baselines
-# A run takes about 17-20 min of one core of the reference machine; the families are trained in
+# A run took 28-86 min of one core of the reference machine beside other jobs; the families are trained in
 # this order (all seeds of one before the next), so a stopped sweep has whole families first.
 name: baselines
 seeds: [1000, 2000, 3000, 4000, 5000]
