@@ -25,11 +25,14 @@ class _Deferred:
     def __call__(self, env: Any, *args: Any, **kwargs: Any) -> Any:
         try:
             mod = importlib.import_module(self.module)
+            cls = getattr(mod, self.attr)  # baselines.mpc's lazy attributes refuse without CasADi
+        except MissingExtra:
+            raise MissingExtra(f"{self.name} needs the mpc extra: pip install 'usv-gym[mpc]'") from None
         except ImportError as exc:
             raise MissingExtra(f"{self.name} needs the mpc extra: pip install 'usv-gym[mpc]' ({exc})") from None
         if self.params is not None and not args and "params" not in kwargs:
             kwargs["params"] = mod.NMPCParams(**self.params)
-        ctrl = getattr(mod, self.attr)(env, *args, **{**self.kwargs, **kwargs})
+        ctrl = cls(env, *args, **{**self.kwargs, **kwargs})
         ctrl.name = self.name
         return ctrl
 
