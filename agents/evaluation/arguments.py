@@ -10,7 +10,8 @@ from pathlib import Path
 from agents.envs.seeds import EVAL_SEEDS
 from agents.evaluation.suites import RESULTS
 
-__all__ = ["SUITES", "DEFAULT_BASELINES", "FEASIBILITY_FILE", "benchmark_parser", "enjoy_parser", "dataset_parser"]
+__all__ = ["SUITES", "DEFAULT_BASELINES", "FEASIBILITY_FILE", "benchmark_parser", "enjoy_parser", "dataset_parser",
+           "check_episode_args"]  # fmt: skip
 
 SUITES: dict[str, tuple[str, ...]] = {
     "default": (
@@ -117,3 +118,14 @@ def dataset_parser() -> argparse.ArgumentParser:
                    "the datasets path)")  # fmt: skip
     p.add_argument("--author", default=None, help="the dataset's author (Minari metadata)")
     return p
+
+
+def check_episode_args(args: argparse.Namespace) -> None:
+    """The episode arguments ``usv-enjoy`` and ``usv-dataset`` share (``--episodes``,
+    ``--max-steps``, ``--seed``), refused with a line naming the value before anything runs."""
+    if args.episodes < 1:
+        raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise SystemExit(f"--max-steps must be >= 1, got {args.max_steps}")
+    if args.seed < 0:
+        raise SystemExit(f"--seed must be >= 0, got {args.seed}")

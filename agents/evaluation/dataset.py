@@ -38,7 +38,7 @@ import gymnasium as gym
 import numpy as np
 
 import usv_gym
-from agents.evaluation.arguments import dataset_parser
+from agents.evaluation.arguments import check_episode_args, dataset_parser
 from agents.evaluation.enjoy import policy_and_scenario
 from agents.evaluation.evaluate import as_policy_spec, run_episodes
 from usv_gym.cli import MissingExtra, run_cli
@@ -280,12 +280,7 @@ def _versions(minari: Any) -> dict[str, str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = dataset_parser().parse_args(argv)
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
-    if args.max_steps is not None and args.max_steps < 1:
-        raise SystemExit(f"--max-steps must be >= 1, got {args.max_steps}")
-    if args.seed < 0:
-        raise SystemExit(f"--seed must be >= 0, got {args.seed}")
+    check_episode_args(args)
     _need_minari()  # before the episodes, not after them
     spec, scenario = policy_and_scenario(args.policy, args.scenario)
     seeds = list(range(args.seed, args.seed + args.episodes))

@@ -20,7 +20,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from agents.evaluation.arguments import enjoy_parser
+from agents.evaluation.arguments import check_episode_args, enjoy_parser
 from agents.evaluation.evaluate import PolicySpec, as_policy_spec, evaluate, run_episodes
 from agents.policies.load import trained_scenario
 from usv_gym.cli import MissingExtra, run_cli
@@ -101,12 +101,7 @@ def format_row(k: int, row: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = enjoy_parser().parse_args(argv)
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
-    if args.max_steps is not None and args.max_steps < 1:
-        raise SystemExit(f"--max-steps must be >= 1, got {args.max_steps}")
-    if args.seed < 0:
-        raise SystemExit(f"--seed must be >= 0, got {args.seed}")
+    check_episode_args(args)
     if args.video is not None:  # before the episodes, not after them
         if args.video.suffix.lower() != ".mp4":
             raise SystemExit(f"--video {args.video}: the video is an mp4; give a file name ending in .mp4")
