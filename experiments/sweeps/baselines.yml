@@ -5,34 +5,49 @@
 # Paper-scale families are evaluated on the paper leaderboard's tasks, lab ones on the lab suite.
 #   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --workers 1
 #   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --collect results/sweep-baselines
-# A run took 28-86 min of one core of the reference machine beside other jobs; the families are trained in
-# this order (all seeds of one before the next), so a stopped sweep has whole families first.
+# The families are trained in this order (all seeds of one before the next), so a stopped sweep has
+# whole families first: PPO first, whose runs took 3-12 min of one core of the reference machine, then
+# SAC, whose runs took 28-86 min (one gradient step per env step) beside other jobs.
 name: baselines
 seeds: [1000, 2000, 3000, 4000, 5000]
 families:
-  - name: sac-residual-mbc-paper
-    kind: sb3
-    algo: sac
-    env: UnderactuatedUSV-ResidualMBC-v0
-    config: sac-paper.yml
-    timesteps: 300000
-    scenarios: &paper [paper, paper-noisy, paper-mismatch, paper-2x, paper-4x, paper-limited, paper-saturated,
-                       station-keeping]
-  - name: sac-residual-mbc-lab
-    kind: sb3
-    algo: sac
-    env: UnderactuatedUSV-ResidualMBC-v0
-    config: sac-lab.yml
-    timesteps: 300000
-    scenarios: &lab [cybership-lab, lab-figure-eight, lab-fast, lab-slow-line, lab-strong-current, lab-strong-waves,
-                     lab-high-noise, lab-damping-low, lab-damping-high, lab-initial-edge]
   - name: ppo-residual-mbc-paper
     kind: sb3
     algo: ppo
     env: UnderactuatedUSV-ResidualMBC-v0
     config: ppo-paper.yml
     timesteps: 300000
+    scenarios: &paper [paper, paper-noisy, paper-mismatch, paper-2x, paper-4x, paper-limited, paper-saturated,
+                       station-keeping]
+  - name: ppo-scratch-lab
+    kind: sb3
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: ppo-lab.yml
+    timesteps: 300000
+    scenarios: &lab [cybership-lab, lab-figure-eight, lab-fast, lab-slow-line, lab-strong-current, lab-strong-waves,
+                     lab-high-noise, lab-damping-low, lab-damping-high, lab-initial-edge]
+  - name: ppo-scratch-paper
+    kind: sb3
+    algo: ppo
+    env: UnderactuatedUSV-v0
+    config: ppo-paper.yml
+    timesteps: 300000
     scenarios: *paper
+  - name: sac-residual-mbc-paper
+    kind: sb3
+    algo: sac
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: sac-paper.yml
+    timesteps: 300000
+    scenarios: *paper
+  - name: sac-residual-mbc-lab
+    kind: sb3
+    algo: sac
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: sac-lab.yml
+    timesteps: 300000
+    scenarios: *lab
   - name: sac-scratch-lab
     kind: sb3
     algo: sac
@@ -40,25 +55,11 @@ families:
     config: sac-lab.yml
     timesteps: 300000
     scenarios: *lab
-  - name: ppo-scratch-lab
-    kind: sb3
-    algo: ppo
-    env: UnderactuatedUSV-v0
-    config: ppo-lab.yml
-    timesteps: 300000
-    scenarios: *lab
   - name: sac-scratch-paper
     kind: sb3
     algo: sac
     env: UnderactuatedUSV-v0
     config: sac-paper.yml
-    timesteps: 300000
-    scenarios: *paper
-  - name: ppo-scratch-paper
-    kind: sb3
-    algo: ppo
-    env: UnderactuatedUSV-v0
-    config: ppo-paper.yml
     timesteps: 300000
     scenarios: *paper
 evaluation:
