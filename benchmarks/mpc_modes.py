@@ -1,8 +1,9 @@
 """NMPC's real-time mode against its full IPOPT solve, side by side in one process.
 
-Three modes: ``ipopt`` (every call solved to convergence), ``rti`` (the real-time iteration with
-its QP in stages, solved by HPIPM: the default) and ``rti-condensed`` (the same iteration with
-the states condensed out and the dense QP solved by qpOASES, the fallback).
+Four modes: ``ipopt`` (every call solved to convergence), ``rti`` (the real-time iteration with
+its QP in stages, solved by the project's Riccati interior point: the default), ``rti-hpipm``
+(the same QP solved by HPIPM) and ``rti-condensed`` (the same iteration with the states condensed
+out and the dense QP solved by qpOASES, the fallback).
 
 ``python -m benchmarks.mpc_modes --out DIR`` runs two parts and writes ``DIR/nmpc_rt.json`` and
 ``DIR/nmpc_rt.md``:
@@ -50,14 +51,14 @@ SUITE = (
     "cybership-lab", "station-keeping", "station-keeping-lab",
 )  # fmt: skip
 SEED0 = 1_000_000_000  # the benchmark's first evaluation seed
-MODES = ("ipopt", "rti", "rti-condensed")
-RTI_MODES = ("rti", "rti-condensed")
+MODES = ("ipopt", "rti", "rti-hpipm", "rti-condensed")
+RTI_MODES = ("rti", "rti-hpipm", "rti-condensed")
 
 
 def mode_params(mode: str) -> NMPCParams:
     """The ``NMPCParams`` of a mode of the comparison."""
-    if mode == "rti-condensed":
-        return NMPCParams(solver="rti", rti_qp="condensed")
+    if mode.startswith("rti-"):
+        return NMPCParams(solver="rti", rti_qp=mode[len("rti-") :])
     return NMPCParams(solver=mode)
 
 
@@ -78,7 +79,7 @@ def _stats(t: list[float]) -> dict[str, float]:
 
 
 def time_side_by_side(scenario: str, seconds: float, repeats: int, seed: int = SEED0) -> list[dict[str, Any]]:
-    """Per repeat and mode: the solve and call time statistics (s), both modes on the same states."""
+    """Per repeat and mode: the solve and call time statistics (s), every mode on the same states."""
     sc = get_scenario(scenario)
     steps = int(round(seconds / sc.dt))
     out = []
@@ -177,7 +178,7 @@ def _timing_md(timing: list[dict[str, Any]], scenario: str, seconds: float) -> l
                      f"| {sum(r.get('rescues', 0) for r in rows)} |")  # fmt: skip
     pairs = [{t["mode"]: t for t in timing if t["repeat"] == r} for r in sorted({t["repeat"] for t in timing})]
     lines.append("")
-    for other in ("ipopt", "rti-condensed"):
+    for other in ("ipopt", "rti-hpipm", "rti-condensed"):
         ratio = [p[other]["solve"]["median"] / p["rti"]["solve"]["median"] for p in pairs if other in p and "rti" in p]
         if ratio:
             lines.append(f"{other} / rti, median solve time per call: {_spread(ratio)} (min / median / max over "
@@ -190,15 +191,20 @@ def _timing_md(timing: list[dict[str, Any]], scenario: str, seconds: float) -> l
 
 
 def _cells_md(cells: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
+    """The closed-loop table (a mode's columns only where it has cells) and the verdicts."""
+    modes = [m for m in MODES if any(c["mode"] == m for c in cells)]
+    rti = [m for m in modes if m in RTI_MODES]
+    head = ["scenario", "seeds"]
+    for what in ("episode cost", "steps outside", "min margin", "fallbacks"):
+        head += [f"{what} {m}" if i == 0 else m for i, m in enumerate(modes)]
+    head += [f"rescues {m}" if i == 0 else m for i, m in enumerate(rti)]
+    head += [f"{m} within 5 %" for m in rti]
     lines = ["## Closed loop, honest variant (per scenario: sums over the seeds)", "",
-             "| scenario | seeds | episode cost ipopt | rti | rti-condensed | steps outside ipopt | rti "
-             "| rti-condensed | min margin ipopt | rti | rti-condensed | fallbacks ipopt / rti / cond. "
-             "| rescues rti / cond. | rti within 5 % | rti-condensed within 5 % |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
     verdict = {}
     for scen in SUITE:
-        by = {m: {c["seed"]: c for c in cells if c["scenario"] == scen and c["mode"] == m} for m in MODES}
-        seeds = sorted(set(by["ipopt"]) & set(by["rti"]) & set(by["rti-condensed"]))
+        by = {m: {c["seed"]: c for c in cells if c["scenario"] == scen and c["mode"] == m} for m in modes}
+        seeds = sorted(set.intersection(*(set(by[m]) for m in modes))) if "ipopt" in modes else []
         if not seeds:
             continue
         agg = {m: {"cost": sum(by[m][s]["episode_cost"] for s in seeds),
@@ -206,21 +212,23 @@ def _cells_md(cells: list[dict[str, Any]]) -> tuple[list[str], dict[str, Any]]:
                    "violated": sum(by[m][s]["violated"] for s in seeds),
                    "margin": min(by[m][s]["min_margin"] for s in seeds),
                    "fallbacks": sum(by[m][s]["fallbacks"] for s in seeds),
-                   "rescues": sum(by[m][s].get("rescues", 0) for s in seeds)} for m in MODES}  # fmt: skip
+                   "rescues": sum(by[m][s].get("rescues", 0) for s in seeds)} for m in modes}  # fmt: skip
         a = agg["ipopt"]
-        verdict[scen] = {"seeds": seeds, **{m: agg[m] for m in MODES}}
+        verdict[scen] = {"seeds": seeds, **{m: agg[m] for m in modes}}
         words = []
-        for m in RTI_MODES:
+        for m in rti:
             b = agg[m]
             ok = _within(b["cost"], a["cost"]) and _within(b["outside"], a["outside"])
             verdict[scen][f"{m}_within_5pct"] = ok
             verdict[scen][f"{m}_no_worse"] = ok or (b["outside"] <= a["outside"] and b["cost"] <= a["cost"])
             words.append(_verdict(ok, a, b))
-        r, c = agg["rti"], agg["rti-condensed"]
-        lines.append(f"| {scen} | {len(seeds)} | {a['cost']:.4g} | {r['cost']:.4g} | {c['cost']:.4g} | {a['outside']} "
-                     f"| {r['outside']} | {c['outside']} | {a['margin']:.3f} | {r['margin']:.3f} | {c['margin']:.3f} "
-                     f"| {a['fallbacks']} / {r['fallbacks']} / {c['fallbacks']} | {r['rescues']} / {c['rescues']} "
-                     f"| {words[0]} | {words[1]} |")  # fmt: skip
+        row = [scen, str(len(seeds))]
+        row += [f"{agg[m]['cost']:.4g}" for m in modes]
+        row += [str(agg[m]["outside"]) for m in modes]
+        row += [f"{agg[m]['margin']:.3f}" for m in modes]
+        row += [str(agg[m]["fallbacks"]) for m in modes]
+        row += [str(agg[m]["rescues"]) for m in rti]
+        lines.append("| " + " | ".join(row + words) + " |")
     return lines, verdict
 
 

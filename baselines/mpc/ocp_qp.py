@@ -101,6 +101,10 @@ class StageQP:
     codegen : bool
         The mapped stage functions compiled to C (a few seconds, cached), else interpreted by
         CasADi (the same numbers; the call into HPIPM is compiled either way).
+    solver : str
+        ``"riccati"`` (default): the interior-point method of ``riccati_qp.c``, written for these
+        stage sizes (:class:`_Riccati`); ``"hpipm"``: HPIPM in its ``speed`` mode.  Either way a QP
+        the first does not solve is solved again by HPIPM's ``robust`` mode.
     mode, iter_max, tol, mu0 : int, int, float, float
         HPIPM's mode (0 ``speed_abs``, 1 ``speed``, 2 ``balance``, 3 ``robust``), iteration cap,
         tolerances and initial barrier parameter.  Measured on the paper's QPs: ``speed`` from
@@ -116,8 +120,8 @@ class StageQP:
     """
 
     def __init__(
-        self, prob: Any, damping: float = 0.1, *, codegen: bool = True, mode: int = 1, iter_max: int = 50,
-        tol: float = 1e-8, mu0: float = 1e2,
+        self, prob: Any, damping: float = 0.1, *, codegen: bool = True, solver: str = "riccati", mode: int = 1,
+        iter_max: int = 50, tol: float = 1e-8, mu0: float = 1e2,
     ) -> None:  # fmt: skip
         self.prob = prob
         self.damping = float(damping)
@@ -200,17 +204,43 @@ class StageQP:
         nx = np.array([0] + [8] * N, dtype=np.intc)
         nu = np.array([2] * N + [0], dtype=np.intc)
         ng = np.array([0] + [3] * N, dtype=np.intc)
-        self._hp = _Hpipm(N, nx, nu, nu.copy(), ng, 8, 2, 3, mode, iter_max, tol, mu0)
-        # Where the fast mode does not converge (a cold start far from the band: measured 70-190
-        # iterations of speed where robust takes 18), the same QP again in HPIPM's robust mode.
+        if solver not in ("riccati", "hpipm"):
+            raise ValueError(f"StageQP: solver must be 'riccati' or 'hpipm', got {solver!r}")
+        self.solver = solver
+        self._hp: _Hpipm | _Riccati
+        if solver == "riccati":
+            self._hp = _Riccati(N, iter_max, tol, mu0)
+        else:
+            self._hp = _Hpipm(N, nx, nu, nu.copy(), ng, 8, 2, 3, mode, iter_max, tol, mu0)
+        # Where the fast solver does not converge (a cold start far from the band: measured 70-190
+        # iterations of HPIPM's speed mode where its robust mode takes 18), the same QP again in
+        # HPIPM's robust mode.
         self._hp_robust = _Hpipm(N, nx, nu, nu.copy(), ng, 8, 2, 3, 3, iter_max, tol, 0.0)
         self.status = 0
         self.iterations = 0
         self._dz = np.zeros((S, _NZ))
+        self._par: np.ndarray | None = None  # the parameters loaded last
 
     # -- one linearisation -------------------------------------------------------------------------
     def load(self, w: np.ndarray, par: np.ndarray) -> None:
-        """Set the stage inputs from the NLP's decision vector ``w`` and parameters ``par``."""
+        """Set the stage inputs from the NLP's decision vector ``w`` and parameters ``par``.
+
+        The parameters' part is loaded only when they change: a call's direction and line search
+        share them, and copying them is most of a load."""
+        if self._par is None or not np.array_equal(par, self._par):
+            self._load_par(par)
+        N = self.N
+        Ut = w[: 2 * N].reshape(N, 2) / self.CAP
+        X = w[2 * N : 8 * N].reshape(N, 6)
+        Z = self.Z
+        Z[1:, _XI] = X
+        Z[1:, _P] = Ut
+        Z[:N, _U] = Ut
+        Z[1:, _S] = w[8 * N :].reshape(N, 3)
+        self.XIN[:N] = X
+        self.PN[:N] = Ut
+
+    def _load_par(self, par: np.ndarray) -> None:
         N, nt = self.N, self.nt
         o = 0
         x0 = par[o : o + 6]
@@ -240,22 +270,14 @@ class StageQP:
         self.UP[0] = up[0]
         self.TW[:N] = tw
         self.TW[N] = tw[N - 1]
-        U = w[: 2 * N].reshape(N, 2)
-        X = w[2 * N : 8 * N].reshape(N, 6)
-        Sl = w[8 * N :].reshape(N, 3)
         Z = self.Z
         Z[0, _XI] = x0
-        Z[1:, _XI] = X
         Z[0, _P] = u_prev / cap
-        Z[1:, _P] = U / cap
-        Z[:N, _U] = U / cap
         Z[N, _U] = 0.0
         Z[0, _S] = 0.0
-        Z[1:, _S] = Sl
-        self.XIN[:N] = Z[1:, _XI]
         self.XIN[N] = 0.0
-        self.PN[:N] = Z[1:, _P]
         self.PN[N] = 0.0
+        self._par = par.copy()
 
     def evaluate(self, w: np.ndarray, par: np.ndarray) -> tuple[float, float, float]:
         """``(f(w), l1 violation, largest shooting gap)``, as ``RTISolver.evaluate``."""
@@ -279,9 +301,10 @@ class StageQP:
         if self._lin() != 0:
             return "linearisation failed"
         o = self.out
-        for k in ("grad", "hess", "gap", "band", "C"):
-            if not np.isfinite(o[k]).all():
-                return "non-finite linearisation"
+        # One sum per block: a NaN or an infinity anywhere makes it non-finite (so would a sum
+        # past 1e308, which is no linearisation either).
+        if not math.isfinite(sum(float(o[k].sum()) for k in ("grad", "hess", "gap", "band", "C"))):
+            return "non-finite linearisation"
         hp = self._hp
         self.status, self.iterations = hp.solve(o)
         if self.status != 0 or not (np.isfinite(hp.u).all() and np.isfinite(hp.x).all()):
@@ -380,6 +403,8 @@ class _Hpipm:
         self._iter = ctypes.c_int(0)
         self._ptrs: list[Any] | None = None
         self._src: dict[str, np.ndarray] | None = None
+        self._solve = self.lib.usv_qp_solve
+        self._free = self.lib.usv_qp_free
 
     def solve(self, out: dict[str, np.ndarray]) -> tuple[int, int]:
         """Load the stacked blocks ``out`` (the mapped stage function's outputs), solve; the
@@ -391,11 +416,69 @@ class _Hpipm:
             self._src = out
         assert self._ptrs is not None
         assert self.handle is not None, "solve after free"
-        status = self.lib.usv_qp_solve(self.handle, *self._ptrs, ctypes.byref(self._iter))
+        status = self._solve(self.handle, *self._ptrs, ctypes.byref(self._iter))
         return int(status), int(self._iter.value)
 
     def __del__(self) -> None:
         h = getattr(self, "handle", None)
         if h is not None and h.value:
-            self.lib.usv_qp_free(h)
+            self._free(h)
             self.handle = None
+
+
+_RIC_SRC = Path(__file__).with_name("riccati_qp.c")
+# -O3 and reassociation let the compiler vectorise the 8-long dot products of the recursion (about
+# 1.6x faster than -O3 alone, measured); no -ffinite-math-only, so the NaN checks keep their sense.
+_RIC_CFLAGS = ("-O3", "-fno-signed-zeros", "-fno-trapping-math", "-fassociative-math", "-fPIC", "-shared")
+_RIC_LIB: ctypes.CDLL | None = None
+
+
+def _ric_lib() -> ctypes.CDLL:
+    """``riccati_qp.c`` compiled (:func:`baselines.mpc.codegen.library`: once per machine, cached)."""
+    global _RIC_LIB
+    if _RIC_LIB is None:
+        lib = ctypes.CDLL(str(library("usv_riccati_qp", _RIC_SRC.read_text(), cflags=_RIC_CFLAGS, ldflags=("-lm",))))
+        dp = ctypes.POINTER(ctypes.c_double)
+        lib.usv_ric_new.restype = ctypes.c_void_p
+        lib.usv_ric_new.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_double]
+        lib.usv_ric_free.restype = None
+        lib.usv_ric_free.argtypes = [ctypes.c_void_p]
+        lib.usv_ric_solve.restype = ctypes.c_int
+        lib.usv_ric_solve.argtypes = [ctypes.c_void_p] + [dp] * 20 + [ctypes.POINTER(ctypes.c_int)]
+        _RIC_LIB = lib
+    return _RIC_LIB
+
+
+class _Riccati(_Hpipm):
+    """The stage QP solved by ``riccati_qp.c``: the QP HPIPM is given, from the same blocks, into the
+    same solution arrays (its status codes too: 0 solved, 1 iteration limit, 3 not finite or a
+    reduced Hessian not positive definite).
+
+    A primal-dual interior-point method (Mehrotra's predictor-corrector, one step length for the
+    primal and dual variables, 0.995 of the way to the boundary) from HPIPM's cold start (the
+    primal variables 0, every inequality's slack at least 0.1, its multiplier ``mu0`` over it).
+    Each Newton system is reduced to the states and inputs (the band slacks eliminated row by row)
+    and solved by the classical Riccati recursion, factorised once and solved twice per iteration.
+    Written for the problem's block sizes (8 states, 2 inputs, 3 band rows per stage) and compiled
+    with the vectorising flags, an iteration costs about a third of one of HPIPM's as CasADi ships
+    it (its linear algebra, BLASFEO, built for a generic target), and it needs fewer of them
+    (8 against 12, median on the paper's QPs).
+    """
+
+    def __init__(self, N: int, iter_max: int, tol: float, mu0: float, tol_comp: float | None = None) -> None:
+        self.lib = _ric_lib()
+        # Complementarity to 1e-2 of the other tolerances: at 1e-8 an inactive bound's slack is left
+        # 1e-8 / lam from its place and the inputs about 1e-8 of the cap from the exact step; one more
+        # iteration (the last ones gain two orders each) puts them where HPIPM's answer is.
+        h = self.lib.usv_ric_new(N, iter_max, tol, 1e-2 * tol if tol_comp is None else tol_comp, mu0)
+        if not h:
+            raise MemoryError("riccati_qp: could not allocate the QP")
+        self.handle = ctypes.c_void_p(h)
+        S = N + 1
+        self.u, self.x = np.zeros((S, 2)), np.zeros((S, 8))
+        self.sl, self.su = np.zeros((S, 3)), np.zeros((S, 3))
+        self._iter = ctypes.c_int(0)
+        self._ptrs = None
+        self._src = None
+        self._solve = self.lib.usv_ric_solve
+        self._free = self.lib.usv_ric_free

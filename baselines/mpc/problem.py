@@ -83,10 +83,12 @@ class NMPCParams:
     # The RTI's linearisation compiled to C by the system's compiler at first use (about a minute
     # for the default horizon, then cached; see baselines.mpc.rti.compiled), else interpreted.
     rti_codegen: bool = True
-    # The RTI's QP: "hpipm", in stages, by HPIPM's Riccati interior-point method (baselines.mpc.ocp_qp;
-    # needs a C compiler at first use, a few seconds), or "condensed", the states eliminated and
-    # the dense QP solved by qpOASES (the fallback where "hpipm" cannot be built).
-    rti_qp: str = "hpipm"
+    # The RTI's QP, kept in stages (baselines.mpc.ocp_qp; needs a C compiler at first use, a few
+    # seconds) and solved by "riccati", the project's interior-point method for these stage sizes
+    # (riccati_qp.c), or by "hpipm", HPIPM's (both with HPIPM's robust mode behind them); or
+    # "condensed", the states eliminated and the dense QP solved by qpOASES (the fallback where
+    # the stage QP cannot be built).
+    rti_qp: str = "riccati"
 
     def __post_init__(self) -> None:
         o = "NMPCParams"
@@ -99,8 +101,8 @@ class NMPCParams:
         if self.solver not in ("ipopt", "rti"):
             raise ValueError(f"{o}.solver must be 'ipopt' or 'rti', got {self.solver!r}")
         _v.positive(o, "rti_damping", self.rti_damping, allow_zero=True)
-        if self.rti_qp not in ("hpipm", "condensed"):
-            raise ValueError(f"{o}.rti_qp must be 'hpipm' or 'condensed', got {self.rti_qp!r}")
+        if self.rti_qp not in ("riccati", "hpipm", "condensed"):
+            raise ValueError(f"{o}.rti_qp must be 'riccati', 'hpipm' or 'condensed', got {self.rti_qp!r}")
         if not isinstance(self.rti_codegen, bool):
             raise ValueError(f"{o}.rti_codegen must be a bool, got {self.rti_codegen!r}")
         for n in ("rti_gap_tol", "rti_rescue_gap"):

@@ -118,11 +118,15 @@ def _stdout_silenced():
 _BLAS: ThreadpoolController | None = None
 
 
-def _one_blas_thread():
+def _one_blas_thread(condensed: bool = True):
     """numpy's and scipy's BLAS held to one thread (restored after): the condensing's products
     are a few hundred rows, where BLAS' threads cost more than they save, and on a loaded
-    machine many times more (they wait for each other's cores)."""
+    machine many times more (they wait for each other's cores).  The QP in stages calls no BLAS
+    (its blocks are 13 wide), so it skips the limit, which costs about 0.1 ms each time
+    (``condensed=False``: a null context)."""
     global _BLAS
+    if not condensed:
+        return contextlib.nullcontext()
     if _BLAS is None:
         _BLAS = ThreadpoolController()
     return _BLAS.limit(limits=1, user_api="blas")
@@ -208,16 +212,16 @@ class RTISolver:
     ) -> None:
         self.prob = prob
         self.damping = float(damping)
-        if qp not in ("condensed", "hpipm"):
-            raise ValueError(f"RTISolver: qp must be 'condensed' or 'hpipm', got {qp!r}")
+        if qp not in ("condensed", "hpipm", "riccati"):
+            raise ValueError(f"RTISolver: qp must be 'riccati', 'hpipm' or 'condensed', got {qp!r}")
         self.stage: StageQP | None = None
-        if qp == "hpipm":
+        if qp != "condensed":
             try:
-                self.stage = StageQP(prob, damping, codegen=codegen)
+                self.stage = StageQP(prob, damping, codegen=codegen, solver=qp)
             except OSError as exc:
                 warnings.warn(f"RTI: the structured QP is unavailable ({exc}); the condensed QP (qpOASES) is used",
                               RuntimeWarning, stacklevel=2)  # fmt: skip
-        self.qp = "hpipm" if self.stage is not None else "condensed"
+        self.qp = qp if self.stage is not None else "condensed"
         nlp = prob.nlp
         w, par, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
         # Where the states sit in w: split applied to the positions themselves.
@@ -316,7 +320,7 @@ class RTISolver:
 
     def direction(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> Direction | str:
         """The Gauss-Newton QP's step at ``w``, or why there is none (a message)."""
-        with np.errstate(all="ignore"), _one_blas_thread():
+        with np.errstate(all="ignore"), _one_blas_thread(self.stage is None):
             return self._direction(w, par, lbx, ubx)
 
     def _direction(self, w: np.ndarray, par: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> Direction | str:
@@ -408,7 +412,7 @@ class RTISolver:
         (no shooting gaps); if that fails too, or no step length passes the line search, the
         result says so and ``w`` is returned unchanged.
         """
-        with np.errstate(all="ignore"), _one_blas_thread():
+        with np.errstate(all="ignore"), _one_blas_thread(self.stage is None):
             w0, status = w, "RTI step"
             dirn = self._direction(w, par, lbx, ubx)
             if isinstance(dirn, str):

@@ -69,7 +69,7 @@ def test_params_are_validated():
             NMPCParams(solver="rti", **bad)
 
 
-@pytest.mark.parametrize("qp", ["hpipm"])  # the condensed QP's step equals it: the Gauss-Newton test below
+@pytest.mark.parametrize("qp", ["hpipm", "riccati"])  # the condensed QP's step equals it: the Gauss-Newton test below
 def test_iterated_step_reaches_ipopts_optimum(qp):
     """The real-time step solves IPOPT's problem.  On one fixed NLP (the MPC's after 1 s on the
     paper's scenario), repeated from the warm start IPOPT got, it ends at a feasible point that
@@ -260,7 +260,7 @@ def _small_case(horizon: int = 6, periods: int = 10):
     return prob, seen["p"], seen["lbx"], seen["ubx"], np.asarray(seen["x0"], dtype=float)
 
 
-@pytest.mark.parametrize("qp", ["condensed", "hpipm"])
+@pytest.mark.parametrize("qp", ["condensed", "hpipm", "riccati"])
 def test_qp_step_is_one_gauss_newton_step(qp):
     """Both QPs' step (condensed and scaled by qpOASES; in stages, the slacks HPIPM's own, by
     HPIPM) equals the Gauss-Newton step computed independently: the
@@ -307,7 +307,7 @@ def test_qp_step_is_one_gauss_newton_step(qp):
     assert gap == pytest.approx(float(np.abs(g[eq]).max()), rel=1e-12)
 
 
-@pytest.mark.parametrize("qp", ["condensed", "hpipm"])
+@pytest.mark.parametrize("qp", ["condensed", "hpipm", "riccati"])
 def test_line_search_decreases_the_merit(qp):
     """From guesses far from the solution (a real call's with the predicted headings moved by up
     to ±3 rad: large gaps where the kinematics' rotation is far from linear), the full step does
@@ -343,7 +343,7 @@ def test_line_search_decreases_the_merit(qp):
     assert shortened > 0  # the backtracking was exercised
 
 
-@pytest.mark.parametrize("qp", ["condensed", "hpipm"])
+@pytest.mark.parametrize("qp", ["condensed", "hpipm", "riccati"])
 def test_gap_rule_iterates_and_asks_for_rescue(qp):
     """``iterate``: one full step with an infinite gap tolerance; more steps (up to the budget)
     while the gaps stay above a tolerance below what any step reaches; the rescue asked for
