@@ -452,7 +452,8 @@ def _ric_lib() -> ctypes.CDLL:
 class _Riccati(_Hpipm):
     """The stage QP solved by ``riccati_qp.c``: the QP HPIPM is given, from the same blocks, into the
     same solution arrays (its status codes too: 0 solved, 1 iteration limit, 3 not finite or a
-    reduced Hessian not positive definite).
+    reduced Hessian not positive definite; and 4, a QP whose dynamics break the structure the
+    recursion exploits: the pose and velocity rows of ``A`` reading the previous input).
 
     A primal-dual interior-point method (Mehrotra's predictor-corrector, one step length for the
     primal and dual variables, 0.995 of the way to the boundary) from HPIPM's cold start (the

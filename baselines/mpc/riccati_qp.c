@@ -33,6 +33,10 @@
 #define NU 2
 #define NG 3
 #define NI 16
+/* A's nonzeros sit in its leading NA x NA block: the next pose and velocity do not read the
+ * previous input, and the previous input's next value is the input (B's last rows).  Checked at
+ * every solve (status 4 where a QP breaks it). */
+#define NA 6
 
 typedef struct {
     int N, iter_max;
@@ -146,7 +150,7 @@ static void residuals(usv_ric *h, const qp_data *d, double *res) {
                 for (int j = 0; j < NX; j++) v += Q_(k, i, j) * x[j];
                 if (k < N) {
                     for (int j = 0; j < NU; j++) v += S_(k, j, i) * u[j];
-                    for (int j = 0; j < NX; j++) v += A_(k, j, i) * pin[j];
+                    if (i < NA) for (int j = 0; j < NA; j++) v += A_(k, j, i) * pin[j];
                 }
                 for (int j = 0; j < NG; j++) v -= C_(k, j, i) * (lam[4 + j] - lam[7 + j]);
                 rx[i] = v;
@@ -174,7 +178,7 @@ static void residuals(usv_ric *h, const qp_data *d, double *res) {
             double *c = h->c + k * NX;
             for (int i = 0; i < NX; i++) {
                 double v = d->b[k * NX + i] - xn[i];
-                if (k > 0) for (int j = 0; j < NX; j++) v += A_(k, i, j) * x[j];
+                if (k > 0 && i < NA) for (int j = 0; j < NA; j++) v += A_(k, i, j) * x[j];
                 for (int j = 0; j < NU; j++) v += B_(k, i, j) * u[j];
                 c[i] = v;
                 if (fabs(v) > re) re = fabs(v);
@@ -252,17 +256,20 @@ static int factorise(usv_ric *h, const qp_data *d) {
         L[0] = l11; L[1] = l21; L[2] = l22;
         if (k == 0) break;
         /* Su = S + B'P A (NU x NX), Qx = Q + C'phi C + A'P A */
-        double PA[NX * NX];
-        for (int j = 0; j < NX; j++)
-            for (int i = 0; i < NX; i++) {
-                double v = 0.0;
-                for (int l = 0; l < NX; l++) v += Pn[l * NX + i] * A_(k, l, j);
-                PA[j * NX + i] = v;
+        double PA[NX * NA]; /* P A's leading NA columns (the others are 0) */
+        for (int j = 0; j < NA; j++) {
+            double col[NX] = {0.0};
+            for (int l = 0; l < NA; l++) {
+                const double a = A_(k, l, j);
+                for (int i = 0; i < NX; i++) col[i] += Pn[l * NX + i] * a;
             }
+            memcpy(PA + j * NX, col, sizeof(col));
+        }
         double *V = h->V + k * NU * NX;
         for (int j = 0; j < NX; j++) {
             double s0 = S_(k, 0, j), s1 = S_(k, 1, j);
-            for (int l = 0; l < NX; l++) { s0 += B_(k, l, 0) * PA[j * NX + l]; s1 += B_(k, l, 1) * PA[j * NX + l]; }
+            if (j < NA)
+                for (int l = 0; l < NX; l++) { s0 += B_(k, l, 0) * PA[j * NX + l]; s1 += B_(k, l, 1) * PA[j * NX + l]; }
             const double v0 = s0 / l11;
             V[j * NU + 0] = v0;
             V[j * NU + 1] = (s1 - l21 * v0) / l22;
@@ -272,7 +279,7 @@ static int factorise(usv_ric *h, const qp_data *d) {
             for (int i = 0; i <= j; i++) {
                 double v = 0.5 * (Q_(k, i, j) + Q_(k, j, i));
                 for (int l = 0; l < NG; l++) v += C_(k, l, i) * h->phi[k * NG + l] * C_(k, l, j);
-                for (int l = 0; l < NX; l++) v += A_(k, l, i) * PA[j * NX + l];
+                if (j < NA) for (int l = 0; l < NA; l++) v += A_(k, l, i) * PA[j * NX + l];
                 v -= V[i * NU] * V[j * NU] + V[i * NU + 1] * V[j * NU + 1];
                 P[j * NX + i] = v;
                 P[i * NX + j] = v;
@@ -331,7 +338,7 @@ static void solve_direction(usv_ric *h, const qp_data *d) {
         double *p = h->p + k * NX;
         for (int i = 0; i < NX; i++) {
             double v = h->gx[k * NX + i];
-            for (int l = 0; l < NX; l++) v += A_(k, l, i) * pb[l];
+            if (i < NA) for (int l = 0; l < NA; l++) v += A_(k, l, i) * pb[l];
             p[i] = v - (V[i * NU] * k0 + V[i * NU + 1] * k1);
         }
     }
@@ -351,7 +358,7 @@ static void solve_direction(usv_ric *h, const qp_data *d) {
         double *dxn = h->dx + (k + 1) * NX;
         for (int i = 0; i < NX; i++) {
             double v = h->c[k * NX + i] + B_(k, i, 0) * u0 + B_(k, i, 1) * u1;
-            if (k > 0) for (int j = 0; j < NX; j++) v += A_(k, i, j) * dxk[j];
+            if (k > 0 && i < NA) for (int j = 0; j < NA; j++) v += A_(k, i, j) * dxk[j];
             dxn[i] = v;
         }
     }
@@ -415,6 +422,10 @@ int usv_ric_solve(usv_ric *h, double *A, double *B, double *b, double *Q, double
                   double *zu, double *u, double *x, double *sl, double *su, int *iter) {
     const qp_data dd = {A, B, b, Q, S, R, q, r, lbu, ubu, C, lg, ug, Z, zl, zu}, *d = &dd;
     const int N = h->N, S1 = N + 1;
+    for (int k = 1; k < N; k++)
+        for (int j = 0; j < NX; j++)
+            for (int i = 0; i < NX; i++)
+                if ((i >= NA || j >= NA) && A_(k, i, j) != 0.0) { *iter = 0; return 4; }
     /* Cold start: primal 0, t at least thr0 (lam = mu0 / t), as HPIPM's cold start. */
     const double thr0 = 0.1;
     memset(h->x, 0, (size_t)S1 * NX * sizeof(double));
