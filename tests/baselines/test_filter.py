@@ -121,3 +121,24 @@ def test_vector_env_acts_as_one_filter_per_env():
         obs_v, _, _, _ = venv.step(act_v)
         start[:] = False
     assert f_v.n_periods == sum(s[1].n_periods for s in singles) == 12
+
+
+def test_filter_time_report_gives_the_spreads_and_the_ratio():
+    """``benchmarks.filter_time``' summary: per scenario the min / median / max over repeats of
+    each statistic, and the filter's median over the NMPC's, repeat by repeat."""
+    from benchmarks import filter_time as ft
+
+    def row(r, f_med, m_med, rate):
+        return {"repeat": r, "filter": {"n": 10, "median": f_med, "p95": 2 * f_med, "max": 3 * f_med},
+                "nmpc": {"n": 10, "median": m_med, "p95": 2 * m_med, "max": 3 * m_med},
+                "filter_first_call": 0.004, "nmpc_first_call": 1.0, "intervention_rate": rate}  # fmt: skip
+
+    res = {"machine": "test", "policy": "mbc", "lookahead": None, "seconds": 20.0, "repeats": 3,
+           "scenarios": {"paper": [row(0, 0.002, 0.001, 0.0), row(1, 0.003, 0.001, 0.1),
+                                   row(2, 0.004, 0.004, 0.2)]}}  # fmt: skip
+    line = next(x for x in ft.report(res).splitlines() if x.startswith("| paper"))
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[1] == "2.00 / 3.00 / 4.00"  # filter median, ms
+    assert cells[4] == "1.00 / 1.00 / 4.00"  # NMPC median, ms
+    assert cells[6] == "1.00 / 2.00 / 3.00"  # filter / NMPC per repeat: 2, 3, 1
+    assert cells[7] == "4.00 / 4.00 / 4.00" and cells[8] == "0.00 / 10.00 / 20.00 %"
