@@ -220,6 +220,13 @@ class StageQP:
         self.iterations = 0
         self._dz = np.zeros((S, _NZ))
         self._par: np.ndarray | None = None  # the parameters loaded last
+        # The answer's post-processing (riccati_qp.c's usv_stage_direction, for either solver).
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._d = np.zeros(11 * N)
+        self._res = np.zeros(5)
+        self._d_ptr, self._dz_ptr, self._res_ptr = (a.ctypes.data_as(dp) for a in (self._d, self._dz, self._res))
+        self._direction_c = _ric_lib().usv_stage_direction
+        self._post: dict[int, list[Any]] = {}
 
     # -- one linearisation -------------------------------------------------------------------------
     def load(self, w: np.ndarray, par: np.ndarray) -> None:
@@ -313,32 +320,18 @@ class StageQP:
             self.iterations += more
             if self.status != 0 or not (np.isfinite(hp.u).all() and np.isfinite(hp.x).all()):
                 return f"QP: HPIPM status {self.status} after {self.iterations} iterations"
-        N, S = self.N, self.n_stages
-        Z, dz = self.Z, self._dz
-        ut = Z[:N, _U]
-        # The step in stage layout: inputs clipped onto the cap (the actuator's word is final),
-        # the NLP's slack the larger of HPIPM's pair, put on 0 within _SNAP of it.
-        du = np.clip(ut + hp.u[:N], -1.0, 1.0) - ut
-        dz[0] = 0.0
-        dz[:N, _U] = du
-        dz[N, _U] = 0.0
-        dz[1:, _XI] = hp.x[1:, :6]
-        dz[1:, _P] = du
-        sn = np.maximum(hp.sl[1:], hp.su[1:])
-        sn[sn < _SNAP] = 0.0
-        dz[1:, _S] = sn - Z[1:, _S]
-        cap = self.CAP
-        d = np.concatenate([(du * cap).ravel(), dz[1:, _XI].ravel(), dz[1:, _S].ravel()])
-        G = o["grad"].reshape(S, _NZ)
-        Hs = o["hess"].reshape(S, _NZ, _NZ)  # each block symmetric: column-major reads as row-major
-        mu = self.damping
-        dhd = float(np.einsum("ki,kij,kj->", dz, Hs, dz) + mu * (np.square(du).sum() + np.square(dz[1:, _S]).sum()))
-        gtd = float((G * dz).sum())
-        gap6 = o["gap"].reshape(S, 8)[:N, :6]
-        band = o["band"].reshape(S, 6)[1:]
-        viol = float(np.abs(gap6).sum() + np.maximum(-band, 0.0).sum())
-        step = float(max(np.abs(du).max(), np.abs(dz[1:, _S]).max()))
-        return Direction(d, float(o["cost"].sum()), viol, gtd, dhd, step)
+        # The step in the NLP's variables, in C (usv_stage_direction): inputs clipped onto the cap
+        # (the actuator's word is final), the NLP's slack the larger of the solver's pair, put on 0
+        # within _SNAP of it; and the line search's model terms.
+        ptrs = self._post.get(id(hp))
+        if ptrs is None:
+            dp = ctypes.POINTER(ctypes.c_double)
+            arrays = [hp.u, hp.x, hp.sl, hp.su, self.Z, self.CAP, o["grad"], o["hess"], o["gap"], o["band"],
+                      o["cost"]]  # fmt: skip
+            ptrs = self._post[id(hp)] = [a.ctypes.data_as(dp) for a in arrays]
+        self._direction_c(self.N, *ptrs, self.damping, _SNAP, self._d_ptr, self._dz_ptr, self._res_ptr)
+        f, viol, gtd, dhd, step = self._res.tolist()
+        return Direction(self._d.copy(), f, viol, gtd, dhd, step)
 
 
 def compiled_or_raise(f: ca.Function) -> ca.Function:
@@ -445,6 +438,9 @@ def _ric_lib() -> ctypes.CDLL:
         lib.usv_ric_free.argtypes = [ctypes.c_void_p]
         lib.usv_ric_solve.restype = ctypes.c_int
         lib.usv_ric_solve.argtypes = [ctypes.c_void_p] + [dp] * 20 + [ctypes.POINTER(ctypes.c_int)]
+        lib.usv_stage_direction.restype = None
+        lib.usv_stage_direction.argtypes = ([ctypes.c_int] + [dp] * 11 + [ctypes.c_double, ctypes.c_double]
+                                            + [dp] * 3)  # fmt: skip
         _RIC_LIB = lib
     return _RIC_LIB
 

@@ -521,3 +521,69 @@ int usv_ric_solve(usv_ric *h, double *A, double *B, double *b, double *Q, double
     memcpy(su, h->su, (size_t)S1 * NG * sizeof(double));
     return status;
 }
+
+/* The QP's answer (u, x, sl, su in the solver's stage layout, from either solver) as the step of
+ * the NLP's variables, with what the line search needs of it (baselines/mpc/ocp_qp.py:
+ * StageQP.direction).  Z holds the stages' unknowns at the linearisation point (13 per stage:
+ * pose and velocity, previous input over the cap, input over the cap, slack), grad, hess, gap,
+ * band and cost the mapped stage function's outputs.  Writes
+ *   d   (11 N): the inputs' change in N and N m (clipped onto the cap), the states', the slacks';
+ *   dz  (13 (N + 1)): the same in the stage layout;
+ *   res (5): f(w), the l1 violation at w, grad' dz, dz' (H + mu) dz, the largest scaled change.
+ * The NLP's slack is the larger of the solver's pair, put on 0 within snap of it. */
+#define NZ 13
+void usv_stage_direction(int N, const double *u, const double *x, const double *sl, const double *su,
+                         const double *Z, const double *cap, const double *grad, const double *hess,
+                         const double *gap, const double *band, const double *cost, double mu, double snap,
+                         double *d, double *dz, double *res) {
+    const int S = N + 1;
+    memset(dz, 0, (size_t)S * NZ * sizeof(double));
+    double step = 0.0, sq = 0.0;
+    for (int k = 0; k < N; k++)
+        for (int i = 0; i < NU; i++) {
+            const double ut = Z[k * NZ + 8 + i];
+            double v = ut + u[k * NU + i];
+            v = v < -1.0 ? -1.0 : (v > 1.0 ? 1.0 : v);
+            const double du = v - ut;
+            dz[k * NZ + 8 + i] = du;
+            dz[(k + 1) * NZ + 6 + i] = du;
+            d[k * NU + i] = du * cap[i];
+            if (fabs(du) > step) step = fabs(du);
+            sq += du * du;
+        }
+    for (int k = 1; k <= N; k++) {
+        for (int i = 0; i < 6; i++) {
+            dz[k * NZ + i] = x[k * NX + i];
+            d[NU * N + (k - 1) * 6 + i] = x[k * NX + i];
+        }
+        for (int i = 0; i < NG; i++) {
+            double sn = sl[k * NG + i] > su[k * NG + i] ? sl[k * NG + i] : su[k * NG + i];
+            if (sn < snap) sn = 0.0;
+            const double ds = sn - Z[k * NZ + 10 + i];
+            dz[k * NZ + 10 + i] = ds;
+            d[8 * N + (k - 1) * NG + i] = ds;
+            if (fabs(ds) > step) step = fabs(ds);
+            sq += ds * ds;
+        }
+    }
+    double dhd = mu * sq, gtd = 0.0, viol = 0.0, f = 0.0;
+    for (int k = 0; k < S; k++) {
+        const double *H = hess + (size_t)k * NZ * NZ, *z = dz + k * NZ;
+        for (int j = 0; j < NZ; j++) {
+            double hz = 0.0;
+            for (int i = 0; i < NZ; i++) hz += H[j * NZ + i] * z[i];
+            dhd += z[j] * hz;
+            gtd += grad[k * NZ + j] * z[j];
+        }
+        f += cost[k];
+        if (k < N)
+            for (int i = 0; i < 6; i++) viol += fabs(gap[k * 8 + i]);
+        if (k > 0)
+            for (int i = 0; i < 6; i++) viol += band[k * 6 + i] < 0.0 ? -band[k * 6 + i] : 0.0;
+    }
+    res[0] = f;
+    res[1] = viol;
+    res[2] = gtd;
+    res[3] = dhd;
+    res[4] = step;
+}
