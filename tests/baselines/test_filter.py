@@ -89,10 +89,12 @@ def test_an_unsafe_proposal_is_corrected_and_the_band_holds():
 
 def test_the_actuator_limits_always_hold():
     """Proposals far beyond the box (uniform in ±3 of the normalised range) are clipped to the
-    actuator before they are filtered, and what the filter adds keeps them inside it."""
-    env = _env("paper", 200)
+    actuator before they are filtered, and what the filter adds keeps them inside it: ten MPC
+    periods (each such solve is handed to IPOPT, about a second each)."""
+    env = _env("paper", 50)
     f = SafetyFilter(_Constant(rng=np.random.default_rng(0)), env)
-    _, taus = _run(env, f, 200)
+    _, taus = _run(env, f, 50)
+    assert f.n_periods == 10
     cap = np.asarray(env.unwrapped.scenario.actuator.cap)
     assert np.isfinite(taus).all() and (np.abs(taus) <= cap + 1e-9).all()
 
