@@ -67,6 +67,8 @@ def time_filter(scenario: str, seconds: float, repeats: int, policy: str = "mbc"
             if term or trunc:
                 break
         f, m = safe.filter_times, mpc.solve_times
+        if not f or not m:
+            raise SystemExit(f"{scenario}: {seconds:g} s hold no MPC period; give more --seconds")
         rows.append({"repeat": r, "filter_first": filter_first, "filter": _stats(f[1:]), "nmpc": _stats(m[1:]),
                      "filter_first_call": f[0], "nmpc_first_call": m[0],
                      "intervention_rate": safe.intervention_rate(), "filter_rescues": safe.n_rescues,

@@ -226,7 +226,7 @@ class StageQP:
         self._res = np.zeros(5)
         self._d_ptr, self._dz_ptr, self._res_ptr = (a.ctypes.data_as(dp) for a in (self._d, self._dz, self._res))
         self._direction_c = _ric_lib().usv_stage_direction
-        self._post: dict[int, list[Any]] = {}
+        self._post: dict[_Hpipm, list[Any]] = {}  # by solver (held: its arrays stay alive)
 
     # -- one linearisation -------------------------------------------------------------------------
     def load(self, w: np.ndarray, par: np.ndarray) -> None:
@@ -314,21 +314,21 @@ class StageQP:
             return "non-finite linearisation"
         hp = self._hp
         self.status, self.iterations = hp.solve(o)
-        if self.status != 0 or not (np.isfinite(hp.u).all() and np.isfinite(hp.x).all()):
+        if self.status != 0 or not hp.finite():
             hp = self._hp_robust
             self.status, more = hp.solve(o)
             self.iterations += more
-            if self.status != 0 or not (np.isfinite(hp.u).all() and np.isfinite(hp.x).all()):
+            if self.status != 0 or not hp.finite():
                 return f"QP: HPIPM status {self.status} after {self.iterations} iterations"
         # The step in the NLP's variables, in C (usv_stage_direction): inputs clipped onto the cap
         # (the actuator's word is final), the NLP's slack the larger of the solver's pair, put on 0
         # within _SNAP of it; and the line search's model terms.
-        ptrs = self._post.get(id(hp))
+        ptrs = self._post.get(hp)
         if ptrs is None:
             dp = ctypes.POINTER(ctypes.c_double)
             arrays = [hp.u, hp.x, hp.sl, hp.su, self.Z, self.CAP, o["grad"], o["hess"], o["gap"], o["band"],
                       o["cost"]]  # fmt: skip
-            ptrs = self._post[id(hp)] = [a.ctypes.data_as(dp) for a in arrays]
+            ptrs = self._post[hp] = [a.ctypes.data_as(dp) for a in arrays]
         self._direction_c(self.N, *ptrs, self.damping, _SNAP, self._d_ptr, self._dz_ptr, self._res_ptr)
         f, viol, gtd, dhd, step = self._res.tolist()
         return Direction(self._d.copy(), f, viol, gtd, dhd, step)
@@ -412,6 +412,11 @@ class _Hpipm:
         status = self._solve(self.handle, *self._ptrs, ctypes.byref(self._iter))
         return int(status), int(self._iter.value)
 
+    def finite(self) -> bool:
+        """Whether the last answer is finite (every array of it)."""
+        return bool(np.isfinite(self.u).all() and np.isfinite(self.x).all() and np.isfinite(self.sl).all()
+                    and np.isfinite(self.su).all())  # fmt: skip
+
     def __del__(self) -> None:
         h = getattr(self, "handle", None)
         if h is not None and h.value:
@@ -452,8 +457,11 @@ class _Riccati(_Hpipm):
     recursion exploits: the pose and velocity rows of ``A`` reading the previous input).
 
     A primal-dual interior-point method (Mehrotra's predictor-corrector, one step length for the
-    primal and dual variables, 0.995 of the way to the boundary) from HPIPM's cold start (the
-    primal variables 0, every inequality's slack at least 0.1, its multiplier ``mu0`` over it).
+    primal and dual variables, 0.995 of the way to the boundary, the centring target never below a
+    tenth of the complementarity tolerance) from HPIPM's cold start (the primal variables 0, every
+    inequality's slack at least 0.1, its multiplier ``mu0`` over it).  Where a reduced Hessian
+    stops being positive definite at an iterate already within 100 times the tolerances (the
+    active rows' weights past what double precision resolves), that iterate is the answer.
     Each Newton system is reduced to the states and inputs (the band slacks eliminated row by row)
     and solved by the classical Riccati recursion, factorised once and solved twice per iteration.
     Written for the problem's block sizes (8 states, 2 inputs, 3 band rows per stage) and compiled

@@ -402,16 +402,22 @@ static void solve_direction(usv_ric *h, const qp_data *d) {
     }
 }
 
-/* The largest step in (0, 1] keeping t and lam positive (before the fraction to the boundary). */
+/* The largest step keeping t and lam nonnegative (infinite where no component decreases). */
 static double max_step(const usv_ric *h) {
-    double a = 1.0;
+    double a = INFINITY;
     for (int k = 0; k <= h->N; k++) {
         int lo, hi;
         range_of(h, k, &lo, &hi);
         for (int i = lo; i < hi; i++) {
             const int n = k * NI + i;
-            if (h->dt[n] < 0.0 && a * h->dt[n] < -h->t[n]) a = -h->t[n] / h->dt[n];
-            if (h->dlam[n] < 0.0 && a * h->dlam[n] < -h->lam[n]) a = -h->lam[n] / h->dlam[n];
+            if (h->dt[n] < 0.0) {
+                const double s = -h->t[n] / h->dt[n];
+                if (s < a) a = s;
+            }
+            if (h->dlam[n] < 0.0) {
+                const double s = -h->lam[n] / h->dlam[n];
+                if (s < a) a = s;
+            }
         }
     }
     return a;
@@ -482,6 +488,7 @@ int usv_ric_solve(usv_ric *h, double *A, double *B, double *b, double *Q, double
         for (int n = 0; n < S1 * NI; n++) h->rc[n] = h->t[n] * h->lam[n];
         solve_direction(h, d);
         double a = max_step(h), mu_aff = 0.0;
+        if (a > 1.0) a = 1.0;
         for (int k = 0; k <= N; k++) {
             int lo, hi;
             range_of(h, k, &lo, &hi);
@@ -497,10 +504,17 @@ int usv_ric_solve(usv_ric *h, double *A, double *B, double *b, double *Q, double
         memcpy(h->dt_aff, h->dt, (size_t)S1 * NI * sizeof(double));
         memcpy(h->dlam_aff, h->dlam, (size_t)S1 * NI * sizeof(double));
         /* corrector: rc = t lam + dt_aff dlam_aff - sigma mu */
-        for (int n = 0; n < S1 * NI; n++) h->rc[n] = h->t[n] * h->lam[n] + h->dt_aff[n] * h->dlam_aff[n] - sigma * mu;
+        /* The centring target never below a tenth of the complementarity tolerance: past it the
+         * weights lam / t of the active rows grow beyond what the recursion resolves (measured:
+         * max t lam driven to 1e-26, weights to 1e33, then the factorisation failed). */
+        double target = sigma * mu;
+        if (target < 0.1 * h->tol_comp) target = 0.1 * h->tol_comp;
+        for (int n = 0; n < S1 * NI; n++) h->rc[n] = h->t[n] * h->lam[n] + h->dt_aff[n] * h->dlam_aff[n] - target;
         solve_direction(h, d);
-        a = max_step(h);
-        a = a < 1.0 ? 0.995 * a : 1.0;
+        /* 0.995 of the way to the boundary, at most a full step: a step of exactly the largest
+         * length would put a t or a lam on 0 (and W = lam / t at infinity, or lam stuck there). */
+        a = 0.995 * max_step(h);
+        if (a > 1.0) a = 1.0;
         for (int n = 0; n < S1 * NX; n++) { h->x[n] += a * h->dx[n]; h->pi[n] += a * h->dpi[n]; }
         for (int n = 0; n < S1 * NU; n++) h->u[n] += a * h->du[n];
         for (int n = 0; n < S1 * NG; n++) { h->sl[n] += a * h->dsl[n]; h->su[n] += a * h->dsu[n]; }

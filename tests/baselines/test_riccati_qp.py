@@ -104,9 +104,9 @@ def _reference(out):
 
 
 def _stage_qps():
-    """Two QPs of a real MPC call on a short horizon: as it is (at the shifted guess: small gaps,
-    inside the band), and with the band of the first two nodes moved by 3 (where the ship cannot
-    be by then: the slacks carry the rows)."""
+    """Three QPs of a real MPC call on a short horizon: as it is (at the shifted guess: small
+    gaps, inside the band), and with the band of the first two nodes moved by +3 and by -3
+    (where the ship cannot be by then: the lower rows' slacks carry them, then the upper's)."""
     prob, p, lbx, ubx, w = _small_case()
     rt = RTISolver(prob, damping=0.1, qp="riccati")
     assert rt.qp == "riccati"
@@ -115,10 +115,13 @@ def _stage_qps():
     st.load(w, p)
     assert st._lin() == 0
     out = {k: st.out[k].copy() for k in _Hpipm._IN}
-    moved = {k: v.copy() for k, v in out.items()}
-    for k in ("lg", "ug"):
-        moved[k].reshape(-1, 3)[1:3] += 3.0
-    return [out, moved], st.N
+    outs = [out]
+    for shift in (3.0, -3.0):
+        moved = {k: v.copy() for k, v in out.items()}
+        for k in ("lg", "ug"):
+            moved[k].reshape(-1, 3)[1:3] += shift
+        outs.append(moved)
+    return outs, st.N
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +140,7 @@ def _objective(out, u, x, sl, su):
     return float(0.5 * y @ H @ y + g @ y)
 
 
-@pytest.mark.parametrize("case", [0, 1])
+@pytest.mark.parametrize("case", [0, 1, 2])
 def test_riccati_solves_the_full_qp(stage_qps, case):
     """The Riccati interior point ends at the QP's solution: the inputs, states and slacks the
     active-set method finds on the QP written out in full, and its optimal value."""
@@ -148,7 +151,9 @@ def test_riccati_solves_the_full_qp(stage_qps, case):
     assert status == 0 and 0 < iters < 50
     u, x, sl, su, fopt = _reference(out)
     if case == 1:
-        assert np.maximum(sl, su).max() > 1e-3  # the band is left: the slacks carry it
+        assert sl.max() > 1e-3  # the band is left below: the lower rows' slacks carry it
+    if case == 2:
+        assert su.max() > 1e-3  # and above: the upper rows' slacks
     np.testing.assert_allclose(ric.u[:N], u, rtol=0, atol=1e-6)
     np.testing.assert_allclose(ric.x[1:], x, rtol=0, atol=1e-6 * max(1.0, np.abs(x).max()))
     np.testing.assert_allclose(np.maximum(ric.sl[1:], ric.su[1:]), np.maximum(sl, su), rtol=0, atol=1e-6)
@@ -160,7 +165,7 @@ def test_riccati_solves_the_full_qp(stage_qps, case):
     assert f == pytest.approx(fopt, rel=1e-7, abs=1e-7)
 
 
-@pytest.mark.parametrize("case", [0, 1])
+@pytest.mark.parametrize("case", [0, 1, 2])
 def test_riccati_equals_hpipm(stage_qps, case):
     """The same QP from the same blocks: HPIPM's answer, to both solvers' tolerances."""
     outs, N = stage_qps
@@ -195,3 +200,59 @@ def test_stage_qp_solver_is_validated():
     prob, *_ = _small_case(periods=1)
     with pytest.raises(ValueError, match="solver must be 'riccati' or 'hpipm'"):
         StageQP(prob, solver="osqp")
+
+
+def test_riccati_converges_on_perturbed_qps():
+    """Forty QPs linearised around guesses whose headings are moved by up to 3 rad, with the band
+    of the first nodes moved by up to 3 either way: every one solved (status 0, no hand-over to
+    HPIPM), at the answer of the full QP's active-set solve (1e-4 of the cap: some are degenerate,
+    with weakly active bounds, where interior points part by about the square root of their
+    complementarity; HPIPM's robust mode stops at its iteration limit on some of them)."""
+    prob, p, lbx, ubx, w = _small_case()
+    st = StageQP(prob, 0.1, codegen=False)
+    N = st.N
+    ric = _Riccati(N, 50, 1e-8, 1e2)
+    rng = np.random.default_rng(7)
+    heading = np.asarray(prob.split(np.arange(prob.n_w, dtype=float))[1])[:, 2].astype(int)
+    for _ in range(40):
+        w2 = w.copy()
+        w2[heading] += rng.uniform(-3.0, 3.0, heading.size)
+        st.load(w2, p)
+        assert st._lin() == 0
+        out = {k: st.out[k].copy() for k in _Hpipm._IN}
+        shift = rng.uniform(-3.0, 3.0)
+        for k in ("lg", "ug"):
+            out[k].reshape(-1, 3)[1:3] += shift
+        status, iters = ric.solve(out)
+        assert status == 0, (status, iters)
+        np.testing.assert_allclose(ric.u[:N], _reference(out)[0], rtol=0, atol=1e-4)
+
+
+def test_a_qp_off_the_structure_goes_to_hpipm(stage_qps):
+    """The recursion uses the dynamics' Jacobian as its 6 x 6 pose-and-velocity block; a QP whose
+    Jacobian reads the previous input is refused (status 4), and the stage QP then takes HPIPM's
+    robust answer: the step an HPIPM-only stage QP gives on the same QP (to 1e-3 of its size:
+    HPIPM's two modes part by up to 1e-4 of the cap on it)."""
+    outs, N = stage_qps
+    bad = {k: v.copy() for k, v in outs[0].items()}
+    bad["A"].reshape(-1, 8, 8)[1, 6, 0] = 1e-3  # stage 1: column 6 (the previous input), row 0
+    assert _Riccati(N, 50, 1e-8, 1e2).solve(bad) == (4, 0)
+    prob, p, lbx, ubx, w = _small_case()
+    steps = []
+    for solver in ("riccati", "hpipm"):
+        st = StageQP(prob, 0.1, codegen=False, solver=solver)
+        lin = st._lin
+
+        def off_structure(lin=lin, st=st):
+            ret = lin()
+            st.out["A"].reshape(-1, 8, 8)[1, 6, 0] = 1e-3
+            return ret
+
+        st._lin = off_structure
+        d = st.direction(w, p)
+        assert not isinstance(d, str), d
+        assert st.status == 0
+        if solver == "riccati":
+            assert st._hp.solve(st.out) == (4, 0)  # it was refused: the step is HPIPM's
+        steps.append(d.d)
+    np.testing.assert_allclose(steps[0], steps[1], rtol=0, atol=1e-3 * max(1.0, np.abs(steps[1]).max()))
