@@ -455,6 +455,14 @@ def _columns(board: Board, verdict: Mapping[str, str]) -> list[str]:
     return [f"{t} ({verdict.get(t, 'unverified')})" for t in board.tasks]
 
 
+#: How the MPC-based rows were solved (what their cells in ``results/leaderboard`` were run with).
+SOLVER_NOTE = (
+    "The real-time MPC rows were run with the real-time iteration's default QP solver, the project's "
+    'Riccati interior point (`rti_qp="riccati"`); the rows through the safety filter with HPIPM as the '
+    'iteration\'s QP solver (`rti_qp="hpipm"`), which solves the same QPs to its own tolerance.'
+)
+
+
 def markdown(board: Board, rows: Sequence[Row], verdict: Mapping[str, str]) -> str:
     """The board's page: the findings, then a table of IQM cost [95 % CI] and violation rate per
     task, the compute per step and the training budget, and the families each row was picked from."""
@@ -472,6 +480,8 @@ def markdown(board: Board, rows: Sequence[Row], verdict: Mapping[str, str]) -> s
         f"of {EPISODE_STEPS}) [95 % CI], then the violation rate (share of episodes with any violation) and "
         "training seeds x episodes; for a row with the safety filter, the share of MPC periods whose input "
         "the filter changed. † privileged: true model, state and load (a ceiling, not a competitor).",
+        "",
+        SOLVER_NOTE,
         "",
     ]
     head = ["policy", *_columns(board, verdict), "ms / step", "training budget"]
