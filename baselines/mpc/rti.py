@@ -11,12 +11,15 @@ programming step from that shifted guess ``w̄``:
   linear in the decision variables (the band-normalised errors, the efforts and their rates,
   the slacks), so its own Hessian is the Gauss-Newton one; the curvature of the dynamics is
   left out, as Gauss-Newton does, which keeps the QP convex;
-* **condense** the states out: the shooting equalities ``X_k = F(X_{k-1}, τ_k)`` linearised read
-  ``E_x ΔX + E_z ΔZ = -g_eq`` with ``E_x`` unit lower block-triangular, so
-  ``ΔX = M ΔZ + a`` by one triangular solve, and the QP is left in ``Z = (τ, s)`` only
-  (inputs and band slacks), dense and small (5 per interval);
-* **solve** that QP with qpOASES (an active-set method, from CasADi's wheel).  The input bounds
-  stay hard in the QP, so the applied inputs are always inside the actuator's limits;
+* **solve** the QP of that linearisation.  By default it is kept in its stages
+  (:class:`baselines.mpc.ocp_qp.StageQP`: one compiled call linearises every stage) and solved
+  by the project's Riccati interior point (``riccati_qp.c``; ``qp="hpipm"``: by HPIPM), in time
+  linear in the horizon.  With ``qp="condensed"`` the states are condensed out instead: the
+  shooting equalities ``X_k = F(X_{k-1}, τ_k)`` linearised read ``E_x ΔX + E_z ΔZ = -g_eq`` with
+  ``E_x`` unit lower block-triangular, so ``ΔX = M ΔZ + a`` by one triangular solve, and the QP
+  is left in ``Z = (τ, s)`` only (inputs and band slacks, 5 per interval), dense, solved by
+  qpOASES (an active-set method, from CasADi's wheel).  Either way the input bounds stay hard in
+  the QP, so the applied inputs are always inside the actuator's limits;
 * **globalise** the step: a backtracking line search on the l1 merit function (the cost plus
   ``ν`` times the shooting gaps and the band rows' shortfall, Nocedal & Wright §18.3) shortens
   it where the full step would not decrease that merit.
@@ -35,15 +38,16 @@ until the plan diverges).  If a step fails, or the gaps are still above ``rti_re
 the last step, the call is **rescued**: solved by IPOPT from the shifted last solution
 (``status`` "rescued: ..."; counted in ``NMPC.n_rescues``), and only if IPOPT fails too is the
 previous plan shifted applied (``diagnostics["fallback"]``, as on the IPOPT path).  A step fails
-on a non-finite linearisation, a QP qpOASES cannot solve (tried once more from the guess's inputs
+on a non-finite linearisation, a QP its solver cannot solve (tried once more from the guess's inputs
 rolled out from the measured state), or no step length passing the line search.
 
 The trade-off, in :class:`baselines.mpc.NMPC` (``NMPCParams(solver="rti")``): a call costs one
-linearisation, one triangular solve and one small QP (a few ms) instead of tens of IPOPT
-iterations; the plan is a step behind the exact optimum, which matters most right after a
+linearisation and one structured QP (about a millisecond) instead of tens of IPOPT iterations;
+the plan is a step behind the exact optimum, which matters most right after a
 sudden change (a large disturbance, a state far from the prediction), where the extra steps
-and the rescue take over.  The first call of an episode has no shifted solution to start from
-and is solved by IPOPT.
+and the rescue take over.  The first call of an episode has no shifted solution to start from:
+it starts from the rollout of the input held, with up to ``rti_cold_iter`` steps, and IPOPT takes
+it where they do not converge.
 
 The linearisation is compiled to C at first use (:func:`compiled`, cached per machine; about
 8× faster than CasADi's interpreter, the same numbers), and numpy's BLAS is held to one thread
@@ -186,14 +190,20 @@ class RTISolver:
         (inputs over their cap, slacks as they are).  It leaves the fixed points (the KKT points)
         unchanged and keeps the full-step iteration from oscillating along directions the cost
         hardly weighs (the effort weight is small, the dynamics' curvature is left out).
-    max_qp_iter : cap on qpOASES' working-set changes (``nWSR``); ``None``: qpOASES' default.
+    max_qp_iter : cap on qpOASES' working-set changes (``nWSR``, the condensed QP); ``None``:
+        qpOASES' default.
     codegen : the linearisation (the constraints, their Jacobian, the cost's gradient and
         Hessian) compiled to C (:func:`compiled`), about 8× faster than CasADi's interpreter;
         ``False``: interpreted.
+    qp : ``"riccati"`` or ``"hpipm"``, the QP in stages solved by that solver
+        (:class:`baselines.mpc.ocp_qp.StageQP`; :class:`baselines.mpc.NMPC` asks for
+        ``NMPCParams.rti_qp``, ``"riccati"`` by default), or ``"condensed"`` (qpOASES), which is
+        also taken, with a warning, where the stage QP cannot be built.
 
     Notes
     -----
-    One solver serves every vehicle.  qpOASES starts each QP from the last one's working set
+    One solver serves every vehicle.  The stage QP keeps no state between calls; qpOASES (the
+    condensed QP) starts each QP from the last one's working set
     (whichever vehicle it was); the QP is strictly convex (the damping), so its solution does not
     depend on that start, only the time does.  Only the variables the shooting equalities involve
     besides the states (the inputs) are carried through the condensing; the slacks enter the QP
