@@ -472,10 +472,11 @@ class _Riccati(_Hpipm):
 
     def __init__(self, N: int, iter_max: int, tol: float, mu0: float, tol_comp: float | None = None) -> None:
         self.lib = _ric_lib()
-        # Complementarity to 1e-2 of the other tolerances: at 1e-8 an inactive bound's slack is left
-        # 1e-8 / lam from its place and the inputs about 1e-8 of the cap from the exact step; one more
-        # iteration (the last ones gain two orders each) puts them where HPIPM's answer is.
-        h = self.lib.usv_ric_new(N, iter_max, tol, 1e-2 * tol if tol_comp is None else tol_comp, mu0)
+        # Complementarity to a tenth of the other tolerances: at 1e-8 an inactive bound's slack is
+        # left 1e-8 / lam from its place and the inputs about 1e-8 of the cap from the exact step.
+        # 1e-9 and 1e-10 gave the same closed loops on the comparison suite but for paper-4x, which
+        # sits at the rescue rule's threshold and held the band at 1e-9 only (docs/notebook).
+        h = self.lib.usv_ric_new(N, iter_max, tol, 1e-1 * tol if tol_comp is None else tol_comp, mu0)
         if not h:
             raise MemoryError("riccati_qp: could not allocate the QP")
         self.handle = ctypes.c_void_p(h)
