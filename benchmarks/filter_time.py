@@ -16,31 +16,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import platform
 import time
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 import usv_gym  # noqa: F401  (registers the env)
 from baselines import ANNC, MBC
 from baselines.mpc import NMPC, NMPCParams, SafetyFilter
+from benchmarks.mpc_modes import SEED0, _spread, _stats  # the same statistics as the modes' comparison
 from usv_gym.scenarios import get_scenario
 
 __all__ = ["time_filter", "main"]
 
-SEED0 = 1_000_000_000  # the benchmark's first evaluation seed
 POLICIES = {"mbc": MBC, "annc": ANNC}
-
-
-def _stats(t: list[float]) -> dict[str, float]:
-    a = np.asarray(t, dtype=float)
-    if a.size == 0:
-        return {"n": 0, "median": math.nan, "p95": math.nan, "max": math.nan}
-    return {"n": int(a.size), "median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
 
 
 def time_filter(scenario: str, seconds: float, repeats: int, policy: str = "mbc",
@@ -75,10 +66,6 @@ def time_filter(scenario: str, seconds: float, repeats: int, policy: str = "mbc"
                      "nmpc_rescues": mpc.n_rescues})  # fmt: skip
         env.close()
     return rows
-
-
-def _spread(v: list[float]) -> str:
-    return f"{min(v):.2f} / {float(np.median(v)):.2f} / {max(v):.2f}"
 
 
 def report(results: dict[str, Any]) -> str:

@@ -390,14 +390,18 @@ class _Hpipm:
         if not h:
             raise MemoryError("HPIPM: could not allocate the QP")
         self.handle: ctypes.c_void_p | None = ctypes.c_void_p(h)
+        self._answer(N, nxm, num, ngm, self.lib.usv_qp_solve, self.lib.usv_qp_free)
+
+    def _answer(self, N: int, nxm: int, num: int, ngm: int, solve: Any, free: Any) -> None:
+        """The solution arrays of a QP of ``N + 1`` stages and the library's solve and free."""
         S = N + 1
         self.u, self.x = np.zeros((S, num)), np.zeros((S, nxm))
         self.sl, self.su = np.zeros((S, ngm)), np.zeros((S, ngm))
         self._iter = ctypes.c_int(0)
         self._ptrs: list[Any] | None = None
         self._src: dict[str, np.ndarray] | None = None
-        self._solve = self.lib.usv_qp_solve
-        self._free = self.lib.usv_qp_free
+        self._solve = solve
+        self._free = free
 
     def solve(self, out: dict[str, np.ndarray]) -> tuple[int, int]:
         """Load the stacked blocks ``out`` (the mapped stage function's outputs), solve; the
@@ -480,11 +484,4 @@ class _Riccati(_Hpipm):
         if not h:
             raise MemoryError("riccati_qp: could not allocate the QP")
         self.handle = ctypes.c_void_p(h)
-        S = N + 1
-        self.u, self.x = np.zeros((S, 2)), np.zeros((S, 8))
-        self.sl, self.su = np.zeros((S, 3)), np.zeros((S, 3))
-        self._iter = ctypes.c_int(0)
-        self._ptrs = None
-        self._src = None
-        self._solve = self.lib.usv_ric_solve
-        self._free = self.lib.usv_ric_free
+        self._answer(N, 8, 2, 3, self.lib.usv_ric_solve, self.lib.usv_ric_free)
