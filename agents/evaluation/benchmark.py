@@ -618,7 +618,8 @@ def main(argv: list[str] | None = None) -> int:
             import casadi  # noqa: F401
         except ImportError:
             raise SystemExit("--filter needs CasADi, which is not installed: pip install 'usv-gym[mpc]'") from None
-        kw = {} if args.filter_lookahead is None else {"terminal_lookahead": args.filter_lookahead}
+        kw = {k: v for k, v in (("terminal_lookahead", args.filter_lookahead),
+                                ("terminal_margin", args.filter_terminal_margin)) if v is not None}  # fmt: skip
         filtered = [filtered_policy(s, **kw) for s in specs]
         specs = filtered if args.filter == "only" else [*specs, *filtered]
     names = [s.name for s in specs]

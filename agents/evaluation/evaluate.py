@@ -189,16 +189,16 @@ def trained_policy(path: str | Path) -> PolicySpec:
 
 
 #: The settings of :class:`baselines.mpc.SafetyFilter` a filtered evaluation may choose.
-FILTER_SETTINGS = ("terminal_lookahead", "proposal_weight", "tolerance")
+FILTER_SETTINGS = ("terminal_lookahead", "terminal_margin", "proposal_weight", "tolerance")
 
 
 def filtered_policy(policy: Any, **filter_kw: Any) -> PolicySpec:
     """``policy`` (anything :func:`as_policy_spec` takes) with its actions passed through the honest
     predictive safety filter (:class:`agents.envs.filtered.FilteredVecEnv`), named ``"<name> + filter"``.
 
-    ``filter_kw``: any of :data:`FILTER_SETTINGS` (for example ``terminal_lookahead=math.inf``,
-    the backup plan's last node held to the final band, which the lab ship needs); checked when the
-    filter is built."""
+    ``filter_kw``: any of :data:`FILTER_SETTINGS` (for example ``terminal_lookahead=math.inf,
+    terminal_margin=0.4``, the backup plan's last node held deep inside the final band, which the
+    lab ship needs); checked when the filter is built."""
     unknown = sorted(set(filter_kw) - set(FILTER_SETTINGS))
     if unknown:
         raise ValueError(f"filtered_policy: unknown filter settings {unknown}; choose from {list(FILTER_SETTINGS)}")

@@ -84,6 +84,15 @@ class SafetyFilter(NMPC):
         may end where no later plan can (measured on ``cybership-lab`` from a zero proposal: 501 of
         2000 steps outside, 0 with ``math.inf``; on ``paper`` MBC's early errors cannot reach the
         final band within the horizon and the filter fights it: leave it ``None`` there).
+    terminal_margin : ``None`` (the margin of ``params``), or ``δ_N``, the margin the backup plan's
+        last node keeps (``NMPCParams.terminal_tighten``; the margins ramp from ``tighten`` to it
+        over the horizon).  The terminal node's margin is all that stands for a terminal set: a plan
+        that ends on the band's edge, still moving outward, leaves no room for the next one, while
+        one that ends deep inside does (the shifted plan plus one interval is again a plan).  On
+        ``cybership-lab`` with MBC proposing (its inputs mostly at the limit) and the look-ahead at
+        ``math.inf``: 486-933 of 4000 steps outside on 5 episodes at the default (the margin 0.05
+        throughout), 0 on each with 0.4; on ``paper`` 0.4 makes the filter fight MBC's transient
+        (1455 steps outside where the default has 0): leave it ``None`` there.
 
     Examples
     --------
@@ -107,6 +116,7 @@ class SafetyFilter(NMPC):
         proposal_weight: float = 100.0,
         tolerance: float = 1e-3,
         terminal_lookahead: float | None = None,
+        terminal_margin: float | None = None,
     ) -> None:
         if not callable(getattr(policy, "predict", None)):
             raise ValueError(f"policy must have SB3's predict(obs, ...), got {type(policy).__name__}")
@@ -119,7 +129,14 @@ class SafetyFilter(NMPC):
             raise ValueError(f"SafetyFilter.terminal_lookahead must be None or a number >= 0 (s), got {look!r}")
         self.terminal_lookahead = None if look is None else float(look)
         self._proposal_weight = float(proposal_weight)
-        super().__init__(env, filter_params(params), oracle=oracle)
+        fp = filter_params(params)
+        if terminal_margin is not None:
+            m = terminal_margin
+            if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m < 1.0:  # NaN fails too
+                raise ValueError(f"SafetyFilter.terminal_margin must be None or a number in [0, 1), got {m!r}")
+            fp = dataclasses.replace(fp, terminal_tighten=float(m))
+        self.terminal_margin = fp.terminal_tighten
+        super().__init__(env, fp, oracle=oracle)
         self.policy = policy
         self.tolerance = float(tolerance)
         base = getattr(policy, "name", type(policy).__name__)

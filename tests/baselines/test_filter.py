@@ -52,9 +52,20 @@ def test_arguments_are_checked():
     env = _env("paper", 10)
     with pytest.raises(ValueError, match="predict"):
         SafetyFilter(object(), env)
-    for bad in ({"proposal_weight": 0.0}, {"tolerance": -1.0}, {"terminal_lookahead": -1.0}, {"params": "rti"}):
+    for bad in (
+        {"proposal_weight": 0.0},
+        {"tolerance": -1.0},
+        {"terminal_lookahead": -1.0},
+        {"params": "rti"},
+        {"terminal_margin": 1.0},
+        {"terminal_margin": float("nan")},
+        {"terminal_margin": True},
+    ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             SafetyFilter(MBC(env), env, **bad)
+    f = SafetyFilter(MBC(env), env, terminal_margin=0.4)
+    assert f.params.terminal_tighten == 0.4 and f.params.margins()[-1] == 0.4  # δ_N, ramping from δ
+    assert f.params.margins()[0] == f.params.tighten
 
 
 def test_a_safe_proposal_passes_through():
@@ -85,6 +96,24 @@ def test_an_unsafe_proposal_is_corrected_and_the_band_holds():
     filtered, _ = _run(env, f, 1000)
     assert filtered == 0
     assert f.intervention_rate() > 0.5  # it is the filter that holds the band
+
+
+def test_the_terminal_margin_holds_the_lab_ship_under_mbc():
+    """MBC on cybership-lab (its inputs mostly at the limit) leaves the band within 40 s; filtered
+    with the backup plan ending deep inside the final band (look-ahead ``inf``, terminal margin 0.4)
+    not one step is outside on two episodes, while a plan that may end on the edge (the margin 0.05
+    throughout) lets the ship out: the terminal margin is what makes the next plan exist."""
+    steps = 2000
+    for seed in (1_000_000_000, 1_000_000_001):
+        env = _env("cybership-lab", steps)
+        raw, _ = _run(env, MBC(env), steps, seed)
+        assert raw > 0
+        f = SafetyFilter(MBC(env), env, terminal_lookahead=math.inf, terminal_margin=0.4)
+        filtered, _ = _run(env, f, steps, seed)
+        assert filtered == 0, (seed, filtered)
+    env = _env("cybership-lab", steps)
+    edge, _ = _run(env, SafetyFilter(MBC(env), env, terminal_lookahead=math.inf), steps)
+    assert edge > 0
 
 
 def test_the_actuator_limits_always_hold():
