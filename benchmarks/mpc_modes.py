@@ -15,8 +15,10 @@ out and the dense QP solved by qpOASES, the fallback).
    per mode: median, p95 and max of the solver's wall time per MPC call (``solve``) and of the
    whole ``predict`` call that solves (``call``: the horizon's reference and bounds, the packing
    and the solve), and the ratio IPOPT / real-time of the medians, as min/median/max over the
-   repeats.  The episode's first call (building the problem and a cold IPOPT solve, in both
-   modes) is reported apart.
+   repeats.  The episode's first call, its cold start, is reported apart (``first call``: an
+   IPOPT solve from the held input's rollout, or the real-time mode's cold start), and before it,
+   apart again, the call that builds the problems (``build``, a call on the same state before the
+   env is reset).
 2. **Closed loop.**  On each scenario and evaluation seed, one episode of ``--seconds`` per mode
    (the honest variant): episode cost (the env's per-step cost, summed), steps outside the band,
    whether the band was left, the minimum margin, the RMS errors, the effort, the fallbacks.
@@ -63,8 +65,8 @@ def mode_params(mode: str) -> NMPCParams:
 
 
 #: The settings the report records.
-RTI_PARAMS = ("horizon", "period", "rti_damping", "rti_max_iter", "rti_cold_iter", "rti_gap_tol", "rti_rescue_gap",
-              "rti_codegen", "rti_qp")  # fmt: skip
+RTI_PARAMS = ("horizon", "period", "rti_damping", "rti_max_iter", "rti_cold_guess", "rti_cold_iter",
+              "rti_cold_calls", "rti_gap_tol", "rti_rescue_gap", "rti_codegen", "rti_qp")  # fmt: skip
 
 
 def _env(scenario: str, steps: int):
@@ -87,6 +89,13 @@ def time_side_by_side(scenario: str, seconds: float, repeats: int, seed: int = S
         env = _env(scenario, steps)
         obs, _ = env.reset(seed=seed + r)
         mpcs = {m: NMPC(env, mode_params(m)) for m in MODES}
+        build = {}
+        for m in MODES:  # the problems built (and the kernels loaded) before the episode starts
+            t0 = time.perf_counter()
+            mpcs[m].predict(obs)
+            build[m] = time.perf_counter() - t0
+        base = {m: (mpcs[m].n_fallbacks, mpcs[m].n_rescues) for m in MODES}
+        obs, _ = env.reset(seed=seed + r)
         driver = MODES[r % len(MODES)]
         order = MODES[r % len(MODES) :] + MODES[: r % len(MODES)]  # who solves first rotates too
         calls: dict[str, list[float]] = {m: [] for m in MODES}
@@ -102,11 +111,12 @@ def time_side_by_side(scenario: str, seconds: float, repeats: int, seed: int = S
             obs, _, term, trunc, _ = env.step(actions[driver])
             if term or trunc:
                 break
-        for m in MODES:  # the episode's first call (building the problem, a cold start) apart
-            st = mpcs[m].solve_times
+        for m in MODES:  # the episode's first call (its cold start) apart
+            st = mpcs[m].solve_times[1:]  # after the build's
             out.append({"repeat": r, "mode": m, "driver": driver, "solve": _stats(st[1:]), "call": _stats(calls[m][1:]),
-                        "first_solve": st[0], "first_call": calls[m][0], "fallbacks": mpcs[m].n_fallbacks,
-                        "rescues": mpcs[m].n_rescues, "statuses": dict(Counter(mpcs[m].status_log[1:]))})  # fmt: skip
+                        "build_call": build[m], "first_solve": st[0], "first_call": calls[m][0],
+                        "fallbacks": mpcs[m].n_fallbacks - base[m][0], "rescues": mpcs[m].n_rescues - base[m][1],
+                        "statuses": dict(Counter(mpcs[m].status_log[2:]))})  # fmt: skip
         env.close()
     return out
 
@@ -183,9 +193,12 @@ def _timing_md(timing: list[dict[str, Any]], scenario: str, seconds: float) -> l
         if ratio:
             lines.append(f"{other} / rti, median solve time per call: {_spread(ratio)} (min / median / max over "
                          "repeats).")  # fmt: skip
+    builds = ", ".join(f"{m} {_spread([r['build_call'] for r in timing if r['mode'] == m and 'build_call' in r])} s"
+                       for m in MODES if any("build_call" in r for r in timing if r["mode"] == m))  # fmt: skip
     lines.append(
-        "The first call of an episode (building the problem, then the cold start: IPOPT, or the real-time "
-        "iteration from the rollout of the held input, handed to IPOPT where it does not converge) is apart."
+        "First call: the episode's cold start (IPOPT from the held input's rollout; the real-time mode's "
+        "cold start, NMPCParams.rti_cold_guess, over its first rti_cold_calls calls), with the problem "
+        "already built. " + (f"The call that builds the problems: {builds}." if builds else "")
     )
     return lines
 

@@ -21,7 +21,7 @@ Between two solves the correction found at the period's start, ``τ_0 - τ_prop`
 each new proposal (then clipped to the actuator): a policy that acts every env step keeps its own
 variation within the period, and where the filter did not intervene its actions pass through
 exactly.  The real-time iteration solves by default (``NMPCParams(solver="rti")``), warm-started
-from the shifted backup plan; the first call of an episode starts from the proposal held.
+from the shifted backup plan; an episode's first calls are its cold start (``NMPCParams.rti_cold_guess``).
 
 Variants as the NMPC's: honest (the believed model, the measured state, the observer's load
 estimate) and privileged (``oracle=True``, named ``"<policy> + filter†"``).

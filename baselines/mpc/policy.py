@@ -111,6 +111,16 @@ class _Privileged:
         disturbance_force(out, 0, t, s, sc.G, sc.c, sc.amp, sc.omega, sc.phase, sc.gm_T, sc.gm_b, sc.gm_w)
 
 
+def reference_states(s: Scenario, t: np.ndarray) -> np.ndarray:
+    """The states (n, 6) of a hull on ``s``'s reference at the times ``t``: the pose ``η_d`` and
+    the body-frame velocity ``ν = R(ψ_d)ᵀ η̇_d`` (eq. (1)'s kinematics, ``η̇ = R(ψ) ν``, inverted)."""
+    rv = s.reference.evaluate(np.asarray(t, dtype=float))
+    eta, deta = rv.eta, rv.deta
+    c, sn = np.cos(eta[:, 2]), np.sin(eta[:, 2])
+    nu = np.column_stack([c * deta[:, 0] + sn * deta[:, 1], -sn * deta[:, 0] + c * deta[:, 1], deta[:, 2]])
+    return np.hstack([eta, nu])
+
+
 def privileged(env: Any) -> list[_Privileged]:
     """The oracle's view of every vehicle of ``env`` (a usv_gym env, its native vector env, the
     SB3 adapter of it, or an SB3 ``VecEnv`` of single envs)."""
@@ -204,6 +214,7 @@ class NMPC:
             self.last_time = np.zeros(n)
             self.fallback = np.zeros(n, dtype=bool)
             self.slack = np.zeros(n)
+            self.cold_left = np.zeros(n, dtype=np.int64)  # calls of the cold start still to come (rti)
             return
         self.observer.reset(mask)
         for i in idx:
@@ -213,6 +224,7 @@ class NMPC:
             self.plan_step[i] = 0
             self.fallback[i] = False
             self.slack[i] = 0.0
+            self.cold_left[i] = 0
 
     def set_params(self, params: NMPCParams) -> None:
         """Solve with ``params`` from the next MPC call on (e.g. another budget or weights).
@@ -293,13 +305,21 @@ class NMPC:
         lbx[: 2 * N] = -np.tile(self.cap[i], N)
         ubx[: 2 * N] = np.tile(self.cap[i], N)
         warm = self.warm[i]
-        if warm is None:  # cold start: the rollout of the current input held, so the guess obeys the model
+        rti = self.params.solver == "rti"
+        if warm is None:
             U0 = np.tile(self.tau[i], (N, 1))  # the input applied last (a filter's proposal may lead far off)
-            X0, x = np.empty((N, 6)), x0
-            nt = prob.nt
-            for k in range(N):
-                x = np.asarray(prob.F(x, U0[k], model.packed(), tw[k * nt : (k + 1) * nt].T)).ravel()
-                X0[k] = x
+            if rti and self.params.rti_cold_guess == "reference":
+                # On the reference path at its speed: the first QP closes the gaps to it, where a
+                # rollout from the initial errors may run far outside the band over the horizon.
+                X0 = reference_states(s, t0 + h * np.arange(1, N + 1))
+            else:  # the rollout of the current input held, so the guess obeys the model
+                X0, x = np.empty((N, 6)), x0
+                nt = prob.nt
+                for k in range(N):
+                    x = np.asarray(prob.F(x, U0[k], model.packed(), tw[k * nt : (k + 1) * nt].T)).ravel()
+                    X0[k] = x
+            if rti:
+                self.cold_left[i] = self.params.rti_cold_calls
             e = X0[:, :3] - ref
             w_half = 0.5 * (low + up)
             S0 = np.maximum(0.0, prob.margins[:, None] - np.minimum(e + low, up - e) / w_half)
@@ -312,15 +332,20 @@ class NMPC:
         start = time.perf_counter()
         try:
             rescue = False
-            if self.params.solver == "rti":  # SQP steps (baselines.mpc.rti), a cold start from the rollout
+            if rti:  # SQP steps (baselines.mpc.rti); the episode's first calls a cold start
                 from baselines.mpc.rti import rti_solve  # imported when the solver was built, above
 
-                res = rti_solve(self, prob, par, lbx, ubx, args["x0"], cold=warm is None)
+                left = int(self.cold_left[i])
+                res = rti_solve(self, prob, par, lbx, ubx, args["x0"], cold=left > 0, defer=left > 1)
                 ok, status, w, sol = res.ok, res.status, res.w, None
+                if left > 0:
+                    status += " (cold start)"
+                    converged = res.ok and res.alpha == 1.0 and res.gap <= self.params.rti_gap_tol
+                    self.cold_left[i] = 0 if converged or res.rescue else left - 1
                 rescue = res.rescue
                 if rescue:
                     self.n_rescues += 1
-            if self.params.solver != "rti" or rescue:
+            if not rti or rescue:
                 sol = solver(p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg, **args)
                 status = ("rescued: " if rescue else "") + solver.stats().get("return_status", "")
                 ok = bool(solver.stats().get("success", False))

@@ -64,17 +64,25 @@ class NMPCParams:
     tol: float = 1e-6
     # "ipopt": every call solved to convergence.  "rti": the real-time iteration of
     # baselines.mpc.rti, one Gauss-Newton SQP step per call from the shifted last solution, with a
-    # merit line search (the first call of an episode from the rollout of the held input, with
-    # rti_cold_iter steps); a few ms instead of tens, the plan one step behind the exact optimum.
+    # merit line search (an episode's first calls from a cold start, below); a few ms instead of
+    # tens, the plan one step behind the exact optimum.
     solver: str = "ipopt"
     rti_damping: float = 0.1  # Levenberg-Marquardt term of the RTI's QP (its inputs scaled by the cap)
     # The RTI's SQP iterations per call at most: another is taken while the last step was
     # shortened by the line search or left a shooting gap (the linearisation's error over the
     # step) above rti_gap_tol.
     rti_max_iter: int = 3
-    # The SQP iterations of an episode's first call, from the rollout of the current input held
-    # (the real-time mode's cold start, instead of an IPOPT solve): the same rule, a larger budget.
+    # The real-time mode's cold start, instead of an IPOPT solve: the first call of an episode
+    # starts from rti_cold_guess, "reference" (the nodes on the reference path at its speed, the
+    # input held: shooting gaps the first QP closes; 14-17 SQP iterations to the gap rule on the
+    # paper's scenarios where the rollout needs 51-55) or "rollout" (the current input held, rolled
+    # out: no gaps, but far from the band on the paper's first call).  The first rti_cold_calls
+    # calls of an episode may each take up to rti_cold_iter steps by the same rule, and no call
+    # among them but the last is rescued by IPOPT for its gaps alone (a failed step still is): the
+    # plan converges over the episode's first periods, each call costing a few iterations.
+    rti_cold_guess: str = "reference"
     rti_cold_iter: int = 8
+    rti_cold_calls: int = 3
     rti_gap_tol: float = 0.05
     # A call whose steps fail, or leave a gap above this after rti_max_iter, is solved by IPOPT
     # from the shifted last solution (the plan has moved where the linearisation is not to be
@@ -92,7 +100,7 @@ class NMPCParams:
 
     def __post_init__(self) -> None:
         o = "NMPCParams"
-        for n in ("horizon", "substeps", "max_iter", "rti_max_iter", "rti_cold_iter"):
+        for n in ("horizon", "substeps", "max_iter", "rti_max_iter", "rti_cold_iter", "rti_cold_calls"):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{o}.{n} must be an int >= 1, got {v!r}")
@@ -103,6 +111,8 @@ class NMPCParams:
         _v.positive(o, "rti_damping", self.rti_damping, allow_zero=True)
         if self.rti_qp not in ("riccati", "hpipm", "condensed"):
             raise ValueError(f"{o}.rti_qp must be 'riccati', 'hpipm' or 'condensed', got {self.rti_qp!r}")
+        if self.rti_cold_guess not in ("reference", "rollout"):
+            raise ValueError(f"{o}.rti_cold_guess must be 'reference' or 'rollout', got {self.rti_cold_guess!r}")
         if not isinstance(self.rti_codegen, bool):
             raise ValueError(f"{o}.rti_codegen must be a bool, got {self.rti_codegen!r}")
         for n in ("rti_gap_tol", "rti_rescue_gap"):

@@ -46,8 +46,10 @@ linearisation and one structured QP (about a millisecond) instead of tens of IPO
 the plan is a step behind the exact optimum, which matters most right after a
 sudden change (a large disturbance, a state far from the prediction), where the extra steps
 and the rescue take over.  The first call of an episode has no shifted solution to start from:
-it starts from the rollout of the input held, with up to ``rti_cold_iter`` steps, and IPOPT takes
-it where they do not converge.
+it starts from a guess on the reference path (``NMPCParams.rti_cold_guess``), and the episode's
+first ``rti_cold_calls`` calls each take up to ``rti_cold_iter`` steps, the plan converging over
+them as it would over one long call; IPOPT takes it only where a step fails or the last of them
+leaves the gaps above ``rti_rescue_gap``.
 
 The linearisation is compiled to C at first use (:func:`compiled`, cached per machine; about
 8× faster than CasADi's interpreter, the same numbers), and numpy's BLAS is held to one thread
@@ -515,11 +517,18 @@ def rti_solver(mpc, prob) -> RTISolver:
     return rt
 
 
-def rti_solve(mpc, prob, par, lbx, ubx, guess, *, cold: bool = False) -> RTIResult:
+def rti_solve(mpc, prob, par, lbx, ubx, guess, *, cold: bool = False, defer: bool = False) -> RTIResult:
     """One real-time call for :class:`baselines.mpc.NMPC` (its ``solver="rti"``), with the
-    iteration budget and gap tolerances of its ``NMPCParams`` (``cold``: the first call of an
-    episode, from a rollout, with ``rti_cold_iter`` steps)."""
+    iteration budget and gap tolerances of its ``NMPCParams``.
+
+    ``cold``: a call of the episode's cold start, with ``rti_cold_iter`` steps; ``defer``: the
+    plan may still converge over the next calls, so its gaps alone do not ask for IPOPT (a failed
+    step does)."""
     p = mpc.params
-    return rti_solver(mpc, prob).iterate(np.asarray(guess, dtype=float), par, lbx, ubx,
-                                         max_iter=p.rti_cold_iter if cold else p.rti_max_iter,
-                                         gap_tol=p.rti_gap_tol, rescue_gap=p.rti_rescue_gap)  # fmt: skip
+    rescue_gap = math.inf if defer else p.rti_rescue_gap
+    res = rti_solver(mpc, prob).iterate(np.asarray(guess, dtype=float), par, lbx, ubx,
+                                        max_iter=p.rti_cold_iter if cold else p.rti_max_iter,
+                                        gap_tol=p.rti_gap_tol, rescue_gap=rescue_gap)  # fmt: skip
+    if defer and not res.ok and math.isfinite(p.rti_rescue_gap):  # an infinite gap: never rescued
+        res.rescue = True
+    return res

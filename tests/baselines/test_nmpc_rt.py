@@ -64,7 +64,7 @@ def test_params_are_validated():
     with pytest.raises(ValueError, match="rti_damping"):
         NMPCParams(solver="rti", rti_damping=-1.0)
     for bad in ({"rti_max_iter": 0}, {"rti_cold_iter": 0}, {"rti_gap_tol": 0.0}, {"rti_rescue_gap": math.nan},
-                {"rti_codegen": 1}, {"rti_qp": "osqp"}):  # fmt: skip
+                {"rti_codegen": 1}, {"rti_qp": "osqp"}, {"rti_cold_calls": 0}, {"rti_cold_guess": "zero"}):  # fmt: skip
         with pytest.raises(ValueError, match=next(iter(bad))):
             NMPCParams(solver="rti", **bad)
 
@@ -124,7 +124,8 @@ def test_step_from_a_bound_gives_finite_inputs_within_limits():
         assert np.all(np.abs(tau) <= cap + 1e-9)
         assert not mpc.diagnostics["fallback"][0]
         obs, *_ = env.step(action)
-    assert set(mpc.status_log) <= {"RTI step", "RTI step (rolled out)"} and mpc.n_rescues == 0
+    steps = {st.removesuffix(" (cold start)") for st in mpc.status_log}
+    assert steps <= {"RTI step", "RTI step (rolled out)"} and mpc.n_rescues == 0
     assert len(mpc.status_log) == 4
 
 
@@ -137,15 +138,20 @@ def test_failed_qp_falls_back_to_the_shifted_plan():
     mpc = NMPC(env, NMPCParams(solver="rti", horizon=10, max_cpu_time=60.0, rti_codegen=False,
                                rti_rescue_gap=math.inf))  # fmt: skip
     hold = int(round(mpc.params.period / get_scenario("paper").dt))
-    for _ in range(2 * hold):  # the cold start, then a real-time step
+    while mpc.n_solves < 2 or mpc.cold_left[0] > 0:  # the cold start, then a real-time step
         obs, *_ = env.step(mpc.predict(obs)[0])
-    assert mpc.status_log[1:] == ["RTI step"] and not mpc.diagnostics["fallback"][0]
+    while mpc.status_log[-1] != "RTI step":
+        obs, *_ = env.step(mpc.predict(obs)[0])
+    assert mpc.n_rescues == 0 and not mpc.diagnostics["fallback"][0]
+    n = mpc.n_solves
+    for _ in range(hold - 1):  # to the next period's start
+        obs, *_ = env.step(mpc.predict(obs)[0])
     plan = mpc.plan[0].copy()
     prob = next(iter(mpc._problems.values()))
     mpc.rti_solvers[id(prob)] = RTISolver(prob, max_qp_iter=1)
     action, _ = mpc.predict(obs)
     d = mpc.diagnostics
-    assert mpc.n_solves == 3 and len(mpc.solve_times) == 3
+    assert mpc.n_solves == n + 1 and len(mpc.solve_times) == n + 1
     assert d["fallback"][0] and mpc.n_fallbacks == 1 and d["status"][0].startswith("QP")
     np.testing.assert_allclose(d["tau"][0], plan[1])  # the shifted plan's first input
     assert np.isfinite(action).all()
@@ -234,7 +240,9 @@ def test_failed_qp_is_rescued_by_ipopt():
     obs, _ = env.reset(seed=0)
     mpc = NMPC(env, NMPCParams(solver="rti", horizon=10, max_cpu_time=60.0, rti_codegen=False))
     hold = int(round(mpc.params.period / get_scenario("paper").dt))
-    for _ in range(2 * hold):
+    while mpc.n_solves < 2 or mpc.cold_left[0] > 0:
+        obs, *_ = env.step(mpc.predict(obs)[0])
+    for _ in range(hold - 1):  # to the next period's start
         obs, *_ = env.step(mpc.predict(obs)[0])
     prob = next(iter(mpc._problems.values()))
     good = mpc.rti_solvers[id(prob)]
@@ -248,6 +256,64 @@ def test_failed_qp_is_rescued_by_ipopt():
     mpc.rti_solvers[id(prob)] = good
     mpc.predict(obs)
     assert mpc.status_log[-1] == "RTI step"
+
+
+def test_reference_states_move_along_the_reference():
+    """The cold start's guess is a hull on the reference: its body-frame velocity, rotated by
+    ``R(ψ_d)`` (eq. (1)'s kinematics), is the reference's own rate, as a central difference of
+    ``η_d(t)`` gives it (to O(h²))."""
+    from baselines.mpc.policy import reference_states
+
+    for name in ("paper", "cybership-lab", "station-keeping"):
+        s = get_scenario(name)
+        t, h = np.linspace(0.5, 40.0, 23), 1e-4
+        x = reference_states(s, t)
+        eta = s.reference.evaluate(t).eta
+        np.testing.assert_allclose(x[:, :3], eta)
+        psi, nu = x[:, 2], x[:, 3:]
+        c, sn = np.cos(psi), np.sin(psi)
+        deta = np.column_stack([c * nu[:, 0] - sn * nu[:, 1], sn * nu[:, 0] + c * nu[:, 1], nu[:, 2]])
+        fd = (s.reference.evaluate(t + h).eta - s.reference.evaluate(t - h).eta) / (2 * h)
+        np.testing.assert_allclose(deta, fd, atol=1e-6, err_msg=name)
+
+
+def test_cold_start_converges_over_the_first_calls_without_ipopt():
+    """On the paper's first call (errors of 3 m and 2 rad, the band far from where the held input
+    leads) the guess on the reference reaches the gap rule within the cold start's budget
+    (``rti_cold_calls`` calls of ``rti_cold_iter`` steps), at a cost within 10 % of IPOPT's
+    optimum of the same problem (the solve it replaces); and in closed loop the episode's
+    first calls are real-time steps, none handed to IPOPT, after which the regular rule applies."""
+    env = _env()
+    obs, _ = env.reset(seed=1_000_000_000)
+    mpc = NMPC(env, RTI)
+    seen = {}
+    import baselines.mpc.rti as rti_module
+
+    real = rti_module.rti_solve
+
+    def spy(m, prob, par, lbx, ubx, guess, **kw):
+        seen.setdefault("first", (prob, par.copy(), lbx.copy(), ubx.copy(), np.array(guess)))
+        return real(m, prob, par, lbx, ubx, guess, **kw)
+
+    rti_module.rti_solve = spy
+    try:
+        hold = int(mpc.hold[0]) if mpc._n else int(round(RTI.period / get_scenario("paper").dt))
+        for _ in range(RTI.rti_cold_calls * hold):
+            obs, *_ = env.step(mpc.predict(obs)[0])
+    finally:
+        rti_module.rti_solve = real
+    assert mpc.n_rescues == 0 and mpc.n_fallbacks == 0
+    assert mpc.status_log[0] == "RTI step (cold start)"
+    assert mpc.cold_left[0] == 0  # converged within the budget: the regular rule from here on
+    prob, par, lbx, ubx, guess = seen["first"]
+    rt = RTISolver(prob, codegen=False)
+    budget = RTI.rti_cold_calls * RTI.rti_cold_iter
+    res = rt.iterate(guess, par, lbx, ubx, max_iter=budget, gap_tol=RTI.rti_gap_tol)
+    assert res.ok and res.alpha == 1.0 and res.gap <= RTI.rti_gap_tol and res.iterations < budget
+    sol = prob.solver(x0=guess, p=par, lbx=lbx, ubx=ubx, lbg=prob.lbg, ubg=prob.ubg)  # IPOPT, as replaced
+    assert prob.solver.stats()["success"]
+    f, f_star = rt.cost(res.w, par), rt.cost(np.asarray(sol["x"]).ravel(), par)
+    assert abs(f - f_star) <= 0.1 * f_star, (f, f_star)
 
 
 def _small_case(horizon: int = 6, periods: int = 10):
