@@ -74,8 +74,8 @@ class NMPCParams:
     rti_max_iter: int = 3
     # The real-time mode's cold start, instead of an IPOPT solve: the first call of an episode
     # starts from rti_cold_guess, "reference" (the nodes on the reference path at its speed, the
-    # input held: shooting gaps the first QP closes; 14-17 SQP iterations to the gap rule on the
-    # paper's scenarios where the rollout needs 51-55) or "rollout" (the current input held, rolled
+    # input held: shooting gaps the first QP closes; 17 SQP iterations to the gap rule on the
+    # paper's first call, where the rollout needs 51) or "rollout" (the current input held, rolled
     # out: no gaps, but far from the band on the paper's first call).  The first rti_cold_calls
     # calls of an episode may each take up to rti_cold_iter steps by the same rule, and no call
     # among them but the last is rescued by IPOPT for its gaps alone (a failed step still is): the
