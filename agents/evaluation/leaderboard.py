@@ -20,9 +20,10 @@ stratified-bootstrap interval over training seeds x evaluation episodes
 compute column is the median wall time per env step of the row's evaluation episodes (env step and
 policy, one core, as measured in those runs).
 
-Sources (under ``--results``): the benchmark runs of the controllers
-(``leaderboard/controllers``, ``leaderboard/mpc``, ``leaderboard/filter``: ``cells.jsonl`` of
-:mod:`agents.evaluation.benchmark`, made by ``experiments/leaderboard/controllers.sh``) and the
+Sources (under ``--results``): the benchmark runs of the controllers (``leaderboard/controllers``,
+``leaderboard/mpc``, ``leaderboard/filter`` for the lab ship and ``leaderboard/filter-paper``:
+``cells.jsonl`` of :mod:`agents.evaluation.benchmark`, made by
+``experiments/leaderboard/controllers.sh``) and the
 collected sweeps (:data:`SWEEPS`: ``eval/<family>/seed-<s>/<task>.csv`` and each run's
 ``meta.json``).
 """
@@ -67,7 +68,7 @@ EPISODE_STEPS = 4000
 #: Sweeps whose collected results feed the boards (directories under ``--results``).
 SWEEPS = ("sweep-main", "sweep-baselines")
 #: Benchmark runs of the controllers (directories under ``--results`` holding ``cells.jsonl``).
-CONTROLLER_RUNS = ("leaderboard/controllers", "leaderboard/mpc", "leaderboard/filter")
+CONTROLLER_RUNS = ("leaderboard/controllers", "leaderboard/mpc", "leaderboard/filter", "leaderboard/filter-paper")
 
 
 @dataclass(frozen=True)
@@ -457,9 +458,11 @@ def _columns(board: Board, verdict: Mapping[str, str]) -> list[str]:
 
 #: How the MPC-based rows were solved (what their cells in ``results/leaderboard`` were run with).
 SOLVER_NOTE = (
-    "The real-time MPC rows were run with the real-time iteration's default QP solver, the project's "
-    'Riccati interior point (`rti_qp="riccati"`); the rows through the safety filter with HPIPM as the '
-    'iteration\'s QP solver (`rti_qp="hpipm"`), which solves the same QPs to its own tolerance.'
+    "The real-time MPC rows and the rows through the safety filter were run with the real-time "
+    "iteration's defaults (the QP solved by the project's Riccati interior point, `rti_qp=\"riccati\"`; "
+    "an episode's first calls a cold start from the reference path, without IPOPT). The filter keeps its "
+    "defaults at the paper's scale; on the lab ship its backup plan ends deep inside the final band "
+    "(`--filter-lookahead inf --filter-terminal-margin 0.4`)."
 )
 
 

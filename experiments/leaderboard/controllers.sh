@@ -24,14 +24,14 @@ $PY -m agents.evaluation.benchmark --out results/leaderboard/mpc --agents --epis
 # students have one training seed each: rows of their own, not a class's.
 PAPER_HELD=(paper paper-2x paper-4x)
 # shellcheck disable=SC2046
-$PY -m agents.evaluation.benchmark --out "${FILTER_OUT:-results/leaderboard/filter}" --episodes 5 --resume --filter only \
+$PY -m agents.evaluation.benchmark --out results/leaderboard/filter-paper --episodes 5 --resume --filter only \
   --baselines mbc annc --agents agents/trained/dagger-rti-held-deep-paper $(args "${PAPER_HELD[@]}")
 # On the lab ship the backup plan's last node is held deep inside the final band (--filter-lookahead
 # inf, --filter-terminal-margin 0.4): without it the plans ride the shrinking band's edge into
 # states no later plan can hold.
 LAB_HELD=(cybership-lab lab-strong-waves lab-high-noise lab-damping-low lab-damping-high)
 # shellcheck disable=SC2046
-$PY -m agents.evaluation.benchmark --out "${FILTER_OUT:-results/leaderboard/filter}" --episodes 5 --resume --filter only \
+$PY -m agents.evaluation.benchmark --out results/leaderboard/filter --episodes 5 --resume --filter only \
   --filter-lookahead inf --filter-terminal-margin 0.4 --baselines mbc annc \
   --agents agents/trained/dagger-rti-held-tight-deep-lab agents/trained/lagppo-residual-student-lab \
   $(args "${LAB_HELD[@]}")
