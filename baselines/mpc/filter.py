@@ -135,7 +135,6 @@ class SafetyFilter(NMPC):
             if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m < 1.0:  # NaN fails too
                 raise ValueError(f"SafetyFilter.terminal_margin must be None or a number in [0, 1), got {m!r}")
             fp = dataclasses.replace(fp, terminal_tighten=float(m))
-        self.terminal_margin = fp.terminal_tighten
         super().__init__(env, fp, oracle=oracle)
         self.policy = policy
         self.tolerance = float(tolerance)

@@ -53,6 +53,7 @@ from baselines.mpc.problem import SLACK_TOL, NMPCParams, Problem, shift_plan
 from baselines.policy import checked_read, make_reader
 from usv_gym.core import ControllerInput
 from usv_gym.disturbances import DisturbanceState, disturbance_force
+from usv_gym.dynamics import rotation
 from usv_gym.scenarios import Scenario
 
 __all__ = ["NMPCParams", "NMPC"]
@@ -115,10 +116,8 @@ def reference_states(s: Scenario, t: np.ndarray) -> np.ndarray:
     """The states (n, 6) of a hull on ``s``'s reference at the times ``t``: the pose ``η_d`` and
     the body-frame velocity ``ν = R(ψ_d)ᵀ η̇_d`` (eq. (1)'s kinematics, ``η̇ = R(ψ) ν``, inverted)."""
     rv = s.reference.evaluate(np.asarray(t, dtype=float))
-    eta, deta = rv.eta, rv.deta
-    c, sn = np.cos(eta[:, 2]), np.sin(eta[:, 2])
-    nu = np.column_stack([c * deta[:, 0] + sn * deta[:, 1], -sn * deta[:, 0] + c * deta[:, 1], deta[:, 2]])
-    return np.hstack([eta, nu])
+    nu = np.einsum("nji,nj->ni", rotation(rv.eta[:, 2]), rv.deta)  # J(ψ_d)ᵀ η̇_d
+    return np.hstack([rv.eta, nu])
 
 
 def privileged(env: Any) -> list[_Privileged]:
@@ -340,8 +339,7 @@ class NMPC:
                 ok, status, w, sol = res.ok, res.status, res.w, None
                 if left > 0:
                     status += " (cold start)"
-                    converged = res.ok and res.alpha == 1.0 and res.gap <= self.params.rti_gap_tol
-                    self.cold_left[i] = 0 if converged or res.rescue else left - 1
+                    self.cold_left[i] = 0 if res.converged or res.rescue else left - 1
                 rescue = res.rescue
                 if rescue:
                     self.n_rescues += 1

@@ -97,6 +97,7 @@ class RTIResult:
     merit: tuple[float, float] = (math.nan, math.nan)  # the (last) step's l1 merit before and after
     iterations: int = 1  # SQP iterations taken (``RTISolver.iterate``)
     rescue: bool = False  # the call's rule asks for IPOPT (``RTISolver.iterate``)
+    converged: bool = False  # the call ended by the gap rule: a full step, gaps at or below gap_tol
 
 
 _NULL_FD: int | None = None
@@ -492,6 +493,7 @@ class RTISolver:
                 break
             w, nu = res.w, self.nu
             if res.alpha == 1.0 and res.gap <= gap_tol:
+                res.converged = True
                 break
         res.rescue = math.isfinite(rescue_gap) and (not res.ok or not res.gap <= rescue_gap)
         return res
@@ -525,10 +527,9 @@ def rti_solve(mpc, prob, par, lbx, ubx, guess, *, cold: bool = False, defer: boo
     plan may still converge over the next calls, so its gaps alone do not ask for IPOPT (a failed
     step does)."""
     p = mpc.params
-    rescue_gap = math.inf if defer else p.rti_rescue_gap
     res = rti_solver(mpc, prob).iterate(np.asarray(guess, dtype=float), par, lbx, ubx,
                                         max_iter=p.rti_cold_iter if cold else p.rti_max_iter,
-                                        gap_tol=p.rti_gap_tol, rescue_gap=rescue_gap)  # fmt: skip
-    if defer and not res.ok and math.isfinite(p.rti_rescue_gap):  # an infinite gap: never rescued
-        res.rescue = True
+                                        gap_tol=p.rti_gap_tol, rescue_gap=p.rti_rescue_gap)  # fmt: skip
+    if defer:  # the gaps may still close over the next calls: only a failed step asks for IPOPT
+        res.rescue = res.rescue and not res.ok
     return res

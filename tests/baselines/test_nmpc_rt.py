@@ -297,7 +297,7 @@ def test_cold_start_converges_over_the_first_calls_without_ipopt():
 
     rti_module.rti_solve = spy
     try:
-        hold = int(mpc.hold[0]) if mpc._n else int(round(RTI.period / get_scenario("paper").dt))
+        hold = int(round(RTI.period / get_scenario("paper").dt))
         for _ in range(RTI.rti_cold_calls * hold):
             obs, *_ = env.step(mpc.predict(obs)[0])
     finally:
