@@ -100,7 +100,7 @@ class FusedLoop:
         act_out = np.empty((n, 2), dtype=np.float32)
         ok = BK.closed_loop_step(  # type: ignore[call-arg]  # numba's Dispatcher declares no parameters
             mode, self.action, self.tau_ref, agent, res_scale, caps, act_scale,
-            *e.kernel_args(), act, obs, rep, *c.kernel_args(), out, act_out,
+            *e.kernel_args(), act, obs, rep, *c.kernel_args(), out, act_out, e.pairing,
         )  # fmt: skip
         if not ok:
             raise ValueError("the residual action must be finite")

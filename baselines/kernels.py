@@ -122,7 +122,7 @@ def q_inverse1(beta, h0, m22, m23, mb33, eps1, eps2, out):
     _q_inverse_sq(beta, sn * sn, cs * cs, m22, m23, mb33, eps1, eps2, out)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def virtual_control1(eta, nu, ref, bv, k1, edge, T, scratch):
     """Step 1 of the design for one vehicle: ``α``, ``α̇`` (closed form, see docs/paper-notes.md), ``z_1``, ``p``.
 
@@ -174,7 +174,7 @@ def virtual_control1(eta, nu, ref, bv, k1, edge, T, scratch):
     T[T_CROSS + 2] = -zp[2]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def expanded1(nu, M, T, with_damping):
     """``φ_u, φ_v, φ_r`` of (11) and, if ``with_damping``, ``f_u, f_v, f_r`` of (12) into ``T``."""
     u = nu[0]
@@ -238,7 +238,7 @@ def _q_times(M, lw, tau_r):
 # -- MBC, §3 ----------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def mbc_laws(x, T, M, q, out, tr, Qi):
     """Control laws (37)-(39) with observers (33), (35) for state ``x = [β, ξ_1, ξ_2]``.
 
@@ -751,7 +751,7 @@ def annc_advance_pair(x, z, Tx, Tz, Mx, Mz, q, n1, n2, taux, tauz, hx, hz, subst
     _annc_finish(z, Tz, n1, n2, yz)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
     for j in range(n1):
         d = u - c1[j, 0]
@@ -770,13 +770,16 @@ def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
 # the band, the model's masses, ε_1 ε_2, the actuator scale), so the zero-division checks only
 # branch; an overflow still shows up as the non-finite flags.
 @numba.njit(cache=True, error_model="numpy")
-def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, nu, tau, start, O, act_out):
-    """One sample of the reference controller ``kind`` (0 MBC, 1 ANNC) for ``N`` vehicles.
+def controller_step(annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, nu, tau, start, O, act_out,
+                    pairing=None):  # fmt: skip
+    """One sample of the reference controller (MBC or ANNC) for ``N`` vehicles.
 
     Parameters
     ----------
-    kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z : the controller's packed data
-        (:meth:`baselines.policy.ReferenceController.kernel_args`): its kind, RK4 steps per
+    annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z : the controller's packed data
+        (:meth:`baselines.policy.ReferenceController.kernel_args`): ``annc`` None for MBC, True
+        for ANNC (tested by type, which numba settles before compiling: MBC's kernel holds no
+        ANNC code), RK4 steps per
         period, gains, initial state and RBF centres (``n1 = len(c1)``, ``n2 = len(c2)``; none
         for MBC); per vehicle the reference kind, ``C``, the bounds' parameters (N, 6, 3) and ``Z``
         (its state, updated in place).
@@ -784,6 +787,9 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
         and the force applied over the last period).
     start : (N,) bool, the vehicles whose state restarts (as does any whose time is 0).
     O, act_out : written: ``O`` (N, ``O_COLS``) and the normalised action (N, 2) float32.
+    pairing : None (the default) advances every state alone; True two vehicles at a time
+        (:func:`mbc_advance_pair`, :func:`annc_advance_pair`; the same numbers), compiled only
+        then.
 
     For each vehicle: re-initialise the state on a start; otherwise advance it from the last
     sample to ``t`` with the frozen sample terms and the applied force held (``substeps`` RK4
@@ -820,6 +826,14 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
         h = t[i] - Z[i, Z_T_PREV]
         if restart[i] or not h > 0.0:
             continue
+        if pairing is None:  # (alone, a test of the argument's type: pruned before compiling)
+            if annc is None:
+                mbc_advance(Z[i, z_x:z_terms], Z[i, z_terms:z_end], C[i, C_M:C_M_END], q, tau[i, 0], tau[i, 1], h,
+                            substeps)  # fmt: skip
+            else:
+                annc_advance(Z[i, z_x:z_terms], Z[i, z_terms:z_end], C[i, C_M:C_M_END], q, n1, n2, tau[i, 0],
+                             tau[i, 1], h, substeps)  # fmt: skip
+            continue
         if waiting < 0:
             waiting = i
             continue
@@ -827,7 +841,7 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
         xw, xi = Z[w, z_x:z_terms], Z[i, z_x:z_terms]
         Tw, Ti = Z[w, z_terms:z_end], Z[i, z_terms:z_end]
         hw = t[w] - Z[w, Z_T_PREV]
-        if kind == 0:
+        if annc is None:
             mbc_advance_pair(xw, xi, Tw, Ti, C[w, C_M:C_M_END], C[i, C_M:C_M_END], q, tau[w], tau[i], hw, h, substeps)
         else:
             annc_advance_pair(xw, xi, Tw, Ti, C[w, C_M:C_M_END], C[i, C_M:C_M_END], q, n1, n2, tau[w], tau[i], hw, h,
@@ -836,7 +850,7 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
     if waiting >= 0:
         w = waiting
         xw, Tw, hw = Z[w, z_x:z_terms], Z[w, z_terms:z_end], t[w] - Z[w, Z_T_PREV]
-        if kind == 0:
+        if annc is None:
             mbc_advance(xw, Tw, C[w, C_M:C_M_END], q, tau[w, 0], tau[w, 1], hw, substeps)
         else:
             annc_advance(xw, Tw, C[w, C_M:C_M_END], q, n1, n2, tau[w, 0], tau[w, 1], hw, substeps)
@@ -862,14 +876,14 @@ def controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
             for j in range(C_REF_EXT_END - C_REF_EXT):
                 ref[j] = C[i, C_REF_EXT + j]
         UK.bound_eval(bnd[i], t[i], bv)
-        edge = q[11] if kind == 0 else q[20]
+        edge = q[11] if annc is None else q[20]
         k1g = q[0:3]
         virtual_control1(eta[i], nu[i], ref, bv, k1g, edge, Ti, vcs)
-        expanded1(nu[i], Mi, Ti, kind == 0)
-        if kind == 1:
+        expanded1(nu[i], Mi, Ti, annc is None)
+        if annc is not None:
             rbf_into(Ti, n1, n2, nu[i, 0], nu[i, 1], nu[i, 2], c1, c2, q[21], q[22], q[23])
         Z[i, Z_T_PREV] = t[i]
-        if kind == 0:
+        if annc is None:
             mbc_laws(x, Ti, Mi, q, lw, sc, Qi)
         else:
             annc_laws(x, Ti, Mi, q, n1, n2, lw, sc, Qi)
@@ -900,7 +914,7 @@ MODE_CONTROLLER, MODE_RESIDUAL, MODE_RESIDUAL_PRESATURATED = 0, 1, 2
 def closed_loop_step(
     mode, act_in, tau_ref_in, agent, res_scale, caps, act_scale,
     S, F, I, W, G, bnd, X, misc, active, obs, rep,
-    kind, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, O, act_out,
+    annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, O, act_out, pairing=None,
 ):  # fmt: skip
     """One period of ``N`` vehicles with a reference controller in the loop, in one call.
 
@@ -915,9 +929,10 @@ def closed_loop_step(
     S, F, I, W, G, bnd, X, misc, active, obs, rep : the engine's packed arrays
         (``Engine.kernel_args()``) and the buffers of ``Engine.prepare_step``, as
         :func:`usv_gym.core.engine_step` takes them.
-    kind, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z : the controller's packed data
+    annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z : the controller's packed data
         (``ReferenceController.kernel_args()``), as :func:`controller_step` takes it.
     O, act_out : written by the controller's sample of the new measurement.
+    pairing : :func:`usv_gym.core.engine_step`'s (``Engine.pairing``).
 
     The action is formed in float64 (as the env converts it), the engine steps, and the
     controller samples the new measurement (restarting only the vehicles whose time is 0).
@@ -938,7 +953,7 @@ def closed_loop_step(
                 tv = base + res_scale[i, j] * agent[i, j]
                 tv = min(max(tv, -caps[i, j]), caps[i, j])
                 action[i, j] = np.float32(min(max(tv / act_scale[i, j], -1.0), 1.0))
-    if not UC.engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
+    if not UC.engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep, pairing):
         return False
     # The controller reads the measurement exactly as ControllerInput holds it: t, η_m, ν_m, τ.
     t = S[:, UL.S_T]
@@ -946,5 +961,6 @@ def closed_loop_step(
     nu_m = S[:, UL.S_NU_M : UL.S_NU_M_END]
     tau = S[:, UL.S_TAU : UL.S_TAU_END]
     no_start = np.zeros(n, dtype=np.bool_)  # only a vehicle at time 0 restarts (as with start=None)
-    controller_step(kind, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, t, eta_m, nu_m, tau, no_start, O, act_out)
+    controller_step(annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, t, eta_m, nu_m, tau, no_start, O, act_out,
+                    pairing)  # fmt: skip
     return True

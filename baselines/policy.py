@@ -264,9 +264,12 @@ class ReferenceController:
     def kernel_args(self) -> tuple:
         """The controller's packed data, in the order :func:`baselines.kernels.controller_step`
         (and the fused :func:`~baselines.kernels.closed_loop_step`) take it:
-        ``(kind, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z)`` (the arrays themselves).  Valid
-        once scenarios are packed (:meth:`pack`) and the state allocated (:meth:`reset`)."""
-        return (self.kind, self.substeps, self.q, self.x0, self.c1, self.c2, self.ref_kind, self.C, self.bnd, self.Z)
+        ``(annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z)`` (the arrays themselves), where
+        ``annc`` is None for MBC and True for ANNC (a type the compiler reads: MBC's kernel holds
+        no ANNC code).  Valid once scenarios are packed (:meth:`pack`) and the state allocated
+        (:meth:`reset`)."""
+        annc = None if self.kind == 0 else True
+        return (annc, self.substeps, self.q, self.x0, self.c1, self.c2, self.ref_kind, self.C, self.bnd, self.Z)
 
     # -- machinery -------------------------------------------------------------------------------
     @property
@@ -356,7 +359,8 @@ class ReferenceController:
         action = np.empty((n, 2), dtype=np.float32)
         # Compiled code raises no floating-point warnings; overflow shows up as the flags in ``out``.
         # (numba's Dispatcher declares no parameters of the compiled function; mypy sees too many)
-        BK.controller_step(*self.kernel_args(), ci.t, ci.eta, ci.nu, ci.tau, start, out, action)  # type: ignore[call-arg]
+        pairing = True if n > 1 else None  # (one vehicle: the paired integrators are never compiled)
+        BK.controller_step(*self.kernel_args(), ci.t, ci.eta, ci.nu, ci.tau, start, out, action, pairing)  # type: ignore[call-arg]
         self._diag = out
         return out[:, BK.O_TAU : BK.O_TAU_END], action
 

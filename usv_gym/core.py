@@ -193,7 +193,7 @@ def _observe_into(obs, eta_m, nu_m, ref, low, up, z_true, exact):
     obs[L.OBS_E3] = _oclip(eta_m[2] - ref[2], -OBS_CLIP, OBS_CLIP)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _report_into(rep, obs, i, S, F, I, X, bnd):
     """Vehicle ``i``'s reference, bounds, constraint check (true state) and observation
     (measured) at its time, into its report row ``rep`` and observation ``obs``."""
@@ -300,7 +300,7 @@ def observe(ci: ControllerInput, scenarios: list[Scenario]) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
+def engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep, pairing=None):
     """One control period for ``N`` vehicles (ARCHITECTURE's data flow, steps 5 then 1-2).
 
     Parameters
@@ -314,6 +314,11 @@ def engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
         resets them instead of stepping them).
     obs, rep : (N, OBS_DIM) float32 and (N, :data:`N_REPORT`) float64, written for the active
         vehicles.
+    pairing : None (the default) integrates every vehicle alone; True integrates the paper's
+        load two vehicles at a time (:func:`~usv_gym.dynamics.rk4_sine1_pair`, faster for many
+        vehicles).  The numbers are the same.  The test is on the argument's type, which numba
+        settles before compiling, so a process that never pairs (the single env) never compiles
+        the paired integrator.
 
     Returns
     -------
@@ -361,7 +366,9 @@ def engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep):
         tr = _clip(action[i, 1], -1.0, 1.0) * act_scale[i, 1]
         tau[i, 0] = _clip(tu, -act_limit[i, 0], act_limit[i, 0])
         tau[i, 1] = _clip(tr, -act_limit[i, 1], act_limit[i, 1])
-        if dk[i] != DK_SINE1:
+        if pairing is None:  # alone this test of the argument's type is pruned before compiling
+            _plant_one(i, xs, S, F, I, W, G)
+        elif dk[i] != DK_SINE1:
             _plant_one(i, xs, S, F, I, W, G)
         elif waiting >= 0 and substeps[waiting] == substeps[i]:
             w = waiting
@@ -461,6 +468,9 @@ class Engine:
 
     def __init__(self, scenarios: list[Scenario], *, reward: RewardWeights, max_speed: float = 100.0) -> None:
         self.n = n = len(scenarios)
+        #: :func:`engine_step`'s ``pairing``: one vehicle has no partner, so the single env never
+        #: compiles the paired integrator.
+        self.pairing: bool | None = True if n > 1 else None
         self.scenarios = list(scenarios)
         self.reward_weights = reward
         self.max_speed = _v.positive("Engine", "max_speed", max_speed)
@@ -548,6 +558,7 @@ class Engine:
 
     def __setstate__(self, state: dict) -> None:
         state.setdefault("scenario_epoch", 0)
+        state.setdefault("pairing", True if state["n"] > 1 else None)
         self.__dict__.update(state)
         self._bind_views()
 
@@ -651,7 +662,7 @@ class Engine:
                 raise ValueError(f"action must be finite, got {action!r}")
             act, obs, rep = self.prepare_step(rngs, active)
         # (numba's Dispatcher declares no parameters of the compiled function; mypy sees too many)
-        if not engine_step(action, *self.kernel_args(), act, obs, rep):  # type: ignore[call-arg]
+        if not engine_step(action, *self.kernel_args(), act, obs, rep, self.pairing):  # type: ignore[call-arg]
             raise ValueError(f"action must be finite, got {action!r}")
         self.obs, self.rep = obs, rep
         return obs, rep

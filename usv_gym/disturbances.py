@@ -226,6 +226,23 @@ def wave_params(kind, i, amp, omega, phase):
     )  # fmt: skip
 
 
+# Not inlined: the slot loop indexes the tuple by a run-time number, which compiles to a switch
+# over all its elements at every read; compiled once here, not in every RK4 stage of every kernel.
+@numba.njit(cache=True)
+def _wave_sum(slots, wv, t, w0, w1, w2):
+    """``(w0, w1, w2)`` plus the sinusoids at time ``t`` of the first ``slots`` slots of ``wv``
+    (:func:`wave_params`), added to each axis in slot order."""
+    for k in range(slots):
+        b = 9 * k
+        if wv[b] != 0.0:
+            w0 += wv[b] * math.sin(wv[b + 3] * t + wv[b + 6])
+        if wv[b + 1] != 0.0:
+            w1 += wv[b + 1] * math.sin(wv[b + 4] * t + wv[b + 7])
+        if wv[b + 2] != 0.0:
+            w2 += wv[b + 2] * math.sin(wv[b + 5] * t + wv[b + 8])
+    return w0, w1, w2
+
+
 @numba.njit(cache=True, inline="always")
 def disturbance_value(kind, slots, p, wv, t, s):
     """``τ_w`` at time ``t``, ``s`` into the period, as a tuple (3 floats), from the tuples of
@@ -249,14 +266,7 @@ def disturbance_value(kind, slots, p, wv, t, s):
         if p[14] != 0.0:
             w2 += p[14] * s02
     elif kind == DK_WAVE or kind == DK_GENERAL:
-        for k in range(slots):
-            b = 9 * k
-            if wv[b] != 0.0:
-                w0 += wv[b] * math.sin(wv[b + 3] * t + wv[b + 6])
-            if wv[b + 1] != 0.0:
-                w1 += wv[b + 1] * math.sin(wv[b + 4] * t + wv[b + 7])
-            if wv[b + 2] != 0.0:
-                w2 += wv[b + 2] * math.sin(wv[b + 5] * t + wv[b + 8])
+        w0, w1, w2 = _wave_sum(slots, wv, t, w0, w1, w2)
     if kind == DK_GAUSS_MARKOV or kind == DK_GENERAL:
         if p[24] != 0.0 or p[27] != 0.0:
             e0 = math.exp(-s / p[21])

@@ -21,7 +21,7 @@ N_REF_PARAMS = 8
 # Bound value rows:     low, up, dlow, dup, ddlow, ddup.
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def ref_eval(kind, rp, t, out):
     """Write ``η_d, η̇_d, η̈_d`` at ``t`` into ``out`` (9,) for a built-in reference."""
     for j in range(9):
@@ -104,7 +104,7 @@ def ref_eval_batch(kind, rp, t, out):
         ref_eval(kind[i], rp[i], t[i], out[i])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def bound_eval(bp, t, out):
     """Bound values (6, 3) at ``t`` from parameters ``bp`` (6, 3): exponential bounds (4)."""
     # One exponential per distinct rate (the paper's bounds share one rate): the same argument
@@ -123,7 +123,7 @@ def bound_eval(bp, t, out):
         out[4, a] = bp[5, a] * bp[5, a] * al * el
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def bound_low_up(bp, t, low, up):
     """The bounds alone, ``e_low(t)`` into ``low`` (3,) and ``e_up(t)`` into ``up`` (3,): the
     first two rows of :func:`bound_eval`, the same arithmetic (so the same numbers), for callers
