@@ -36,6 +36,7 @@ import json, time
 cpu = time.process_time
 out = {}
 t = cpu(); import gymnasium as gym; import usv_gym; out["import"] = cpu() - t
+out["source"] = usv_gym.__file__
 t = cpu(); env = gym.make("UnderactuatedUSV-v0"); out["make"] = cpu() - t
 t = cpu(); obs, _ = env.reset(seed=0); out["reset"] = cpu() - t
 t = cpu(); obs, *_ = env.step(env.action_space.sample()); out["step"] = cpu() - t
@@ -54,6 +55,7 @@ from pathlib import Path
 cpu = time.process_time
 out = {}
 t = cpu(); from baselines.reproduce import reproduce; out["import"] = cpu() - t
+import usv_gym; out["source"] = usv_gym.__file__
 t = cpu()
 with tempfile.TemporaryDirectory() as d:
     res = reproduce(Path(d), progress=False)
@@ -69,10 +71,14 @@ def run_child(program: str, src: Path, cache: str) -> dict[str, float]:
     (and ``total``)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=os.pathsep.join(
         [str(src), *filter(None, [os.environ.get("PYTHONPATH")])]))  # fmt: skip
-    r = subprocess.run([sys.executable, "-c", program], env=env, capture_output=True, text=True, check=False)
+    # cwd=src too: ``python -c`` puts the working directory first on sys.path, ahead of PYTHONPATH.
+    r = subprocess.run([sys.executable, "-c", program], env=env, cwd=src, capture_output=True, text=True,
+                       check=False)  # fmt: skip
     if r.returncode != 0:
         raise SystemExit(f"the {src} child failed:\n{r.stderr[-3000:]}")
     phases = json.loads(r.stdout.strip().splitlines()[-1])
+    if not Path(phases.pop("source")).is_relative_to(src):
+        raise SystemExit(f"the child meant for {src} imported usv_gym from elsewhere")
     phases["total"] = sum(phases.values())
     return phases
 
