@@ -398,7 +398,7 @@ def _configure() -> str:
         _install(d)
         fresh = not any(os.scandir(d))
         if fresh and sys.stderr is not None and sys.stderr.isatty():  # a person waiting, not a log
-            print("usv-gym: compiling the kernels (first run after an install or an edit: about a minute of CPU, "
+            print("usv-gym: compiling the kernels (first run after an install or an edit: 10-20 s of CPU, "
                   "then cached)", file=sys.stderr)  # fmt: skip
     return d
 
