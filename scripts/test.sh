@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Set up (idempotent) and run the whole test suite: lint, format, the types, the import layers,
 # then pytest with doctests.  `scripts/test.sh --quick`: the environment's, the controllers' and
-# the agent files' contracts only (about 600 tests, under a minute of CPU with the kernels
-# compiled: 44-80 s of CPU measured here), no linters; extra arguments go to pytest either way.
+# the agent files' contracts only (about 600 tests, 16 s of CPU measured here with the kernels
+# compiled), no linters; extra arguments go to pytest either way.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
