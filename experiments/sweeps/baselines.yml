@@ -7,7 +7,8 @@
 #   python -m agents.lab.sweep experiments/sweeps/baselines.yml --out runs/sweep-baselines --collect results/sweep-baselines
 # The families are trained in this order (all seeds of one before the next), so a stopped sweep has
 # whole families first: PPO first, whose runs took 3-12 min of one core of the reference machine, then
-# SAC, whose runs took 28-86 min (one gradient step per env step) beside other jobs.
+# SAC, whose runs took 7-11 min on a quiet core and 28-86 min beside other jobs (one gradient
+# step per vector step), then TQC.
 name: baselines
 seeds: [1000, 2000, 3000, 4000, 5000]
 families:
@@ -60,6 +61,15 @@ families:
     algo: sac
     env: UnderactuatedUSV-v0
     config: sac-paper.yml
+    timesteps: 300000
+    scenarios: *paper
+  # TQC (sb3-contrib): SAC with distributional critics, as a residual on MBC where SAC's residual
+  # is the best learned family at this scale; the config differs from sac-paper.yml only there.
+  - name: tqc-residual-mbc-paper
+    kind: sb3
+    algo: tqc
+    env: UnderactuatedUSV-ResidualMBC-v0
+    config: tqc-paper.yml
     timesteps: 300000
     scenarios: *paper
 evaluation:
