@@ -44,3 +44,4 @@ nav:
       - 2026-12-22, the safety filter: notebook/2026-12-22-safety-filter.md
       - 2026-12-22, a QP solver for the real-time iteration: notebook/2026-12-22-rti-qp-solver.md
       - 2026-12-22, the filter's terminal margin: notebook/2026-12-22-filter-terminal-margin.md
+      - 2026-12-25, the filter on paper-4x: notebook/2026-12-25-filter-paper-4x.md
