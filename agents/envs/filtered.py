@@ -46,7 +46,8 @@ class FilteredVecEnv(VecEnvWrapper):
         and scenarios as the NMPC does).
     oracle : the privileged filter (true model, state and load).
     **filter_kw : the other arguments of :class:`baselines.mpc.SafetyFilter` (``params``,
-        ``proposal_weight``, ``tolerance``, ``terminal_lookahead``, ``terminal_margin``).
+        ``proposal_weight``, ``tolerance``, ``terminal_lookahead``, ``terminal_margin``,
+        ``sqp_iterations``).
     """
 
     def __init__(self, venv: VecEnv, *, oracle: bool = False, **filter_kw: Any) -> None:

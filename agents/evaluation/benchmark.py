@@ -619,7 +619,8 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError:
             raise SystemExit("--filter needs CasADi, which is not installed: pip install 'usv-gym[mpc]'") from None
         kw = {k: v for k, v in (("terminal_lookahead", args.filter_lookahead),
-                                ("terminal_margin", args.filter_terminal_margin)) if v is not None}  # fmt: skip
+                                ("terminal_margin", args.filter_terminal_margin),
+                                ("sqp_iterations", args.filter_sqp_iter)) if v is not None}  # fmt: skip
         filtered = [filtered_policy(s, **kw) for s in specs]
         specs = filtered if args.filter == "only" else [*specs, *filtered]
     names = [s.name for s in specs]

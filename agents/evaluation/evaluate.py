@@ -189,7 +189,7 @@ def trained_policy(path: str | Path) -> PolicySpec:
 
 
 #: The settings of :class:`baselines.mpc.SafetyFilter` a filtered evaluation may choose.
-FILTER_SETTINGS = ("terminal_lookahead", "terminal_margin", "proposal_weight", "tolerance")
+FILTER_SETTINGS = ("terminal_lookahead", "terminal_margin", "sqp_iterations", "proposal_weight", "tolerance")
 
 
 def filtered_policy(policy: Any, **filter_kw: Any) -> PolicySpec:

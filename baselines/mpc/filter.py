@@ -93,6 +93,11 @@ class SafetyFilter(NMPC):
         ``math.inf``: 486-933 of 4000 steps outside on 5 episodes at the default (the margin 0.05
         throughout), 0 on each with 0.4; on ``paper`` 0.4 makes the filter fight MBC's transient
         (1455 steps outside where the default has 0): leave it ``None`` there.
+    sqp_iterations : ``None`` (the ``rti_max_iter`` of ``params``, 3 by default), or the SQP steps a
+        real-time call may take at most (``NMPCParams.rti_max_iter``).  Where the load is large the
+        plan rides the band's edge and three steps leave gaps that IPOPT must close: on
+        ``paper-4x`` with MBC proposing, 6 steps with ``terminal_margin=0.2`` gave 181 of 4000
+        steps outside and 41 IPOPT rescues, against 820 and 227 with neither.
 
     Examples
     --------
@@ -117,6 +122,7 @@ class SafetyFilter(NMPC):
         tolerance: float = 1e-3,
         terminal_lookahead: float | None = None,
         terminal_margin: float | None = None,
+        sqp_iterations: int | None = None,
     ) -> None:
         if not callable(getattr(policy, "predict", None)):
             raise ValueError(f"policy must have SB3's predict(obs, ...), got {type(policy).__name__}")
@@ -135,6 +141,11 @@ class SafetyFilter(NMPC):
             if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m < 1.0:  # NaN fails too
                 raise ValueError(f"SafetyFilter.terminal_margin must be None or a number in [0, 1), got {m!r}")
             fp = dataclasses.replace(fp, terminal_tighten=float(m))
+        if sqp_iterations is not None:
+            k = sqp_iterations
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+                raise ValueError(f"SafetyFilter.sqp_iterations must be None or an int >= 1, got {k!r}")
+            fp = dataclasses.replace(fp, rti_max_iter=int(k))
         super().__init__(env, fp, oracle=oracle)
         self.policy = policy
         self.tolerance = float(tolerance)

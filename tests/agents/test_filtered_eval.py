@@ -33,9 +33,10 @@ def test_filtered_spec_is_named_and_idempotent():
 
 
 def test_filter_settings_reach_the_filter_and_the_digest():
-    spec = filtered_policy("mbc", terminal_lookahead=math.inf)
+    spec = filtered_policy("mbc", terminal_lookahead=math.inf, sqp_iterations=6)
     _, predict = run_episodes(spec, ["paper"], [SEED], max_steps=3)
     assert predict.controller.terminal_lookahead == math.inf
+    assert predict.controller.params.rti_max_iter == 6
     plain = benchmark.digests([filtered_policy("mbc")], ["paper"])[0]["MBC + filter"]
     looking = benchmark.digests([spec], ["paper"])[0]["MBC + filter"]
     assert plain != looking  # a resumed benchmark never keeps a cell run with other filter settings

@@ -60,12 +60,16 @@ def test_arguments_are_checked():
         {"terminal_margin": 1.0},
         {"terminal_margin": float("nan")},
         {"terminal_margin": True},
+        {"sqp_iterations": 0},
+        {"sqp_iterations": 2.5},
+        {"sqp_iterations": True},
     ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             SafetyFilter(MBC(env), env, **bad)
     f = SafetyFilter(MBC(env), env, terminal_margin=0.4)
     assert f.params.terminal_tighten == 0.4 and f.params.margins()[-1] == 0.4  # δ_N, ramping from δ
     assert f.params.margins()[0] == f.params.tighten
+    assert f.params.rti_max_iter == 3 and SafetyFilter(MBC(env), env, sqp_iterations=6).params.rti_max_iter == 6
 
 
 def test_a_safe_proposal_passes_through():
