@@ -122,7 +122,7 @@ def q_inverse1(beta, h0, m22, m23, mb33, eps1, eps2, out):
     _q_inverse_sq(beta, sn * sn, cs * cs, m22, m23, mb33, eps1, eps2, out)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")  # as controller_step, which calls it
 def virtual_control1(eta, nu, ref, bv, k1, edge, T, scratch):
     """Step 1 of the design for one vehicle: ``α``, ``α̇`` (closed form, see docs/paper-notes.md), ``z_1``, ``p``.
 
@@ -174,7 +174,7 @@ def virtual_control1(eta, nu, ref, bv, k1, edge, T, scratch):
     T[T_CROSS + 2] = -zp[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")  # as controller_step, which calls it
 def expanded1(nu, M, T, with_damping):
     """``φ_u, φ_v, φ_r`` of (11) and, if ``with_damping``, ``f_u, f_v, f_r`` of (12) into ``T``."""
     u = nu[0]
@@ -238,7 +238,7 @@ def _q_times(M, lw, tau_r):
 # -- MBC, §3 ----------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")  # as controller_step, which calls it
 def mbc_laws(x, T, M, q, out, tr, Qi):
     """Control laws (37)-(39) with observers (33), (35) for state ``x = [β, ξ_1, ξ_2]``.
 
@@ -751,7 +751,7 @@ def annc_advance_pair(x, z, Tx, Tz, Mx, Mz, q, n1, n2, taux, tauz, hx, hz, subst
     _annc_finish(z, Tz, n1, n2, yz)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")  # as controller_step, which calls it
 def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
     for j in range(n1):
         d = u - c1[j, 0]

@@ -366,7 +366,7 @@ def engine_step(action, S, F, I, W, G, bnd, X, misc, active, obs, rep, pairing=N
         tr = _clip(action[i, 1], -1.0, 1.0) * act_scale[i, 1]
         tau[i, 0] = _clip(tu, -act_limit[i, 0], act_limit[i, 0])
         tau[i, 1] = _clip(tr, -act_limit[i, 1], act_limit[i, 1])
-        if pairing is None:  # alone this test of the argument's type is pruned before compiling
+        if pairing is None:  # a test of the argument's type: with None, numba prunes the rest before compiling
             _plant_one(i, xs, S, F, I, W, G)
         elif dk[i] != DK_SINE1:
             _plant_one(i, xs, S, F, I, W, G)

@@ -46,6 +46,8 @@ def test_a_single_env_step_compiles_no_paired_integrator():
     called = _callees(core.engine_step, np.zeros((1, 2)), *engine.kernel_args(), act, obs, rep, engine.pairing)
     assert "_plant_one" in called  # the check sees the callees at all
     assert "rk4_sine1_pair" not in called
+    paired = _callees(core.engine_step, np.zeros((1, 2)), *engine.kernel_args(), act, obs, rep, True)
+    assert "rk4_sine1_pair" in paired  # with True the paired integrator is there
 
 
 def test_mbc_on_one_vehicle_compiles_neither_annc_nor_the_paired_advance():
@@ -59,6 +61,8 @@ def test_mbc_on_one_vehicle_compiles_neither_annc_nor_the_paired_advance():
     ci = env.engine.controller_input()
     out = np.empty((1, BK.O_COLS))
     act = np.empty((1, 2), dtype=np.float32)
-    called = _callees(BK.controller_step, *args, ci.t, ci.eta, ci.nu, ci.tau, np.zeros(1, np.bool_), out, act, None)
+    pairing = True if ci.t.shape[0] > 1 else None  # as ReferenceController.sample passes it
+    called = _callees(BK.controller_step, *args, ci.t, ci.eta, ci.nu, ci.tau, np.zeros(1, np.bool_), out, act,
+                      pairing)  # fmt: skip
     assert "mbc_advance" in called  # the check sees the callees at all
     assert not called & {"mbc_advance_pair", "annc_advance", "annc_advance_pair", "annc_laws"}
