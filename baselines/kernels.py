@@ -770,16 +770,17 @@ def rbf_into(T, n1, n2, u, v, r, c1, c2, w1, w2, factor):
 # the band, the model's masses, ε_1 ε_2, the actuator scale), so the zero-division checks only
 # branch; an overflow still shows up as the non-finite flags.
 @numba.njit(cache=True, error_model="numpy")
-def controller_step(annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, nu, tau, start, O, act_out,
+def controller_step(mbc, annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, nu, tau, start, O, act_out,
                     pairing=None):  # fmt: skip
     """One sample of the reference controller (MBC or ANNC) for ``N`` vehicles.
 
     Parameters
     ----------
-    annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z : the controller's packed data
-        (:meth:`baselines.policy.ReferenceController.kernel_args`): ``annc`` None for MBC, True
-        for ANNC (tested by type, which numba settles before compiling: MBC's kernel holds no
-        ANNC code), RK4 steps per
+    mbc, annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z : the controller's packed data
+        (:meth:`baselines.policy.ReferenceController.kernel_args`): ``(mbc, annc)`` is
+        ``(True, None)`` for MBC and ``(None, True)`` for ANNC (each controller's code sits under
+        ``if <its marker> is not None``, a test of the argument's type that numba settles before
+        compiling: neither kernel holds the other's code), RK4 steps per
         period, gains, initial state and RBF centres (``n1 = len(c1)``, ``n2 = len(c2)``; none
         for MBC); per vehicle the reference kind, ``C``, the bounds' parameters (N, 6, 3) and ``Z``
         (its state, updated in place).
@@ -827,10 +828,10 @@ def controller_step(annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
         if restart[i] or not h > 0.0:
             continue
         if pairing is None:  # (alone, a test of the argument's type: pruned before compiling)
-            if annc is None:
+            if mbc is not None:
                 mbc_advance(Z[i, z_x:z_terms], Z[i, z_terms:z_end], C[i, C_M:C_M_END], q, tau[i, 0], tau[i, 1], h,
                             substeps)  # fmt: skip
-            else:
+            if annc is not None:
                 annc_advance(Z[i, z_x:z_terms], Z[i, z_terms:z_end], C[i, C_M:C_M_END], q, n1, n2, tau[i, 0],
                              tau[i, 1], h, substeps)  # fmt: skip
             continue
@@ -841,18 +842,18 @@ def controller_step(annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
         xw, xi = Z[w, z_x:z_terms], Z[i, z_x:z_terms]
         Tw, Ti = Z[w, z_terms:z_end], Z[i, z_terms:z_end]
         hw = t[w] - Z[w, Z_T_PREV]
-        if annc is None:
+        if mbc is not None:
             mbc_advance_pair(xw, xi, Tw, Ti, C[w, C_M:C_M_END], C[i, C_M:C_M_END], q, tau[w], tau[i], hw, h, substeps)
-        else:
+        if annc is not None:
             annc_advance_pair(xw, xi, Tw, Ti, C[w, C_M:C_M_END], C[i, C_M:C_M_END], q, n1, n2, tau[w], tau[i], hw, h,
                               substeps)  # fmt: skip
         waiting = -1
     if waiting >= 0:
         w = waiting
         xw, Tw, hw = Z[w, z_x:z_terms], Z[w, z_terms:z_end], t[w] - Z[w, Z_T_PREV]
-        if annc is None:
+        if mbc is not None:
             mbc_advance(xw, Tw, C[w, C_M:C_M_END], q, tau[w, 0], tau[w, 1], hw, substeps)
-        else:
+        if annc is not None:
             annc_advance(xw, Tw, C[w, C_M:C_M_END], q, n1, n2, tau[w, 0], tau[w, 1], hw, substeps)
     for i in range(n):
         x = Z[i, z_x:z_terms]
@@ -876,16 +877,18 @@ def controller_step(annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z, t, eta, 
             for j in range(C_REF_EXT_END - C_REF_EXT):
                 ref[j] = C[i, C_REF_EXT + j]
         UK.bound_eval(bnd[i], t[i], bv)
-        edge = q[11] if annc is None else q[20]
+        edge = q[11]  # MBC's
+        if annc is not None:
+            edge = q[20]
         k1g = q[0:3]
         virtual_control1(eta[i], nu[i], ref, bv, k1g, edge, Ti, vcs)
-        expanded1(nu[i], Mi, Ti, annc is None)
+        expanded1(nu[i], Mi, Ti, mbc is not None)
         if annc is not None:
             rbf_into(Ti, n1, n2, nu[i, 0], nu[i, 1], nu[i, 2], c1, c2, q[21], q[22], q[23])
         Z[i, Z_T_PREV] = t[i]
-        if annc is None:
+        if mbc is not None:
             mbc_laws(x, Ti, Mi, q, lw, sc, Qi)
-        else:
+        if annc is not None:
             annc_laws(x, Ti, Mi, q, n1, n2, lw, sc, Qi)
         if math.isfinite(lw[0]) and math.isfinite(lw[1]):
             O[i, O_TAU] = lw[0]
@@ -914,7 +917,7 @@ MODE_CONTROLLER, MODE_RESIDUAL, MODE_RESIDUAL_PRESATURATED = 0, 1, 2
 def closed_loop_step(
     mode, act_in, tau_ref_in, agent, res_scale, caps, act_scale,
     S, F, I, W, G, bnd, X, misc, active, obs, rep,
-    annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, O, act_out, pairing=None,
+    mbc, annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, O, act_out, pairing=None,
 ):  # fmt: skip
     """One period of ``N`` vehicles with a reference controller in the loop, in one call.
 
@@ -929,7 +932,7 @@ def closed_loop_step(
     S, F, I, W, G, bnd, X, misc, active, obs, rep : the engine's packed arrays
         (``Engine.kernel_args()``) and the buffers of ``Engine.prepare_step``, as
         :func:`usv_gym.core.engine_step` takes them.
-    annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z : the controller's packed data
+    mbc, annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z : the controller's packed data
         (``ReferenceController.kernel_args()``), as :func:`controller_step` takes it.
     O, act_out : written by the controller's sample of the new measurement.
     pairing : :func:`usv_gym.core.engine_step`'s (``Engine.pairing``).
@@ -961,6 +964,6 @@ def closed_loop_step(
     nu_m = S[:, UL.S_NU_M : UL.S_NU_M_END]
     tau = S[:, UL.S_TAU : UL.S_TAU_END]
     no_start = np.zeros(n, dtype=np.bool_)  # only a vehicle at time 0 restarts (as with start=None)
-    controller_step(annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, t, eta_m, nu_m, tau, no_start, O, act_out,
-                    pairing)  # fmt: skip
+    controller_step(mbc, annc, substeps, q, x0, c1, c2, ref_kind, C, cbnd, Z, t, eta_m, nu_m, tau, no_start, O,
+                    act_out, pairing)  # fmt: skip
     return True

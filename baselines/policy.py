@@ -264,12 +264,12 @@ class ReferenceController:
     def kernel_args(self) -> tuple:
         """The controller's packed data, in the order :func:`baselines.kernels.controller_step`
         (and the fused :func:`~baselines.kernels.closed_loop_step`) take it:
-        ``(annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z)`` (the arrays themselves), where
-        ``annc`` is None for MBC and True for ANNC (a type the compiler reads: MBC's kernel holds
-        no ANNC code).  Valid once scenarios are packed (:meth:`pack`) and the state allocated
-        (:meth:`reset`)."""
-        annc = None if self.kind == 0 else True
-        return (annc, self.substeps, self.q, self.x0, self.c1, self.c2, self.ref_kind, self.C, self.bnd, self.Z)
+        ``(mbc, annc, substeps, q, x0, c1, c2, ref_kind, C, bnd, Z)`` (the arrays themselves), where
+        ``(mbc, annc)`` is ``(True, None)`` for MBC and ``(None, True)`` for ANNC (types the compiler
+        reads: neither controller's kernel holds the other's code).  Valid once scenarios are
+        packed (:meth:`pack`) and the state allocated (:meth:`reset`)."""
+        mbc, annc = (True, None) if self.kind == 0 else (None, True)
+        return (mbc, annc, self.substeps, self.q, self.x0, self.c1, self.c2, self.ref_kind, self.C, self.bnd, self.Z)
 
     # -- machinery -------------------------------------------------------------------------------
     @property

@@ -1,11 +1,12 @@
-"""What the compiled steps contain: one vehicle never compiles the paired integrators, and MBC's
-sample never compiles ANNC's code.
+"""What the compiled steps contain: one vehicle never compiles the paired integrators, and neither
+controller's sample compiles the other's code.
 
 The engine's and the controllers' kernels choose their paths by the *type* of an argument
-(``pairing``, ``annc``: None or True), which numba settles before it types the body; a branch
-on a value would compile every path.  Each check compiles a fresh, uncached copy of a kernel on
-the arguments a single env with MBC passes it, and reads which compiled functions its typed body
-calls (a cached kernel loads without typing its callees, so only a fresh compile shows them).
+(``pairing``, the controllers' ``mbc`` and ``annc``: None or True), which numba settles before it
+types the body; a branch on a value would compile every path.  Each check compiles a fresh,
+uncached copy of a kernel on the arguments a single env with a controller passes it, and reads
+which compiled functions its typed body calls (a cached kernel loads without typing its callees,
+so only a fresh compile shows them).
 """
 
 from __future__ import annotations
@@ -13,10 +14,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numba
 import numpy as np
+import pytest
 from numba.core import types
 
 import usv_gym
-from baselines import MBC
+from baselines import ANNC, MBC
 from baselines import kernels as BK
 from usv_gym import core
 
@@ -50,19 +52,23 @@ def test_a_single_env_step_compiles_no_paired_integrator():
     assert "rk4_sine1_pair" in paired  # with True the paired integrator is there
 
 
-def test_mbc_on_one_vehicle_compiles_neither_annc_nor_the_paired_advance():
-    """MBC's packed kind is None (ANNC's True) and one vehicle passes ``pairing=None``: the
-    sample calls MBC's advance alone."""
+@pytest.mark.parametrize(("cls", "own", "other"), [
+    (MBC, "mbc_advance", {"mbc_advance_pair", "annc_advance", "annc_advance_pair", "annc_laws"}),
+    (ANNC, "annc_advance", {"annc_advance_pair", "mbc_advance", "mbc_advance_pair", "mbc_laws"}),
+], ids=["MBC", "ANNC"])  # fmt: skip
+def test_a_controller_on_one_vehicle_compiles_neither_the_other_nor_the_paired_advance(cls, own, other):
+    """A controller's packed markers ``(mbc, annc)`` are ``(True, None)`` for MBC and ``(None, True)``
+    for ANNC, and one vehicle passes ``pairing=None``: the sample calls its own advance alone."""
     env = _single_env()
-    ctrl = MBC(env)
+    ctrl = cls(env)
     ctrl.predict(env.engine.obs[0], deterministic=True)
     args = ctrl.kernel_args()
-    assert args[0] is None
+    assert args[:2] == ((True, None) if cls is MBC else (None, True))
     ci = env.engine.controller_input()
     out = np.empty((1, BK.O_COLS))
     act = np.empty((1, 2), dtype=np.float32)
     pairing = True if ci.t.shape[0] > 1 else None  # as ReferenceController.sample passes it
     called = _callees(BK.controller_step, *args, ci.t, ci.eta, ci.nu, ci.tau, np.zeros(1, np.bool_), out, act,
                       pairing)  # fmt: skip
-    assert "mbc_advance" in called  # the check sees the callees at all
-    assert not called & {"mbc_advance_pair", "annc_advance", "annc_advance_pair", "annc_laws"}
+    assert own in called  # the check sees the callees at all
+    assert not called & other

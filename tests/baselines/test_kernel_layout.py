@@ -69,8 +69,8 @@ def test_controller_attributes_are_views_of_its_packed_arrays(cls):
     np.testing.assert_array_equal(ctrl.M[:, BK.M_MB33], m.mbar33)
     np.testing.assert_array_equal(ctrl.diagnostics["beta"], ctrl.state[:, 0])
     args = ctrl.kernel_args()
-    assert args[:2] == (None if ctrl.kind == 0 else True, ctrl.substeps)  # MBC's kernel is typed by None
-    assert all(a is b for a, b in zip(args[2:], (ctrl.q, ctrl.x0, ctrl.c1, ctrl.c2, ctrl.ref_kind, C, ctrl.bnd, Z),
+    assert args[:3] == ((True, None) if ctrl.kind == 0 else (None, True)) + (ctrl.substeps,)  # typed markers
+    assert all(a is b for a, b in zip(args[3:], (ctrl.q, ctrl.x0, ctrl.c1, ctrl.c2, ctrl.ref_kind, C, ctrl.bnd, Z),
                                       strict=True))  # fmt: skip
     assert (ctrl.c1.shape[0], ctrl.c2.shape[0]) == (ctrl.n1, ctrl.n2)  # the step reads n1, n2 off the centres
 
