@@ -67,7 +67,7 @@ def benchmark_parser() -> argparse.ArgumentParser:
                    help="the margin the filter's backup plan keeps at its last node, in [0, 1) (0.4 with "
                    "--filter-lookahead inf holds the lab ship under MBC; default: the NMPC's, 0.05)")  # fmt: skip
     p.add_argument("--filter-sqp-iter", type=int, default=None, metavar="N",
-                   help="the SQP steps a filtering call may take at most (default: the real-time MPC's, 3)")  # fmt: skip
+                   help="the most SQP steps a filtering call takes (default: the real-time MPC's, 3)")  # fmt: skip
     p.add_argument("--max-steps", "--horizon", dest="max_steps", type=int, default=None,
                    help="cap on the steps per episode (default: each scenario's horizon)")  # fmt: skip
     p.add_argument("--t-steady", type=float, default=30.0, help="steady state starts here (s)")
