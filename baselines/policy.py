@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from baselines import kernels as BK
-from usv_gym.core import OBS_DIM, ControllerInput
+from usv_gym.core import OBS_DIM, ControllerInput, pairing_for
 from usv_gym.env import UnderactuatedUSVEnv
 from usv_gym.scenarios import Scenario
 from usv_gym.validation import check_episode_start, check_observation
@@ -359,8 +359,7 @@ class ReferenceController:
         action = np.empty((n, 2), dtype=np.float32)
         # Compiled code raises no floating-point warnings; overflow shows up as the flags in ``out``.
         # (numba's Dispatcher declares no parameters of the compiled function; mypy sees too many)
-        pairing = True if n > 1 else None  # (one vehicle: the paired integrators are never compiled)
-        BK.controller_step(*self.kernel_args(), ci.t, ci.eta, ci.nu, ci.tau, start, out, action, pairing)  # type: ignore[call-arg]
+        BK.controller_step(*self.kernel_args(), ci.t, ci.eta, ci.nu, ci.tau, start, out, action, pairing_for(n))  # type: ignore[call-arg]
         self._diag = out
         return out[:, BK.O_TAU : BK.O_TAU_END], action
 

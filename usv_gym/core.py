@@ -454,6 +454,12 @@ def engine_report(S, F, I, X, bnd, idx, obs, rep):
         rep[i, R_TAU + 1] = 0.0
 
 
+def pairing_for(n: int) -> bool | None:
+    """:func:`engine_step`'s (and the controllers' step's) ``pairing`` for ``n`` vehicles: None for
+    one, which has no partner, so the single env never compiles the paired integrators."""
+    return True if n > 1 else None
+
+
 # What a controller reads of S (t, η_m, ν_m, τ) lies in its first _MEASURED_COLS columns.
 _MEASURED_COLS = max(L.S_T + 1, L.S_ETA_M_END, L.S_NU_M_END, L.S_TAU_END)
 
@@ -468,9 +474,6 @@ class Engine:
 
     def __init__(self, scenarios: list[Scenario], *, reward: RewardWeights, max_speed: float = 100.0) -> None:
         self.n = n = len(scenarios)
-        #: :func:`engine_step`'s ``pairing``: one vehicle has no partner, so the single env never
-        #: compiles the paired integrator.
-        self.pairing: bool | None = True if n > 1 else None
         self.scenarios = list(scenarios)
         self.reward_weights = reward
         self.max_speed = _v.positive("Engine", "max_speed", max_speed)
@@ -535,6 +538,11 @@ class Engine:
             gm_w=S[:, L.S_GM_W : L.S_GM_W_END], gm_hold=F[:, L.F_GM_HOLD], gm_elapsed=S[:, L.S_GM_ELAPSED],
         )  # fmt: skip
 
+    @property
+    def pairing(self) -> bool | None:
+        """:func:`pairing_for` this engine's number of vehicles."""
+        return pairing_for(self.n)
+
     def kernel_args(self) -> tuple[np.ndarray, ...]:
         """The packed arrays, in the order the compiled step takes them after the action:
         ``(S, F, I, W, G, bnd, X, misc)`` (the arrays themselves; their columns are named in
@@ -558,7 +566,6 @@ class Engine:
 
     def __setstate__(self, state: dict) -> None:
         state.setdefault("scenario_epoch", 0)
-        state.setdefault("pairing", True if state["n"] > 1 else None)
         self.__dict__.update(state)
         self._bind_views()
 

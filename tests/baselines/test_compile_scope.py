@@ -67,8 +67,7 @@ def test_a_controller_on_one_vehicle_compiles_neither_the_other_nor_the_paired_a
     ci = env.engine.controller_input()
     out = np.empty((1, BK.O_COLS))
     act = np.empty((1, 2), dtype=np.float32)
-    pairing = True if ci.t.shape[0] > 1 else None  # as ReferenceController.sample passes it
     called = _callees(BK.controller_step, *args, ci.t, ci.eta, ci.nu, ci.tau, np.zeros(1, np.bool_), out, act,
-                      pairing)  # fmt: skip
+                      core.pairing_for(1))  # fmt: skip
     assert own in called  # the check sees the callees at all
     assert not called & other
